@@ -1,0 +1,116 @@
+//! Pose parameters and the named pose library.
+//!
+//! A [`Pose`] gives every joint a rotation `T_j` (axis-angle, rad, in the
+//! world-aligned rest axes of [`crate::skeleton`]) and the root a translation (m).
+//! Named poses are built against a body's rest joints, so "arms 45° down" holds
+//! for every body shape.
+
+use crate::skeleton::Skeleton;
+use nalgebra::{UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+
+/// Joint rotations and root translation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pose {
+    /// Axis-angle `[J]` (rad), world-aligned rest axes.
+    pub axis_angle: Vec<Vector3<f64>>,
+    /// Root translation (m, world).
+    pub root_translation: Vector3<f64>,
+}
+
+/// The names [`Pose::named`] knows.
+pub const POSE_NAMES: [&str; 7] = ["rest", "a-pose", "t-pose", "walk", "sit", "wave", "arms-forward"];
+
+impl Pose {
+    /// The rest pose of a skeleton with `joint_count` joints.
+    pub fn rest(joint_count: usize) -> Self {
+        Self { axis_angle: vec![Vector3::zeros(); joint_count], root_translation: Vector3::zeros() }
+    }
+
+    /// Joint rotations as unit quaternions `[J]`.
+    pub fn rotations(&self) -> Vec<UnitQuaternion<f64>> {
+        self.axis_angle.iter().map(|r| UnitQuaternion::from_scaled_axis(*r)).collect()
+    }
+
+    /// Composes `extra` (applied after the current rotation, same axes) into joint `j`.
+    pub fn rotate(&mut self, j: usize, extra: UnitQuaternion<f64>) {
+        let q = UnitQuaternion::from_scaled_axis(self.axis_angle[j]);
+        self.axis_angle[j] = (q * extra).scaled_axis();
+    }
+
+    /// A named pose of [`POSE_NAMES`] for a body with rest joints `joints` (m).
+    pub fn named(name: &str, skeleton: &Skeleton, joints: &[Vector3<f64>]) -> Result<Self, String> {
+        let mut pose = Self::rest(skeleton.len());
+        let j = |n: &str| skeleton.index(n).ok_or_else(|| format!("skeleton has no joint '{n}'"));
+        let deg = PI / 180.0;
+        let x = Vector3::x_axis();
+        let arms_down = |pose: &mut Pose, below_horizontal: f64| -> Result<(), String> {
+            for (side, sign) in [("l", 1.0), ("r", -1.0)] {
+                let s = j(&format!("shoulder_{side}"))?;
+                let e = j(&format!("elbow_{side}"))?;
+                let rest = upper_arm_angle_below_horizontal(joints[s], joints[e]);
+                let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sign * (rest - below_horizontal));
+                pose.rotate(s, turn);
+            }
+            Ok(())
+        };
+        match name {
+            "rest" => {}
+            "a-pose" => arms_down(&mut pose, 45.0 * deg)?,
+            "t-pose" => arms_down(&mut pose, 0.0)?,
+            "walk" => {
+                arms_down(&mut pose, 70.0 * deg)?;
+                pose.rotate(j("hip_l")?, UnitQuaternion::from_axis_angle(&x, -22.0 * deg));
+                pose.rotate(j("hip_r")?, UnitQuaternion::from_axis_angle(&x, 15.0 * deg));
+                pose.rotate(j("knee_l")?, UnitQuaternion::from_axis_angle(&x, 12.0 * deg));
+                pose.rotate(j("knee_r")?, UnitQuaternion::from_axis_angle(&x, 25.0 * deg));
+                pose.rotate(j("shoulder_l")?, UnitQuaternion::from_axis_angle(&x, 18.0 * deg));
+                pose.rotate(j("shoulder_r")?, UnitQuaternion::from_axis_angle(&x, -18.0 * deg));
+                pose.rotate(j("elbow_r")?, UnitQuaternion::from_axis_angle(&x, -20.0 * deg));
+            }
+            "sit" => {
+                arms_down(&mut pose, 75.0 * deg)?;
+                for side in ["l", "r"] {
+                    pose.rotate(j(&format!("hip_{side}"))?, UnitQuaternion::from_axis_angle(&x, -90.0 * deg));
+                    pose.rotate(j(&format!("knee_{side}"))?, UnitQuaternion::from_axis_angle(&x, 90.0 * deg));
+                    pose.rotate(j(&format!("elbow_{side}"))?, UnitQuaternion::from_axis_angle(&x, -45.0 * deg));
+                }
+            }
+            "wave" => {
+                arms_down(&mut pose, 70.0 * deg)?;
+                let s = j("shoulder_r")?;
+                let e = j("elbow_r")?;
+                let rest = upper_arm_angle_below_horizontal(joints[s], joints[e]);
+                pose.axis_angle[s] = Vector3::z() * -(rest + 30.0 * deg);
+                pose.rotate(e, UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -70.0 * deg));
+                pose.rotate(j("neck")?, UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -15.0 * deg));
+            }
+            "arms-forward" => {
+                arms_down(&mut pose, 80.0 * deg)?;
+                for side in ["l", "r"] {
+                    let s = j(&format!("shoulder_{side}"))?;
+                    let q = UnitQuaternion::from_axis_angle(&x, -80.0 * deg)
+                        * UnitQuaternion::from_scaled_axis(pose.axis_angle[s]);
+                    pose.axis_angle[s] = q.scaled_axis();
+                }
+            }
+            other => {
+                return Err(format!("unknown pose '{other}' (known: {})", POSE_NAMES.join(", ")));
+            }
+        }
+        Ok(pose)
+    }
+}
+
+/// Angle (rad) of the upper arm `shoulder → elbow` below the horizontal, in the frontal (x, y) plane.
+pub fn upper_arm_angle_below_horizontal(shoulder: Vector3<f64>, elbow: Vector3<f64>) -> f64 {
+    let d = elbow - shoulder;
+    (-d.y).atan2(d.x.abs())
+}
+
+/// Rotation by `angle` (rad) about the rest direction of the bone from joint `j` to
+/// its child `child`: a twist of the part below `j`.
+pub fn twist(joints: &[Vector3<f64>], j: usize, child: usize, angle: f64) -> UnitQuaternion<f64> {
+    let axis = nalgebra::Unit::new_normalize(joints[child] - joints[j]);
+    UnitQuaternion::from_axis_angle(&axis, angle)
+}

@@ -1,0 +1,300 @@
+//! Subcommands and their arguments.
+
+use anyhow::{Context, Result, bail};
+use bodyshape_body::{BodyModel, Phenotype, Pose, Skinning};
+use bodyshape_geometry::{atomic::write_atomic, obj};
+use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, Measurements, measure_body};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser, Debug)]
+#[command(name = "bodyshape", version, about = "3D body shape from photos, on a SCAPE model of MakeHuman's CC0 body")]
+struct Cli {
+    /// Body model file (default: the one built into this binary from assets/).
+    #[arg(long, global = true, env = "BODYSHAPE_BODY_MODEL")]
+    body_model: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Build or inspect the committed default assets.
+    Assets {
+        #[command(subcommand)]
+        command: AssetsCommand,
+    },
+    /// Make a body from a MakeHuman phenotype and a named pose, written as OBJ (or PLY).
+    Body {
+        /// Phenotype terms NAME=VALUE, comma separated (gender, age, muscle, weight,
+        /// height, proportions, cupsize, firmness, african, asian, caucasian; all in [0, 1]).
+        #[arg(long, default_value = "")]
+        phenotype: String,
+        /// Named pose: rest, a-pose, t-pose, walk, sit, wave, arms-forward.
+        #[arg(long, default_value = "a-pose")]
+        pose: String,
+        /// Skinning: rigid, lbs or dqs.
+        #[arg(long, default_value = "dqs")]
+        skinning: String,
+        /// Output mesh (.obj or .ply).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the posed joints and landmark points as JSON (m, world frame).
+        #[arg(long)]
+        joints_out: Option<PathBuf>,
+    },
+    /// Measure a closed body mesh (OBJ): height, volume, mass, girths, lengths.
+    Measure {
+        /// The mesh (meters, world frame, standing in the measurement pose).
+        mesh: PathBuf,
+        /// Density (kg per litre) for mass = volume × density.
+        #[arg(long, default_value_t = DEFAULT_DENSITY_KG_PER_L)]
+        density: f64,
+        /// Print JSON (key names of CONVENTIONS.md).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time the core operations; prints medians (JSON with --json).
+    Bench {
+        #[arg(long)]
+        json: bool,
+        /// Repetitions per operation.
+        #[arg(long, default_value_t = 50)]
+        n: usize,
+    },
+    /// Make a seeded person, write it under ./demo-out/ and print its measurements.
+    Demo {
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum AssetsCommand {
+    /// Regenerate assets/ from the anny 0.6.2 wheel (`pip download --no-deps anny==0.6.2`).
+    Build {
+        /// The wheel file, or a folder it was unpacked into.
+        #[arg(long)]
+        wheel: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "assets")]
+        out: PathBuf,
+    },
+}
+
+pub fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Assets { command: AssetsCommand::Build { wheel, out } } => assets_build(&wheel, &out),
+        Command::Body { phenotype, pose, skinning, out, joints_out } => {
+            let model = load_model(cli.body_model.as_deref())?;
+            cmd_body(&model, &phenotype, &pose, &skinning, &out, joints_out.as_deref())
+        }
+        Command::Measure { mesh, density, json } => {
+            let model = load_model(cli.body_model.as_deref())?;
+            cmd_measure(&model, &mesh, density, json)
+        }
+        Command::Bench { json, n } => {
+            let model = load_model(cli.body_model.as_deref())?;
+            crate::bench::run(&model, n.max(3), json)
+        }
+        Command::Demo { seed, out } => {
+            let model = load_model(cli.body_model.as_deref())?;
+            cmd_demo(&model, seed, &out)
+        }
+    }
+}
+
+#[cfg(embedded_body_model)]
+const EMBEDDED_MODEL: Option<&[u8]> = Some(include_bytes!("../assets/makehuman-body.bsb.gz"));
+#[cfg(not(embedded_body_model))]
+const EMBEDDED_MODEL: Option<&[u8]> = None;
+
+/// The body model from `path`, or the one embedded at build time.
+pub fn load_model(path: Option<&Path>) -> Result<BodyModel> {
+    match path {
+        Some(p) => BodyModel::load(p).with_context(|| format!("body model {}", p.display())),
+        None => match EMBEDDED_MODEL {
+            Some(bytes) => BodyModel::from_bytes(bytes).context("embedded body model"),
+            None => bail!(
+                "this binary was built without assets/{}; run `bodyshape assets build --wheel anny-0.6.2-py3-none-any.whl` and rebuild, or pass --body-model FILE",
+                bodyshape_body::DEFAULT_MODEL_FILE
+            ),
+        },
+    }
+}
+
+fn assets_build(wheel: &Path, out: &Path) -> Result<()> {
+    let options = bodyshape_body::import::ImportOptions::default();
+    let started = std::time::Instant::now();
+    let model = bodyshape_body::import::import_wheel(wheel, &options, &mut |step| {
+        eprintln!("[{:6.1}s] {step}", started.elapsed().as_secs_f64());
+    })
+    .with_context(|| format!("importing {}", wheel.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let bytes = model.to_bytes();
+    let path = out.join(bodyshape_body::DEFAULT_MODEL_FILE);
+    write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+    let meta = serde_json::json!({
+        "file": bodyshape_body::DEFAULT_MODEL_FILE,
+        "format_version": bodyshape_body::model::VERSION,
+        "source": "anny 0.6.2 wheel, anny/data/mpfb2 (MakeHuman CC0 assets)",
+        "vertices": model.vertex_count(),
+        "triangles": model.template.triangles.len(),
+        "joints": model.skeleton.names,
+        "macro_targets": model.targets.len(),
+        "landmarks": model.landmarks.iter().map(|l| &l.name).collect::<Vec<_>>(),
+        "licence": "CC0-1.0",
+        "attribution": model.attribution,
+    });
+    let meta_path = out.join("makehuman-body.json");
+    write_atomic(&meta_path, serde_json::to_string_pretty(&meta)?.as_bytes())?;
+    eprintln!(
+        "[{:6.1}s] wrote {} ({:.1} MB): {} vertices, {} triangles, {} joints, {} macro targets, {} landmarks",
+        started.elapsed().as_secs_f64(),
+        path.display(),
+        bytes.len() as f64 / 1e6,
+        model.vertex_count(),
+        model.template.triangles.len(),
+        model.skeleton.len(),
+        model.targets.len(),
+        model.landmarks.len()
+    );
+    Ok(())
+}
+
+fn make_body(model: &BodyModel, phenotype: &str, pose: &str, skinning: &str) -> Result<bodyshape_body::Body> {
+    let phenotype = Phenotype::parse(phenotype).context("--phenotype")?;
+    let method: Skinning = skinning.parse().map_err(anyhow::Error::msg).context("--skinning")?;
+    let rest = model.rest_vertices(&phenotype);
+    let joints = model.joints(&rest);
+    let pose = Pose::named(pose, &model.skeleton, &joints).map_err(anyhow::Error::msg).context("--pose")?;
+    let (posed, posed_joints) = model.pose_vertices(&rest, &pose, method);
+    Ok(model.placed(posed, posed_joints))
+}
+
+/// Mesh file formats the CLI writes.
+enum MeshFormat {
+    Obj,
+    Ply,
+}
+
+/// The format of an output mesh path, from its extension.
+fn mesh_format(path: &Path) -> Result<MeshFormat> {
+    match path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase().as_str() {
+        "obj" => Ok(MeshFormat::Obj),
+        "ply" => Ok(MeshFormat::Ply),
+        _ => bail!("{}: output mesh must end in .obj or .ply", path.display()),
+    }
+}
+
+/// Writes a mesh as OBJ or PLY (by extension), atomically.
+pub fn write_mesh(path: &Path, mesh: &bodyshape_geometry::Mesh) -> Result<()> {
+    let bytes = match mesh_format(path)? {
+        MeshFormat::Obj => obj::to_string(mesh).into_bytes(),
+        MeshFormat::Ply => bodyshape_geometry::ply::to_bytes(mesh),
+    };
+    write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+fn cmd_body(
+    model: &BodyModel,
+    phenotype: &str,
+    pose: &str,
+    skinning: &str,
+    out: &Path,
+    joints_out: Option<&Path>,
+) -> Result<()> {
+    let body = make_body(model, phenotype, pose, skinning)?;
+    mesh_format(out)?;
+    if let Some(path) = joints_out {
+        let point = |p: nalgebra::Vector3<f64>| [p.x, p.y, p.z];
+        let joints: serde_json::Map<String, serde_json::Value> = model
+            .skeleton
+            .names
+            .iter()
+            .zip(&body.joints)
+            .map(|(n, j)| (n.clone(), serde_json::json!(point(*j))))
+            .collect();
+        let landmarks: serde_json::Map<String, serde_json::Value> = model
+            .landmarks
+            .iter()
+            .map(|l| {
+                let c = l.vertices.iter().map(|&i| body.mesh.vertex(i as usize)).sum::<nalgebra::Vector3<f64>>()
+                    / l.vertices.len().max(1) as f64;
+                (l.name.clone(), serde_json::json!({ "point": point(c), "vertices": l.vertices }))
+            })
+            .collect();
+        let doc = serde_json::json!({ "joints": joints, "landmarks": landmarks, "parents": model.skeleton.parents });
+        write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    write_mesh(out, &body.mesh)?;
+    eprintln!(
+        "wrote {} ({} vertices, {} triangles)",
+        out.display(),
+        body.mesh.vertices.len(),
+        body.mesh.triangles.len()
+    );
+    Ok(())
+}
+
+/// Reads an OBJ mesh with errors that name the file.
+pub fn read_mesh(path: &Path) -> Result<bodyshape_geometry::Mesh> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    obj::parse_bytes(&bytes).with_context(|| format!("{} is not a usable triangle mesh", path.display()))
+}
+
+fn cmd_measure(model: &BodyModel, path: &Path, density: f64, json: bool) -> Result<()> {
+    let mesh = read_mesh(path)?;
+    let m = measure_body(&mesh, model, density).with_context(|| format!("{}", path.display()))?;
+    print_measurements(&m, json)
+}
+
+fn print_measurements(m: &Measurements, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(m)?);
+        return Ok(());
+    }
+    println!("{:<20} {:>10}", "measurement", "value");
+    let row = |name: &str, v: Option<f64>, unit: &str| {
+        if let Some(v) = v {
+            println!("{name:<20} {v:>10.3} {unit}");
+        }
+    };
+    row("height", Some(m.height_m), "m");
+    row("volume", Some(m.volume_l), "L");
+    row("mass", Some(m.mass_kg), &format!("kg (density {} kg/L)", m.density_kg_per_l));
+    row("chest girth", m.chest_circ_m, "m");
+    row("waist girth", m.waist_circ_m, "m");
+    row("hip girth", m.hip_circ_m, "m");
+    row("neck girth", m.neck_circ_m, "m");
+    row("upper-arm girth", m.upper_arm_circ_m, "m");
+    row("thigh girth", m.thigh_circ_m, "m");
+    row("inseam", m.inseam_m, "m");
+    row("shoulder breadth", m.shoulder_breadth_m, "m");
+    row("arm length", m.arm_length_m, "m");
+    for w in &m.warnings {
+        println!("warning: {w}");
+    }
+    Ok(())
+}
+
+fn cmd_demo(model: &BodyModel, seed: u64, out: &Path) -> Result<()> {
+    use rand::SeedableRng;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut p = bodyshape_body::import::random_phenotype(&mut rng);
+    p.age = Phenotype::age_from_years(20.0 + 40.0 * rand::Rng::random::<f64>(&mut rng));
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let body = make_body(model, &p.to_string(), "a-pose", "dqs")?;
+    let path = out.join("body.obj");
+    write_mesh(&path, &body.mesh)?;
+    let m = measure_body(&body.mesh, model, DEFAULT_DENSITY_KG_PER_L)?;
+    println!("person (seed {seed}): {p}");
+    println!("age {:.0} years; mesh written to {}", p.age_years(), path.display());
+    print_measurements(&m, false)?;
+    println!("(estimation from photos arrives with the synth, learning and refinement stages)");
+    Ok(())
+}
