@@ -129,7 +129,12 @@ impl Source {
         let mut out: Vec<String> = match self {
             Self::Dir(root) => {
                 let mut v = Vec::new();
-                let mut stack = vec![root.join(dir)];
+                // `dir` may end inside a file name ("targets/breast/female-"): walk its folder.
+                let folder = match dir.rfind('/') {
+                    Some(k) => &dir[..k],
+                    None => "",
+                };
+                let mut stack = vec![root.join(folder)];
                 while let Some(d) = stack.pop() {
                     let Ok(rd) = std::fs::read_dir(&d) else {
                         continue;
@@ -451,8 +456,25 @@ pub fn random_phenotype(rng: &mut impl Rng) -> Phenotype {
     p
 }
 
-/// Fits joint `j`'s regressor: weights over the `k` template vertices nearest the
-/// joint, summing to 1, minimising Σ_s ‖Σ_i w_i v_i^s − J^s‖² + λ‖w − 1/k‖².
+/// Template vertices nearest each joint that its regressor may use.
+const REGRESSOR_CANDIDATES: usize = 400;
+/// Ridge weight of the regressor fit, relative to the mean diagonal of `AᵀA`.
+const REGRESSOR_RIDGE: f64 = 1e-4;
+
+/// A random adult phenotype: uniform over [`crate::phenotype::ADULT_RANGES`], gender,
+/// breast and ethnic mix uniform over their ranges.
+pub fn random_adult_phenotype(rng: &mut impl Rng) -> Phenotype {
+    let mut p = random_phenotype(rng);
+    for (name, lo, hi) in crate::phenotype::ADULT_RANGES {
+        let _ = p.set(name, lo + (hi - lo) * rng.random::<f64>());
+    }
+    p
+}
+
+/// Fits one joint's regressor: affine weights (Σw = 1, so joints move with the mesh)
+/// over `candidates` minimising Σ_s ‖Σ_i w_i v_i^s − J^s‖² + λ‖w − 1/k‖², solved as
+/// one KKT system. The ridge keeps the weights small (reported as max ‖w‖₂), so noise
+/// on a mesh is not amplified into the joints.
 fn fit_joint_regressor(
     samples_v: &[Vec<Vector3<f64>>],
     samples_j: &[Vector3<f64>],
@@ -472,7 +494,7 @@ fn fit_joint_regressor(
         }
     }
     let ata = a.transpose() * &a;
-    let lambda = 1e-4 * ata.trace() / k as f64;
+    let lambda = REGRESSOR_RIDGE * ata.trace() / k as f64;
     let mut kkt = DMatrix::<f64>::zeros(k + 1, k + 1);
     kkt.view_mut((0, 0), (k, k)).copy_from(&ata);
     let mut rhs = DVector::<f64>::zeros(k + 1);
@@ -484,12 +506,36 @@ fn fit_joint_regressor(
         kkt[(k, i)] = 1.0;
     }
     rhs[k] = 1.0;
-    let sol = kkt.lu().solve(&rhs).unwrap_or_else(|| {
-        let mut u = DVector::from_element(k + 1, 1.0 / k as f64);
-        u[k] = 0.0;
-        u
-    });
-    (0..k).map(|i| sol[i] as f32).collect()
+    match kkt.lu().solve(&rhs) {
+        Some(sol) => (0..k).map(|i| sol[i] as f32).collect(),
+        None => vec![1.0 / k as f32; k],
+    }
+}
+
+/// Mean and max distance (mm) between regressed joints and the rig's own joint
+/// definitions over `n` phenotypes not used in the fit.
+fn validate_regressor(
+    regressor: &JointRegressor,
+    base: &[Vector3<f64>],
+    targets: &[FullTarget],
+    heads: &[Vec<u32>],
+    n_body: usize,
+    rng: &mut impl Rng,
+    n: usize,
+) -> (f64, f64) {
+    let (mut sum, mut max, mut count) = (0.0, 0.0f64, 0);
+    for _ in 0..n {
+        let p = random_adult_phenotype(rng);
+        let full = full_vertices(base, targets, &p);
+        let truth = rig_joints(&full, heads);
+        for (a, b) in regressor.apply(&full[..n_body]).iter().zip(&truth) {
+            let e = (a - b).norm() * 1e3;
+            sum += e;
+            max = max.max(e);
+            count += 1;
+        }
+    }
+    (sum / count.max(1) as f64, max)
 }
 
 /// Imports the body model from a wheel (`.whl`) or an unpacked wheel folder.
@@ -555,12 +601,18 @@ pub fn import_wheel(
         order.sort_by(|&a, &b| {
             (body_rest[a as usize] - centre).norm().total_cmp(&(body_rest[b as usize] - centre).norm())
         });
-        order.truncate(64);
+        order.truncate(REGRESSOR_CANDIDATES);
         let sj: Vec<Vector3<f64>> = samples_j.iter().map(|s| s[j]).collect();
         let w = fit_joint_regressor(&samples_v, &sj, &order, *centre);
         regressor.vertices.push(order);
         regressor.weights.push(w);
     }
+    let (mean_mm, max_mm) = validate_regressor(&regressor, &base.vertices, &targets, &heads, n_body, &mut rng, 50);
+    let gain =
+        regressor.weights.iter().map(|w| w.iter().map(|x| (*x as f64).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+    progress(&format!(
+        "joint regressor on 50 held-out adult phenotypes: mean error {mean_mm:.2} mm, max {max_mm:.2} mm (vs the rig's joint definitions); noise gain max ‖w‖₂ {gain:.2}"
+    ));
 
     let body_targets: Vec<MacroTarget> = targets
         .into_iter()
