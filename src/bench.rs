@@ -1,4 +1,6 @@
-//! `bodyshape bench`: medians of the core operations (one thread, warm caches).
+//! `bodyshape bench`: medians of the core operations on one thread (faer's
+//! parallelism off), warm caches. Keys as CONVENTIONS.md (`mesh_from_params`,
+//! `dqs_skinning`, …); the synthesis and estimation keys arrive with their stages.
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -22,7 +24,21 @@ fn time(n: usize, mut f: impl FnMut()) -> Vec<f64> {
         .collect()
 }
 
-pub fn run(model: &BodyModel, n: usize, json: bool) -> Result<()> {
+pub fn run(
+    body_model: Option<&std::path::Path>,
+    scape_model: Option<&std::path::Path>,
+    n: usize,
+    json: bool,
+) -> Result<()> {
+    faer::set_global_parallelism(faer::Par::Seq);
+    let body_load = time(n.min(10), || {
+        let _ = crate::cli::load_model(body_model);
+    });
+    let model: BodyModel = crate::cli::load_model(body_model)?;
+    let scape_load = time(n.min(10), || {
+        let _ = crate::model_cmd::load_scape(scape_model, model.clone());
+    });
+    let scape = crate::model_cmd::load_scape(scape_model, model.clone())?;
     let p = Phenotype { gender: 0.8, weight: 0.7, height: 0.6, ..Default::default() };
     let rest = model.rest_vertices(&p);
     let joints = model.joints(&rest);
@@ -37,15 +53,23 @@ pub fn run(model: &BodyModel, n: usize, json: bool) -> Result<()> {
         let v = skin_dqs(&rest, &model.skin, &transforms);
         sink += v[0].x;
     });
-    let body = time(n, || {
+    let body_dqs = time(n, || {
         let b = model.body(&p, &pose, bodyshape_body::Skinning::Dqs);
+        sink += b.mesh.vertices[0][0] as f64;
+    });
+    let beta = scape.shape.prior_mean.clone();
+    let scape_mesh = time(n, || {
+        let b = scape.body(&beta, &pose);
         sink += b.mesh.vertices[0][0] as f64;
     });
     std::hint::black_box(sink);
     let out = serde_json::json!({
-        "phenotype_to_mesh": summary(phenotype_to_mesh),
+        "mesh_from_params": summary(scape_mesh),
         "dqs_skinning": summary(dqs),
-        "mesh_from_params": summary(body),
+        "phenotype_to_mesh": summary(phenotype_to_mesh),
+        "phenotype_pose_dqs_mesh": summary(body_dqs),
+        "body_model_load": summary(body_load),
+        "scape_model_load": summary(scape_load),
         "vertices": model.vertex_count(),
         "threads": 1,
     });

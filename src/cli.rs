@@ -58,9 +58,17 @@ enum Command {
     Bench {
         #[arg(long)]
         json: bool,
+        /// SCAPE model file (default: the embedded one).
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// Repetitions per operation.
         #[arg(long, default_value_t = 50)]
         n: usize,
+    },
+    /// Learn, evaluate and sample the SCAPE body model.
+    Model {
+        #[command(subcommand)]
+        command: crate::model_cmd::ModelCommand,
     },
     /// Make a seeded person, write it under ./demo-out/ and print its measurements.
     Demo {
@@ -96,10 +104,10 @@ pub fn run() -> Result<()> {
             let model = load_model(cli.body_model.as_deref())?;
             cmd_measure(&model, &mesh, density, json)
         }
-        Command::Bench { json, n } => {
-            let model = load_model(cli.body_model.as_deref())?;
-            crate::bench::run(&model, n.max(3), json)
+        Command::Bench { json, model, n } => {
+            crate::bench::run(cli.body_model.as_deref(), model.as_deref(), n.max(3), json)
         }
+        Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {
             let model = load_model(cli.body_model.as_deref())?;
             cmd_demo(&model, seed, &out)
@@ -179,6 +187,11 @@ fn make_body(model: &BodyModel, phenotype: &str, pose: &str, skinning: &str) -> 
 enum MeshFormat {
     Obj,
     Ply,
+}
+
+/// Checks that an output mesh path ends in a supported extension.
+pub fn mesh_format_checked(path: &Path) -> Result<()> {
+    mesh_format(path).map(|_| ())
 }
 
 /// The format of an output mesh path, from its extension.

@@ -131,3 +131,116 @@ fn measure_rejects_bad_meshes_naming_the_file() {
     assert!((m["volume_l"].as_f64().expect("v") - 1000.0 / 6.0).abs() < 1e-6);
     assert!(m["warnings"][0].as_str().expect("warning").contains("topology"));
 }
+
+#[test]
+fn model_sample_hits_height_and_mass() {
+    let dir = scratch("sample");
+    for (h, m, g) in [("1.80", "85", "male"), ("1.62", "58", "female")] {
+        let out = dir.join(format!("s{g}.obj"));
+        let o = bodyshape(&[
+            "model",
+            "sample",
+            "--height",
+            h,
+            "--mass",
+            m,
+            "--gender",
+            g,
+            "--out",
+            out.to_str().expect("utf8"),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = bodyshape(&["measure", out.to_str().expect("utf8"), "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let (hm, mm) = (v["height_m"].as_f64().expect("h"), v["mass_kg"].as_f64().expect("m"));
+        let (ht, mt): (f64, f64) = (h.parse().expect("h"), m.parse().expect("m"));
+        assert!((hm - ht).abs() <= 0.01, "height {hm} for {ht}");
+        assert!((mm - mt).abs() <= 1.5, "mass {mm} for {mt}");
+    }
+    let out = dir.join("bad.obj");
+    let o = out.to_str().expect("utf8");
+    assert_bad_input(
+        &bodyshape(&["model", "sample", "--height", "3.1", "--mass", "80", "--gender", "male", "--out", o]),
+        &["--height", "range"],
+        Some(&out),
+    );
+    assert_bad_input(
+        &bodyshape(&["model", "sample", "--height", "1.7", "--mass", "80", "--gender", "robot", "--out", o]),
+        &["--gender", "robot"],
+        Some(&out),
+    );
+}
+
+#[test]
+fn model_build_learns_from_a_folder_of_scans() {
+    let dir = scratch("scans");
+    let mesh = |name: &str, phenotype: &str, pose: &str| {
+        let p = dir.join(name);
+        let o = bodyshape(&["body", "--phenotype", phenotype, "--pose", pose, "--out", p.to_str().expect("utf8")]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    mesh("p0.obj", "", "walk");
+    mesh("p1.obj", "", "sit");
+    mesh("s0.obj", "gender=0,weight=0.3", "rest");
+    mesh("s1.obj", "gender=1,weight=0.8", "rest");
+    mesh("s2.obj", "gender=1,height=0.65", "rest");
+    let list = r#"{"pose": ["p0.obj", "p1.obj"], "shape": [{"mesh": "s0.obj", "gender": 0.0}, {"mesh": "s1.obj", "gender": 1.0}, {"mesh": "s2.obj", "gender": 1.0}]}"#;
+    std::fs::write(dir.join("examples.json"), list).expect("write");
+    let out = dir.join("m.bsm.gz");
+    let o = bodyshape(&[
+        "model",
+        "build",
+        "--from-scans",
+        dir.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = bodyshape(&[
+        "model",
+        "eval",
+        "--model",
+        out.to_str().expect("utf8"),
+        "--poses",
+        "2",
+        "--bodies",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(r["template_max_mm"].as_f64().expect("t") < 0.1, "{r}");
+    // A broken list is a clear error naming the file.
+    std::fs::write(
+        dir.join("examples.json"),
+        r#"{"pose": ["p0.obj"], "shape": [{"mesh": "missing.obj", "gender": 0.0}, {"mesh": "s1.obj", "gender": 1.0}]}"#,
+    )
+    .expect("write");
+    let out2 = dir.join("m2.bsm.gz");
+    assert_bad_input(
+        &bodyshape(&[
+            "model",
+            "build",
+            "--from-scans",
+            dir.to_str().expect("utf8"),
+            "--out",
+            out2.to_str().expect("utf8"),
+        ]),
+        &["missing.obj"],
+        Some(&out2),
+    );
+    std::fs::write(dir.join("examples.json"), "{not json").expect("write");
+    assert_bad_input(
+        &bodyshape(&[
+            "model",
+            "build",
+            "--from-scans",
+            dir.to_str().expect("utf8"),
+            "--out",
+            out2.to_str().expect("utf8"),
+        ]),
+        &["examples.json", "JSON"],
+        Some(&out2),
+    );
+}

@@ -1,0 +1,127 @@
+//! Mesh reconstruction from deformation gradients, Eq. 3.10:
+//! `argmin_y Σ_t Σ_k ‖A_t Δx_t,k − Δy_t,k‖²`, one sparse least-squares problem over
+//! shared vertices with one vertex anchored (the translation is free). Its normal
+//! matrix `GᵀG` depends only on the topology and template: factored once when the
+//! model loads; each body costs one right-hand side and three back-substitutions.
+
+use crate::gradients::edge_matrix;
+use crate::sparse::{FactorError, SpdSolver};
+use bodyshape_geometry::Mesh;
+use faer::Mat;
+use nalgebra::{Matrix3, Matrix3x2, Vector3};
+
+/// The factored reconstruction system of one template.
+#[derive(Debug)]
+pub struct Rebuilder {
+    edges: Vec<Matrix3x2<f64>>,
+    triangles: Vec<[u32; 3]>,
+    vertex_count: usize,
+    /// The anchored vertex (its position is fixed at the origin).
+    anchor: usize,
+    solver: SpdSolver,
+}
+
+impl Rebuilder {
+    /// Factors `GᵀG` of the template with `anchor` removed.
+    pub fn new(template: &Mesh, anchor: usize) -> Result<Self, FactorError> {
+        let v = template.vertices_f64();
+        let n = v.len();
+        let edges: Vec<Matrix3x2<f64>> = template.triangles.iter().map(|&t| edge_matrix(&v, t)).collect();
+        // Unknown index of vertex i (anchor removed).
+        let index = |i: usize| {
+            if i < anchor {
+                Some(i)
+            } else if i == anchor {
+                None
+            } else {
+                Some(i - 1)
+            }
+        };
+        let mut triplets = Vec::with_capacity(template.triangles.len() * 8);
+        for tri in &template.triangles {
+            let v1 = tri[0] as usize;
+            for &vk in &tri[1..] {
+                let vk = vk as usize;
+                // Row: +1 at vk, −1 at v1.
+                for (a, sa) in [(vk, 1.0), (v1, -1.0)] {
+                    for (b, sb) in [(vk, 1.0), (v1, -1.0)] {
+                        if let (Some(ia), Some(ib)) = (index(a), index(b)) {
+                            triplets.push((ia, ib, sa * sb));
+                        }
+                    }
+                }
+            }
+        }
+        let solver = SpdSolver::new(n - 1, &triplets)?;
+        Ok(Self { edges, triangles: template.triangles.clone(), vertex_count: n, anchor, solver })
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_count
+    }
+
+    /// Vertices `[V]` (m) best matching gradients `a` `[T]`, anchor vertex at the origin.
+    pub fn rebuild(&self, a: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
+        let n = self.vertex_count;
+        let mut rhs = Mat::<f64>::zeros(n - 1, 3);
+        let anchor = self.anchor;
+        let index = |i: usize| {
+            if i < anchor {
+                Some(i)
+            } else if i == anchor {
+                None
+            } else {
+                Some(i - 1)
+            }
+        };
+        for (t, (x, tri)) in self.edges.iter().zip(&self.triangles).enumerate() {
+            let target = a[t] * x; // deformed edges, 3 × 2
+            let v1 = tri[0] as usize;
+            for k in 0..2 {
+                let vk = tri[k + 1] as usize;
+                let e = target.column(k);
+                for (vert, sign) in [(vk, 1.0), (v1, -1.0)] {
+                    if let Some(i) = index(vert) {
+                        for c in 0..3 {
+                            rhs[(i, c)] += sign * e[c];
+                        }
+                    }
+                }
+            }
+        }
+        self.solver.solve(&mut rhs);
+        (0..n)
+            .map(|i| match index(i) {
+                Some(r) => Vector3::new(rhs[(r, 0)], rhs[(r, 1)], rhs[(r, 2)]),
+                None => Vector3::zeros(),
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradients::{GradientSolver, adjacent_triangles};
+
+    #[test]
+    fn rebuild_from_exact_gradients_recovers_the_mesh_up_to_translation() {
+        let m = Mesh::new(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        )
+        .expect("mesh");
+        // An affine deformation: every triangle's gradient is exactly L.
+        let l = Matrix3::new(1.2, 0.1, 0.0, -0.2, 0.9, 0.3, 0.05, 0.0, 1.1);
+        let y: Vec<Vector3<f64>> = m.vertices_f64().iter().map(|p| l * p + Vector3::new(0.4, 0.0, -1.0)).collect();
+        let grads =
+            GradientSolver::new(&m, &adjacent_triangles(&m.triangles), 1e-3, 0.0).expect("factor").solve(&y, None);
+        let r = Rebuilder::new(&m, 0).expect("factor");
+        let back = r.rebuild(&grads);
+        let shift = y[0] - back[0];
+        for (b, t) in back.iter().zip(&y) {
+            assert!((b + shift - t).norm() < 1e-9);
+        }
+    }
+}

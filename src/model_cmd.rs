@@ -1,0 +1,305 @@
+//! `bodyshape model build | eval | sample`: the SCAPE model's command line.
+
+use crate::cli::{load_model, read_mesh, write_mesh};
+use anyhow::{Context, Result, bail};
+use bodyshape_body::{BodyModel, Pose};
+use bodyshape_geometry::atomic::write_atomic;
+use bodyshape_scape::ScapeModel;
+use bodyshape_scape::train::{self, Example, LearnOptions};
+use clap::Subcommand;
+use std::path::{Path, PathBuf};
+
+#[derive(Subcommand, Debug)]
+pub enum ModelCommand {
+    /// Learn a SCAPE model from synthetic MakeHuman examples (or registered scans).
+    Build {
+        /// Learn from a folder of OBJ meshes in the template's topology, listed in its
+        /// examples.json: {"pose": ["a.obj", …], "shape": [{"mesh": "b.obj", "gender": 0.0}, …]}.
+        #[arg(long)]
+        from_scans: Option<PathBuf>,
+        /// Output model file.
+        #[arg(long, default_value = "assets/scape.bsm.gz")]
+        out: PathBuf,
+        /// Pose examples (the template person in random poses); at least 70.
+        #[arg(long, default_value_t = 200)]
+        pose_examples: usize,
+        /// Shape examples (adults in the rest pose); at least 500.
+        #[arg(long, default_value_t = 500)]
+        shape_examples: usize,
+        /// Shape variance to keep (fraction); the issue asks for at least 0.995.
+        #[arg(long, default_value_t = 0.997)]
+        variance: f64,
+        /// Also write the training examples as OBJ + examples.json into this folder.
+        #[arg(long)]
+        dump: Option<PathBuf>,
+    },
+    /// Evaluate on held-out poses and bodies (seeds never used in training).
+    Eval {
+        /// SCAPE model file (default: the embedded one).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value_t = 30)]
+        poses: usize,
+        #[arg(long, default_value_t = 100)]
+        bodies: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A body with a given height, mass and gender through the semantic map.
+    Sample {
+        #[arg(long)]
+        height: f64,
+        #[arg(long)]
+        mass: f64,
+        /// male, female, or a number in [0, 1] (0 female, 1 male).
+        #[arg(long)]
+        gender: String,
+        /// Named pose of the output (measurements refer to the A-pose).
+        #[arg(long, default_value = "a-pose")]
+        pose: String,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[cfg(embedded_scape_model)]
+const EMBEDDED: Option<&[u8]> = Some(include_bytes!("../assets/scape.bsm.gz"));
+#[cfg(not(embedded_scape_model))]
+const EMBEDDED: Option<&[u8]> = None;
+
+/// The SCAPE model from `path`, or the embedded default.
+pub fn load_scape(path: Option<&Path>, body: BodyModel) -> Result<ScapeModel> {
+    match path {
+        Some(p) => ScapeModel::load(p, body).with_context(|| format!("SCAPE model {}", p.display())),
+        None => match EMBEDDED {
+            Some(b) => ScapeModel::from_bytes(b, body).context("embedded SCAPE model"),
+            None => bail!(
+                "this binary was built without assets/scape.bsm.gz; run `bodyshape model build` and rebuild, or pass --model FILE"
+            ),
+        },
+    }
+}
+
+pub fn run(command: ModelCommand, body_model: Option<&Path>) -> Result<()> {
+    let body = load_model(body_model)?;
+    match command {
+        ModelCommand::Build { from_scans, out, pose_examples, shape_examples, variance, dump } => {
+            if !(0.5..1.0).contains(&variance) {
+                bail!("--variance must be in [0.5, 1), got {variance}");
+            }
+            build(body, from_scans.as_deref(), &out, pose_examples, shape_examples, variance, dump.as_deref())
+        }
+        ModelCommand::Eval { model, poses, bodies, json } => {
+            if poses == 0 || bodies == 0 {
+                bail!("--poses and --bodies must be positive");
+            }
+            let model = load_scape(model.as_deref(), body.clone())?;
+            eprintln!("making {poses} held-out poses and {bodies} held-out bodies");
+            let pose_set = train::pose_examples(&body, poses, train::POSE_TEST_SEED);
+            let bodies: Vec<Example> =
+                train::shape_examples(&body, bodies, train::SHAPE_TEST_SEED).into_iter().map(|s| s.1).collect();
+            let named = train::named_pose_examples(&body);
+            let report = bodyshape_scape::eval::evaluate(&model, &pose_set, &named, &bodies)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!(
+                    "shape (held-out bodies, K = {}): mean {:.2} mm, p99 {:.2} mm",
+                    report.components, report.shape_mean_mm, report.shape_p99_mm
+                );
+                println!("pose (held-out poses): mean {:.2} mm, p99 {:.2} mm", report.pose_mean_mm, report.pose_p99_mm);
+                println!(
+                    "named poses (rest, a-pose, t-pose, walk, sit, wave, arms-forward): mean {:.2} mm, p99 {:.2} mm",
+                    report.named_pose_mean_mm, report.named_pose_p99_mm
+                );
+                println!(
+                    "pose, rigid parts only (Q = I): mean {:.2} mm, p99 {:.2} mm",
+                    report.pose_rigid_mean_mm, report.pose_rigid_p99_mm
+                );
+                println!("template at β = 0, θ = rest: max {:.2e} mm", report.template_max_mm);
+                println!("variance kept: {:.4}", report.variance_kept);
+            }
+            Ok(())
+        }
+        ModelCommand::Sample { height, mass, gender, pose, model, out } => {
+            let g = match gender.to_ascii_lowercase().as_str() {
+                "male" | "m" => 1.0,
+                "female" | "f" => 0.0,
+                other => other
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|g| (0.0..=1.0).contains(g))
+                    .with_context(|| format!("--gender: '{gender}' is not male, female or a number in [0, 1]"))?,
+            };
+            let model = load_scape(model.as_deref(), body)?;
+            crate::cli::mesh_format_checked(&out)?;
+            let (b, achieved) = sample(&model, height, mass, g, &pose)?;
+            write_mesh(&out, &b.mesh)?;
+            eprintln!(
+                "wrote {}: height {:.3} m, mass {:.2} kg (density {} kg/L)",
+                out.display(),
+                achieved.0,
+                achieved.1,
+                train::DENSITY_KG_PER_L
+            );
+            Ok(())
+        }
+    }
+}
+
+/// β for a target height (m), mass (kg) and gender: the semantic map, then Newton
+/// steps along its height and mass directions until the A-pose body measures right.
+pub fn sample(
+    model: &ScapeModel,
+    height: f64,
+    mass: f64,
+    gender: f64,
+    pose: &str,
+) -> Result<(bodyshape_body::Body, (f64, f64))> {
+    for (name, value, (lo, hi)) in
+        [("--height", height, model.semantic.ranges[0]), ("--mass", mass, model.semantic.ranges[1])]
+    {
+        if !value.is_finite() || value < lo || value > hi {
+            bail!("{name} {value} is outside the range the semantic map was learned on: {lo:.3}–{hi:.3}");
+        }
+    }
+    let triangles = &model.body.template.triangles;
+    let measure = |beta: &[f64]| -> Result<(f64, f64)> {
+        let v = model.rest_vertices(beta);
+        train::height_and_mass(triangles, &v).context("sampled body is not closed")
+    };
+    let mut beta = model.semantic.beta([height, mass, gender]);
+    let (dh, dm) = (model.semantic.direction(0), model.semantic.direction(1));
+    for _ in 0..8 {
+        let (h, m) = measure(&beta)?;
+        if (h - height).abs() < 1e-3 && (m - mass).abs() < 0.1 {
+            break;
+        }
+        // Jacobian of (height, mass) along the two directions, by finite differences.
+        let step = |d: &[f64], s: f64| beta.iter().zip(d).map(|(b, x)| b + s * x).collect::<Vec<f64>>();
+        let (h1, m1) = measure(&step(&dh, 0.01))?;
+        let (h2, m2) = measure(&step(&dm, 1.0))?;
+        let j = nalgebra::Matrix2::new((h1 - h) / 0.01, (h2 - h) / 1.0, (m1 - m) / 0.01, (m2 - m) / 1.0);
+        let Some(x) = j.try_inverse().map(|inv| inv * nalgebra::Vector2::new(height - h, mass - m)) else { break };
+        beta = beta.iter().zip(dh.iter().zip(&dm)).map(|(b, (a, c))| b + x[0] * a + x[1] * c).collect();
+    }
+    let achieved = measure(&beta)?;
+    let rest = model.rest_vertices(&beta);
+    let joints = model.body.joints(&rest);
+    let pose = Pose::named(pose, &model.body.skeleton, &joints).map_err(anyhow::Error::msg).context("--pose")?;
+    Ok((model.body(&beta, &pose), achieved))
+}
+
+fn build(
+    body: BodyModel,
+    from_scans: Option<&Path>,
+    out: &Path,
+    n_pose: usize,
+    n_shape: usize,
+    variance: f64,
+    dump: Option<&Path>,
+) -> Result<()> {
+    let started = std::time::Instant::now();
+    let mut log = |s: &str| eprintln!("[{:6.1}s] {s}", started.elapsed().as_secs_f64());
+    let (pose_set, shape_set, genders) = match from_scans {
+        Some(dir) => read_scans(dir, &body)?,
+        None => {
+            if n_pose < 70 || n_shape < 100 {
+                bail!("need at least 70 pose and 100 shape examples (got {n_pose} and {n_shape})");
+            }
+            log(&format!(
+                "making {n_pose} pose examples and {n_shape} shape examples (seeds {} and {})",
+                train::POSE_TRAIN_SEED,
+                train::SHAPE_TRAIN_SEED
+            ));
+            let poses = train::pose_examples(&body, n_pose, train::POSE_TRAIN_SEED);
+            let shapes = train::shape_examples(&body, n_shape, train::SHAPE_TRAIN_SEED);
+            let genders = shapes.iter().map(|s| s.0.gender).collect();
+            (poses, shapes.into_iter().map(|s| s.1).collect(), genders)
+        }
+    };
+    if let Some(dir) = dump {
+        dump_examples(dir, &body, &pose_set, &shape_set, &genders)?;
+        log(&format!("wrote the examples to {}", dir.display()));
+    }
+    let options = LearnOptions { variance_kept: variance, ..LearnOptions::default() };
+    let model = train::learn(body, &pose_set, &shape_set, &genders, &options, &mut log)?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let bytes = model.to_bytes();
+    write_atomic(out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+    log(&format!(
+        "wrote {} ({:.1} MB, {} shape components)",
+        out.display(),
+        bytes.len() as f64 / 1e6,
+        model.components()
+    ));
+    Ok(())
+}
+
+/// Reads `DIR/examples.json` and its meshes.
+fn read_scans(dir: &Path, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example>, Vec<f64>)> {
+    let list = dir.join("examples.json");
+    let text = std::fs::read_to_string(&list).with_context(|| format!("cannot read {}", list.display()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", list.display()))?;
+    let load = |name: &str| -> Result<Example> {
+        let path = dir.join(name);
+        let mesh = read_mesh(&path)?;
+        if mesh.vertices.len() != body.vertex_count() || mesh.triangles != body.template.triangles {
+            bail!(
+                "{}: not in the template's topology ({} vertices; expected {})",
+                path.display(),
+                mesh.vertices.len(),
+                body.vertex_count()
+            );
+        }
+        Ok(Example { vertices: mesh.vertices_f64(), pose: None })
+    };
+    let mut poses = Vec::new();
+    for p in json["pose"].as_array().with_context(|| format!("{}: needs a \"pose\" list", list.display()))? {
+        poses.push(load(p.as_str().with_context(|| format!("{}: pose entries are file names", list.display()))?)?);
+    }
+    let mut shapes = Vec::new();
+    let mut genders = Vec::new();
+    for s in json["shape"].as_array().with_context(|| format!("{}: needs a \"shape\" list", list.display()))? {
+        let name = s["mesh"].as_str().with_context(|| format!("{}: shape entries need \"mesh\"", list.display()))?;
+        let g = s["gender"]
+            .as_f64()
+            .filter(|g| (0.0..=1.0).contains(g))
+            .with_context(|| format!("{}: shape entry {name} needs \"gender\" in [0, 1]", list.display()))?;
+        shapes.push(load(name)?);
+        genders.push(g);
+    }
+    if poses.is_empty() || shapes.len() < 2 {
+        bail!("{}: needs at least one pose and two shape examples", list.display());
+    }
+    Ok((poses, shapes, genders))
+}
+
+fn dump_examples(dir: &Path, body: &BodyModel, poses: &[Example], shapes: &[Example], genders: &[f64]) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let write = |name: &str, v: &[nalgebra::Vector3<f64>]| -> Result<()> {
+        let mut mesh = body.template.clone();
+        mesh.set_vertices_f64(v);
+        write_mesh(&dir.join(name), &mesh)
+    };
+    let mut pose_names = Vec::new();
+    for (i, e) in poses.iter().enumerate() {
+        let name = format!("pose_{i:04}.obj");
+        write(&name, &e.vertices)?;
+        pose_names.push(name);
+    }
+    let mut shape_entries = Vec::new();
+    for (i, (e, g)) in shapes.iter().zip(genders).enumerate() {
+        let name = format!("shape_{i:04}.obj");
+        write(&name, &e.vertices)?;
+        shape_entries.push(serde_json::json!({ "mesh": name, "gender": g }));
+    }
+    let doc = serde_json::json!({ "pose": pose_names, "shape": shape_entries });
+    write_atomic(&dir.join("examples.json"), serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    Ok(())
+}
