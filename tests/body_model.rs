@@ -86,18 +86,8 @@ fn model_file_round_trips_and_rejects_damage() {
     assert_eq!(back.skin, model.skin);
     assert_eq!(back.targets, model.targets);
     // Truncated: a clear error, no panic.
-    let raw = {
-        use std::io::Read;
-        let mut out = Vec::new();
-        flate2::read::GzDecoder::new(&bytes[..]).read_to_end(&mut out).expect("gzip");
-        out
-    };
-    let gz = |b: &[u8]| {
-        use std::io::Write;
-        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        e.write_all(b).expect("gz");
-        e.finish().expect("gz")
-    };
+    let raw = bodyshape_geometry::binio::gunzip(&bytes).expect("gzip");
+    let gz = bodyshape_geometry::binio::gzip;
     let err = BodyModel::from_bytes(&gz(&raw[..raw.len() / 2])).expect_err("truncated");
     assert!(err.to_string().contains("truncated"), "{err}");
     let mut other_version = raw.clone();

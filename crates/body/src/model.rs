@@ -8,7 +8,6 @@ use crate::skinning::{SkinWeights, Skinning, skin};
 use bodyshape_geometry::Mesh;
 use bodyshape_geometry::binio::{BinError, Reader, Writer};
 use nalgebra::Vector3;
-use std::io::{Read, Write};
 use std::path::Path;
 
 /// Magic tag and version of the body model file.
@@ -206,15 +205,12 @@ impl BodyModel {
                 w.i16s(&q);
             }
         }
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
-        let _ = gz.write_all(&w.bytes);
-        gz.finish().unwrap_or_default()
+        bodyshape_geometry::binio::gzip(&w.bytes)
     }
 
     /// Reads the format of [`BodyModel::to_bytes`], checking it for consistency.
     pub fn from_bytes(compressed: &[u8]) -> Result<Self, ModelError> {
-        let mut bytes = Vec::new();
-        flate2::read::GzDecoder::new(compressed).read_to_end(&mut bytes).map_err(ModelError::Decompress)?;
+        let bytes = bodyshape_geometry::binio::gunzip(compressed).map_err(ModelError::Decompress)?;
         let mut r = Reader::new(&bytes, MAGIC, VERSION)?;
         let attribution = r.str("attribution")?;
         let vertices = triples(r.f32s("template vertices")?, "template vertices")?;

@@ -2,6 +2,23 @@
 //! typed fields read back with bounds checks, so a truncated or foreign file is a
 //! clear error instead of a panic.
 
+/// Gzip-compresses model bytes (best compression).
+pub fn gzip(bytes: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut gz = flate2::write::GzEncoder::new(Vec::with_capacity(bytes.len() / 2), flate2::Compression::best());
+    // Writing to a Vec cannot fail.
+    let _ = gz.write_all(bytes);
+    gz.finish().unwrap_or_default()
+}
+
+/// Decompresses gzip bytes; an error when they are not gzip data.
+pub fn gunzip(compressed: &[u8]) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::with_capacity(compressed.len() * 2);
+    flate2::read::GzDecoder::new(compressed).read_to_end(&mut out)?;
+    Ok(out)
+}
+
 /// Why a binary model file cannot be read.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum BinError {

@@ -2,7 +2,7 @@
 //! (`A_t = R_p[t](θ) S_t(β) Q_t(θ)`, then Eq. 3.10), and its compact file.
 
 use crate::parts::part_rotations;
-use crate::pose_space::PoseSpace;
+use crate::pose_space::{FEATURES_PER_JOINT, PoseSpace};
 use crate::rebuild::Rebuilder;
 use crate::semantic::SemanticMap;
 use crate::shape_space::ShapeSpace;
@@ -11,7 +11,6 @@ use bodyshape_body::{Body, BodyModel, Pose};
 use bodyshape_geometry::Mesh;
 use bodyshape_geometry::binio::{BinError, Reader, Writer};
 use nalgebra::{Matrix3, Point3, Vector3};
-use std::io::{Read, Write};
 use std::path::Path;
 
 /// Magic tag and version of the SCAPE model file.
@@ -34,9 +33,10 @@ pub struct ScapeModel {
     /// Training report (JSON) stored with the model.
     pub info: String,
     rebuilder: Rebuilder,
-    /// Rest-pose vertices of β = 0 `[V]` and per-component rest blend shapes `[K][V]` (m).
+    /// Rest-pose vertices of β = 0 `[V]` and per-component rest blend shapes `[K][3V]`
+    /// (m, f32: half the memory traffic).
     rest_base: Vec<Vector3<f64>>,
-    rest_blend: Vec<Vec<Vector3<f64>>>,
+    rest_blend: Vec<Vec<f32>>,
     /// Synthesis copies in 16 bits (half the memory traffic of f32, which bounds the
     /// speed): shape components `[K]` and pose weights `[T]` with their scales.
     shape_i16: Vec<(f32, Vec<i16>)>,
@@ -90,7 +90,7 @@ impl ScapeModel {
                     (0..t_count).map(|t| Matrix3::from_fn(|r, c| u[9 * t + 3 * r + c] as f64)).collect();
                 // Rebuild is linear and A = I maps to rest_base: the response to u alone.
                 let with = rebuilder.rebuild(&a.iter().map(|m| m + Matrix3::identity()).collect::<Vec<_>>());
-                with.iter().zip(&rest_base).map(|(w, b)| w - b).collect()
+                with.iter().zip(&rest_base).flat_map(|(w, b)| (w - b).map(|x| x as f32).data.0[0]).collect()
             })
             .collect();
         let shape_i16 = shape.components.iter().map(|u| pack_i16(u)).collect();
@@ -118,15 +118,20 @@ impl ScapeModel {
 
     /// Rest-pose vertices of shape β (m; anchored, not placed): `V(β) = V_0 + Σ β_k B_k`.
     pub fn rest_vertices(&self, beta: &[f64]) -> Vec<Vector3<f64>> {
-        let mut v = self.rest_base.clone();
+        let mut acc = vec![0.0f32; 3 * self.rest_base.len()];
         for (b, &w) in self.rest_blend.iter().zip(beta) {
             if w != 0.0 {
-                for (x, d) in v.iter_mut().zip(b) {
-                    *x += d * w;
+                let w = w as f32;
+                for (x, &d) in acc.iter_mut().zip(b) {
+                    *x += w * d;
                 }
             }
         }
-        v
+        self.rest_base
+            .iter()
+            .zip(acc.chunks_exact(3))
+            .map(|(v, d)| v + Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64))
+            .collect()
     }
 
     /// Deformation gradients `A_t = R_p[t] S_t Q_t` `[T]` (Eq. 3.11) for β and a pose;
@@ -146,15 +151,13 @@ impl ScapeModel {
                 }
             }
         }
-        let features: Vec<Vec<f32>> = if non_rigid {
-            self.pose
-                .features(&pose.axis_angle)
-                .into_iter()
-                .map(|f| f.into_iter().map(|x| x as f32).collect())
-                .collect()
+        let table: Vec<[f32; FEATURES_PER_JOINT]> = if non_rigid {
+            self.pose.pair_features(&pose.axis_angle).iter().map(|f| f.map(|x| x as f32)).collect()
         } else {
             Vec::new()
         };
+        let joints = self.body.skeleton.len();
+        let mut f: Vec<f32> = Vec::with_capacity(64);
         (0..t_count)
             .map(|t| {
                 let m = &flat[9 * t..9 * t + 9];
@@ -162,17 +165,22 @@ impl ScapeModel {
                     Matrix3::new(m[0] + 1.0, m[1], m[2], m[3], m[4] + 1.0, m[5], m[6], m[7], m[8] + 1.0).cast::<f64>();
                 let p = self.parts[t] as usize;
                 let rs = r[p] * s;
-                if !non_rigid {
+                let drivers = &self.pose.drivers[t];
+                if !non_rigid || drivers.is_empty() {
                     return rs;
                 }
-                let f = &features[p];
+                f.clear();
+                for &d in drivers {
+                    f.extend_from_slice(&table[p * joints + d as usize]);
+                }
                 let n = f.len();
                 let (scale, w) = &self.pose_i16[t];
                 let mut q = [0.0f32; 9];
                 for (d, row) in w.chunks_exact(n).enumerate() {
-                    q[d] = scale * row.iter().zip(f).map(|(&a, &b)| a as f32 * b).sum::<f32>();
+                    q[d] = scale * row.iter().zip(&f).map(|(&a, &b)| a as f32 * b).sum::<f32>();
                 }
-                rs * Matrix3::new(q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8]).cast::<f64>()
+                let q = Matrix3::new(q[0] + 1.0, q[1], q[2], q[3], q[4] + 1.0, q[5], q[6], q[7], q[8] + 1.0);
+                rs * q.cast::<f64>()
             })
             .collect()
     }
@@ -249,15 +257,12 @@ impl ScapeModel {
         w.f32s(&f(&self.shape.prior_covariance));
         w.f32s(&f(&self.semantic.matrix));
         w.f32s(&self.semantic.ranges.iter().flat_map(|&(a, b)| [a as f32, b as f32]).collect::<Vec<_>>());
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
-        let _ = gz.write_all(&w.bytes);
-        gz.finish().unwrap_or_default()
+        bodyshape_geometry::binio::gzip(&w.bytes)
     }
 
     /// Reads [`ScapeModel::to_bytes`] for the given body model.
     pub fn from_bytes(compressed: &[u8], body: BodyModel) -> Result<Self, ScapeError> {
-        let mut bytes = Vec::new();
-        flate2::read::GzDecoder::new(compressed).read_to_end(&mut bytes).map_err(ScapeError::Decompress)?;
+        let bytes = bodyshape_geometry::binio::gunzip(compressed).map_err(ScapeError::Decompress)?;
         let mut r = Reader::new(&bytes, MAGIC, VERSION)?;
         let info = r.str("info")?;
         let v_count = r.u32("vertex count")? as usize;

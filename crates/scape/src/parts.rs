@@ -52,34 +52,6 @@ pub fn kabsch(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Matrix3<f64> {
     u * d * vt
 }
 
-/// The joints whose rotations drive part p's non-rigid deformation: the joint that
-/// connects p to its parent (not the root's, a global rotation), the joints of p's
-/// children, and any other joint with skinning weight ≥ `min_weight` on a vertex of
-/// p's triangles (e.g. the shoulder on the chest near the armpit). Sorted.
-pub fn adjacent_joints(body: &BodyModel, parts: &[u16], part: usize, min_weight: f64) -> Vec<usize> {
-    let skeleton = &body.skeleton;
-    let mut j = Vec::new();
-    if skeleton.parents[part].is_some() {
-        j.push(part);
-    }
-    j.extend(skeleton.children(part));
-    for (t, tri) in body.template.triangles.iter().enumerate() {
-        if parts[t] as usize != part {
-            continue;
-        }
-        for &v in tri {
-            for (joint, w) in body.skin.of(v as usize) {
-                if w >= min_weight && skeleton.parents[joint].is_some() {
-                    j.push(joint);
-                }
-            }
-        }
-    }
-    j.sort_unstable();
-    j.dedup();
-    j
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

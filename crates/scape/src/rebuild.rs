@@ -10,6 +10,16 @@ use bodyshape_geometry::Mesh;
 use faer::Mat;
 use nalgebra::{Matrix3, Matrix3x2, Vector3};
 
+/// Unknown index of vertex `i` in the system with `anchor` removed.
+#[inline]
+fn unknown_index(i: usize, anchor: usize) -> Option<usize> {
+    match i.cmp(&anchor) {
+        std::cmp::Ordering::Less => Some(i),
+        std::cmp::Ordering::Equal => None,
+        std::cmp::Ordering::Greater => Some(i - 1),
+    }
+}
+
 /// The factored reconstruction system of one template.
 #[derive(Debug)]
 pub struct Rebuilder {
@@ -27,16 +37,7 @@ impl Rebuilder {
         let v = template.vertices_f64();
         let n = v.len();
         let edges: Vec<Matrix3x2<f64>> = template.triangles.iter().map(|&t| edge_matrix(&v, t)).collect();
-        // Unknown index of vertex i (anchor removed).
-        let index = |i: usize| {
-            if i < anchor {
-                Some(i)
-            } else if i == anchor {
-                None
-            } else {
-                Some(i - 1)
-            }
-        };
+        let index = |i: usize| unknown_index(i, anchor);
         let mut triplets = Vec::with_capacity(template.triangles.len() * 8);
         for tri in &template.triangles {
             let v1 = tri[0] as usize;
@@ -66,15 +67,7 @@ impl Rebuilder {
         let n = self.vertex_count;
         let mut rhs = Mat::<f64>::zeros(n - 1, 3);
         let anchor = self.anchor;
-        let index = |i: usize| {
-            if i < anchor {
-                Some(i)
-            } else if i == anchor {
-                None
-            } else {
-                Some(i - 1)
-            }
-        };
+        let index = |i: usize| unknown_index(i, anchor);
         for (t, (x, tri)) in self.edges.iter().zip(&self.triangles).enumerate() {
             let target = a[t] * x; // deformed edges, 3 × 2
             let v1 = tri[0] as usize;

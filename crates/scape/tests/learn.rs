@@ -66,18 +66,8 @@ fn model_file_round_trips_and_rejects_damage() {
     let worst = a.iter().zip(&b).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
     assert!(worst < 2e-4, "quantisation moved a vertex by {worst} m");
     // Truncated, foreign and mismatched files are clear errors.
-    let raw = {
-        use std::io::Read;
-        let mut out = Vec::new();
-        flate2::read::GzDecoder::new(&bytes[..]).read_to_end(&mut out).expect("gzip");
-        out
-    };
-    let gz = |b: &[u8]| {
-        use std::io::Write;
-        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        e.write_all(b).expect("gz");
-        e.finish().expect("gz")
-    };
+    let raw = bodyshape_geometry::binio::gunzip(&bytes).expect("gzip");
+    let gz = bodyshape_geometry::binio::gzip;
     let err = ScapeModel::from_bytes(&gz(&raw[..raw.len() - 100]), body()).expect_err("truncated");
     assert!(err.to_string().contains("truncated"), "{err}");
     let mut v2 = raw.clone();
