@@ -1,0 +1,237 @@
+//! Pinhole cameras exactly as CONVENTIONS.md: OpenCV camera frame (x right, y down,
+//! z forward), `p = R (X − C)`, `u = fx p.x / p.z + cx`, `v = fy p.y / p.z + cy`;
+//! pixel (i, j) covers u ∈ [i, i+1), v ∈ [j, j+1), centre (i + ½, j + ½).
+
+use nalgebra::{Matrix3, Vector3};
+use serde_json::{Value, json};
+
+/// One calibrated view.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Camera {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    /// Camera centre C (m, world).
+    pub position: Vector3<f64>,
+    /// World-to-camera rotation R (rows are the camera axes in world coordinates).
+    pub rotation: Matrix3<f64>,
+}
+
+/// Named views, in file order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rig {
+    pub views: Vec<(String, Camera)>,
+}
+
+/// Why a camera file breaks the conventions.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CameraError {
+    #[error("camera file is not valid JSON: {0}")]
+    Json(String),
+    #[error("camera file needs a \"views\" object with at least one view")]
+    NoViews,
+    #[error("view '{view}': {problem}")]
+    View { view: String, problem: String },
+}
+
+/// Pixel coordinates (u, v) and camera depth z (m) of a world point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Projected {
+    pub u: f64,
+    pub v: f64,
+    pub z: f64,
+}
+
+impl Camera {
+    /// Camera coordinates `p = R (X − C)` of a world point (m).
+    #[inline]
+    pub fn to_camera(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * (x - self.position)
+    }
+
+    /// Projection of a world point.
+    #[inline]
+    pub fn project(&self, x: &Vector3<f64>) -> Projected {
+        let p = self.to_camera(x);
+        Projected { u: self.fx * p.x / p.z + self.cx, v: self.fy * p.y / p.z + self.cy, z: p.z }
+    }
+
+    /// Checks the conventions: positive size and focal lengths, finite numbers, an
+    /// orthonormal right-handed rotation.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
+            return Err(format!("image size {}×{} must be 1–16384 pixels a side", self.width, self.height));
+        }
+        let numbers = [self.fx, self.fy, self.cx, self.cy];
+        if !numbers.iter().chain(self.position.iter()).chain(self.rotation.iter()).all(|x| x.is_finite()) {
+            return Err("a number is NaN or infinite".into());
+        }
+        if self.fx <= 0.0 || self.fy <= 0.0 {
+            return Err(format!("focal lengths must be positive (fx {}, fy {})", self.fx, self.fy));
+        }
+        let r = &self.rotation;
+        if (r * r.transpose() - Matrix3::identity()).abs().max() > 1e-6 || (r.determinant() - 1.0).abs() > 1e-6 {
+            return Err("rotation is not orthonormal with determinant +1".into());
+        }
+        Ok(())
+    }
+
+    /// JSON object of this view (the CONVENTIONS.md layout).
+    pub fn to_json(&self) -> Value {
+        let r = &self.rotation;
+        json!({
+            "width": self.width, "height": self.height,
+            "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+            "position": [self.position.x, self.position.y, self.position.z],
+            "rotation": [[r[(0, 0)], r[(0, 1)], r[(0, 2)]], [r[(1, 0)], r[(1, 1)], r[(1, 2)]], [r[(2, 0)], r[(2, 1)], r[(2, 2)]]],
+        })
+    }
+
+    fn from_json(view: &str, v: &Value) -> Result<Self, CameraError> {
+        let bad = |problem: String| CameraError::View { view: view.to_string(), problem };
+        let num = |k: &str| v.get(k).and_then(Value::as_f64).ok_or_else(|| bad(format!("\"{k}\" must be a number")));
+        let size = |k: &str| -> Result<u32, CameraError> {
+            let x = num(k)?;
+            if x.fract() != 0.0 || x < 1.0 || x > 16384.0 {
+                return Err(bad(format!("\"{k}\" must be a whole number of pixels in 1–16384, got {x}")));
+            }
+            Ok(x as u32)
+        };
+        let pos = v
+            .get("position")
+            .and_then(Value::as_array)
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| bad("\"position\" must be [x, y, z]".into()))?;
+        let position = Vector3::from_iterator(pos.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)));
+        let rows = v
+            .get("rotation")
+            .and_then(Value::as_array)
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| bad("\"rotation\" must be 3 rows of 3".into()))?;
+        let mut rotation = Matrix3::zeros();
+        for (i, row) in rows.iter().enumerate() {
+            let row = row
+                .as_array()
+                .filter(|r| r.len() == 3)
+                .ok_or_else(|| bad("\"rotation\" must be 3 rows of 3".into()))?;
+            for (j, x) in row.iter().enumerate() {
+                rotation[(i, j)] = x.as_f64().unwrap_or(f64::NAN);
+            }
+        }
+        let cam = Self {
+            width: size("width")?,
+            height: size("height")?,
+            fx: num("fx")?,
+            fy: num("fy")?,
+            cx: num("cx")?,
+            cy: num("cy")?,
+            position,
+            rotation,
+        };
+        cam.validate().map_err(bad)?;
+        Ok(cam)
+    }
+}
+
+impl Rig {
+    /// The default rig of CONVENTIONS.md: "front" at (0, 1, 4) looking along −z and
+    /// "side" at (4, 1, 0) looking along −x, 600 × 1000 pixels, f = 1100 px.
+    pub fn default_rig() -> Self {
+        let base = |position: Vector3<f64>, rotation: Matrix3<f64>| Camera {
+            width: 600,
+            height: 1000,
+            fx: 1100.0,
+            fy: 1100.0,
+            cx: 300.0,
+            cy: 500.0,
+            position,
+            rotation,
+        };
+        Self {
+            views: vec![
+                (
+                    "front".into(),
+                    base(Vector3::new(0.0, 1.0, 4.0), Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)),
+                ),
+                (
+                    "side".into(),
+                    base(Vector3::new(4.0, 1.0, 0.0), Matrix3::new(0.0, 0.0, -1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 0.0)),
+                ),
+            ],
+        }
+    }
+
+    /// Parses a camera file (CONVENTIONS.md layout), validating every view.
+    pub fn from_json_str(text: &str) -> Result<Self, CameraError> {
+        let v: Value = serde_json::from_str(text).map_err(|e| CameraError::Json(e.to_string()))?;
+        let views = v.get("views").and_then(Value::as_object).filter(|m| !m.is_empty()).ok_or(CameraError::NoViews)?;
+        let views = views
+            .iter()
+            .map(|(name, view)| Ok((name.clone(), Camera::from_json(name, view)?)))
+            .collect::<Result<_, CameraError>>()?;
+        Ok(Self { views })
+    }
+
+    /// The JSON document of the rig.
+    pub fn to_json(&self) -> Value {
+        let views: serde_json::Map<String, Value> = self.views.iter().map(|(n, c)| (n.clone(), c.to_json())).collect();
+        json!({ "views": views })
+    }
+
+    /// Keeps only the named views, in the given order; an error names an unknown one.
+    pub fn select(&self, names: &[String]) -> Result<Self, String> {
+        let views = names
+            .iter()
+            .map(|n| {
+                self.views.iter().find(|(v, _)| v == n).cloned().ok_or_else(|| {
+                    format!(
+                        "unknown view '{n}' (this rig has: {})",
+                        self.views.iter().map(|v| v.0.as_str()).collect::<Vec<_>>().join(", ")
+                    )
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self { views })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_rig_round_trips_and_projects() {
+        let rig = Rig::default_rig();
+        let back = Rig::from_json_str(&rig.to_json().to_string()).expect("valid");
+        assert_eq!(back.views.len(), 2);
+        let front = &rig.views[0].1;
+        // The world point in front of the camera at its height projects to the principal point.
+        let p = front.project(&Vector3::new(0.0, 1.0, 0.0));
+        assert!((p.u - 300.0).abs() < 1e-9 && (p.v - 500.0).abs() < 1e-9 && (p.z - 4.0).abs() < 1e-12);
+        // Left hand (+x) appears on the image's right for the front view; up is −v.
+        let q = front.project(&Vector3::new(0.5, 1.5, 0.0));
+        assert!(q.u > 300.0 && q.v < 500.0);
+        // The side camera at +x sees the body's left side: +z (the body's front) appears on the left.
+        let s = rig.views[1].1.project(&Vector3::new(0.0, 1.0, 0.3));
+        assert!(s.u < 300.0);
+    }
+
+    #[test]
+    fn bad_cameras_are_clear_errors() {
+        let good = Rig::default_rig().to_json();
+        let with = |f: &dyn Fn(&mut Value)| {
+            let mut v = good.clone();
+            f(&mut v["views"]["front"]);
+            Rig::from_json_str(&v.to_string())
+        };
+        assert!(matches!(with(&|v| v["fx"] = json!(-5.0)), Err(CameraError::View { .. })));
+        assert!(matches!(with(&|v| v["rotation"][0][0] = json!(2.0)), Err(CameraError::View { .. })));
+        assert!(matches!(with(&|v| v["width"] = json!(0)), Err(CameraError::View { .. })));
+        assert!(matches!(with(&|v| v["position"] = json!([0.0, 1.0])), Err(CameraError::View { .. })));
+        assert!(matches!(Rig::from_json_str("{"), Err(CameraError::Json(_))));
+        assert!(matches!(Rig::from_json_str("{\"views\": {}}"), Err(CameraError::NoViews)));
+    }
+}

@@ -1,0 +1,11 @@
+//! Synthetic data for learning and evaluation: random SCAPE bodies seen by
+//! calibrated cameras and rendered as the later stages see real pictures.
+//!
+//! Data flow: [`sample`] (seed, index → body parameters and cameras) →
+//! [`raster::rasterise`] (mesh + camera → z-buffer) → [`render`] (mask, depth,
+//! normals, shading, photo, edges).
+
+pub mod camera;
+pub mod raster;
+
+pub use camera::{Camera, Rig};
