@@ -95,7 +95,7 @@ impl Camera {
         let num = |k: &str| v.get(k).and_then(Value::as_f64).ok_or_else(|| bad(format!("\"{k}\" must be a number")));
         let size = |k: &str| -> Result<u32, CameraError> {
             let x = num(k)?;
-            if x.fract() != 0.0 || x < 1.0 || x > 16384.0 {
+            if x.fract() != 0.0 || !(1.0..=16384.0).contains(&x) {
                 return Err(bad(format!("\"{k}\" must be a whole number of pixels in 1–16384, got {x}")));
             }
             Ok(x as u32)
