@@ -1,6 +1,7 @@
 //! `bodyshape bench`: medians of the core operations on one thread (faer's
 //! parallelism off), warm caches. Keys as CONVENTIONS.md (`mesh_from_params`,
-//! `dqs_skinning`, …); the synthesis and estimation keys arrive with their stages.
+//! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
+//! throughput runs on every core, as `bodyshape synth` does.
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -62,8 +63,62 @@ pub fn run(
         let b = scape.body(&beta, &pose);
         sink += b.mesh.vertices[0][0] as f64;
     });
+    // Synthesis: one sample = SCAPE mesh + the rig's two masks (or + edges, shading).
+    use bodyshape_synth::render::{Background, Layer, Lighting, render};
+    use bodyshape_synth::sample::{self, SamplerConfig};
+    let config = SamplerConfig::default();
+    let front = config.rig.views[0].1.clone();
+    let params0 = sample::draw(&scape, &config, 1, 0);
+    let mesh0 = sample::body(&scape, &params0).mesh;
+    let render_mask = time(n, || {
+        sink += bodyshape_synth::raster::rasterise(&mesh0, &front).area() as f64;
+    });
+    let one_sample = |i: u64, layers: &[Layer]| -> f64 {
+        let params = sample::draw(&scape, &config, 1, i);
+        let mesh = sample::body(&scape, &params).mesh;
+        params
+            .rig
+            .views
+            .iter()
+            .map(|(_, c)| render(&mesh, c, layers, &Lighting::default(), Background::Flat([0, 0, 0])).mask.len() as f64)
+            .sum()
+    };
+    let mut i = 0u64;
+    let sample_two_masks = time(n, || {
+        i += 1;
+        sink += one_sample(i, &[Layer::Mask]);
+    });
+    // Throughput on every core (rayon), as `bodyshape synth` runs.
+    let threads = rayon::current_num_threads();
+    let throughput = |layers: &[Layer], count: u64| -> f64 {
+        use rayon::prelude::*;
+        faer::set_global_parallelism(faer::Par::Seq);
+        let start = Instant::now();
+        let s: f64 = (0..count).into_par_iter().map(|i| one_sample(1000 + i, layers)).sum();
+        std::hint::black_box(s);
+        count as f64 / start.elapsed().as_secs_f64()
+    };
+    let two_masks_per_s = throughput(&[Layer::Mask], 200);
+    let rich_per_s = throughput(&[Layer::Mask, Layer::Edges, Layer::Shading], 200);
+    let peak_mb = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|k| k.parse::<f64>().ok())
+        })
+        .map(|kb| kb / 1024.0);
     std::hint::black_box(sink);
     let out = serde_json::json!({
+        "render_mask_front": summary(render_mask),
+        "synth_sample_two_masks": summary(sample_two_masks),
+        "synth_throughput": {
+            "two_masks_samples_per_s": two_masks_per_s,
+            "masks_edges_shading_samples_per_s": rich_per_s,
+            "threads": threads,
+            "peak_memory_mb": peak_mb,
+        },
         "mesh_from_params": summary(scape_mesh),
         "dqs_skinning": summary(dqs),
         "phenotype_to_mesh": summary(phenotype_to_mesh),
@@ -81,6 +136,10 @@ pub fn run(
                 println!("{k:<26} median {:>8.3} ms", m.as_f64().unwrap_or(0.0) * 1e3);
             }
         }
+        println!(
+            "synth throughput ({threads} threads): {two_masks_per_s:.0} samples/s with two masks, {rich_per_s:.0} with masks, edges and shading; peak memory {:.0} MB",
+            peak_mb.unwrap_or(f64::NAN)
+        );
     }
     Ok(())
 }

@@ -70,6 +70,8 @@ enum Command {
         #[command(subcommand)]
         command: crate::model_cmd::ModelCommand,
     },
+    /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
+    Synth(crate::synth_cmd::SynthArgs),
     /// Make a seeded person, write it under ./demo-out/ and print its measurements.
     Demo {
         #[arg(long, default_value_t = 7)]
@@ -107,6 +109,7 @@ pub fn run() -> Result<()> {
         Command::Bench { json, model, n } => {
             crate::bench::run(cli.body_model.as_deref(), model.as_deref(), n.max(3), json)
         }
+        Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {
             let model = load_model(cli.body_model.as_deref())?;

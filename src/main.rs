@@ -4,6 +4,7 @@
 mod bench;
 mod cli;
 mod model_cmd;
+mod synth_cmd;
 
 use std::process::ExitCode;
 

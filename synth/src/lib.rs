@@ -9,3 +9,5 @@ pub mod camera;
 pub mod raster;
 
 pub use camera::{Camera, Rig};
+pub mod render;
+pub mod sample;

@@ -56,7 +56,19 @@ fn owns_edge(a: (f64, f64), b: (f64, f64)) -> bool {
 
 /// Rasterises `mesh` (m, world) seen by `camera`. Triangles with a corner behind the
 /// near plane (z ≤ `NEAR`) are skipped: bodies are kept in front of the camera.
+/// Faces turned away from the camera are culled, which is exact for closed,
+/// outward-oriented meshes (every body): a ray into the silhouette meets a front face
+/// first. Use [`rasterise_all`] for open meshes.
 pub fn rasterise(mesh: &Mesh, camera: &Camera) -> Frame {
+    rasterise_with(mesh, camera, true)
+}
+
+/// As [`rasterise`], drawing back faces too (for open or unoriented meshes).
+pub fn rasterise_all(mesh: &Mesh, camera: &Camera) -> Frame {
+    rasterise_with(mesh, camera, false)
+}
+
+fn rasterise_with(mesh: &Mesh, camera: &Camera, cull_back_faces: bool) -> Frame {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut frame = Frame {
         width: camera.width,
@@ -65,8 +77,13 @@ pub fn rasterise(mesh: &Mesh, camera: &Camera) -> Frame {
         depth: vec![f32::INFINITY; w * h],
     };
     let projected: Vec<Projected> = (0..mesh.vertices.len()).map(|i| camera.project(&mesh.vertex(i))).collect();
-    let mut inv_depth = vec![0.0f64; w * h];
     for (t, tri) in mesh.triangles.iter().enumerate() {
+        if cull_back_faces {
+            let [a, b, c] = mesh.corners(t);
+            if (b - a).cross(&(c - a)).dot(&(camera.position - a)) <= 0.0 {
+                continue;
+            }
+        }
         let [mut pa, mut pb, pc] = tri.map(|i| projected[i as usize]);
         if pa.z <= NEAR || pb.z <= NEAR || pc.z <= NEAR {
             continue;
@@ -107,12 +124,11 @@ pub fn rasterise(mesh: &Mesh, camera: &Camera) -> Frame {
                 if !inside {
                     continue;
                 }
-                let iz = (w0 * iza + w1 * izb + w2 * izc) / area;
+                let z = (area / (w0 * iza + w1 * izb + w2 * izc)) as f32;
                 let k = j * w + i;
-                if iz > inv_depth[k] {
-                    inv_depth[k] = iz;
+                if z < frame.depth[k] {
+                    frame.depth[k] = z;
                     frame.triangle[k] = t as u32;
-                    frame.depth[k] = (1.0 / iz) as f32;
                 }
             }
         }

@@ -1,7 +1,7 @@
 //! The rasteriser against analytic projections, and its coverage guarantees.
 
 use bodyshape_geometry::Mesh;
-use bodyshape_synth::raster::rasterise;
+use bodyshape_synth::raster::{rasterise, rasterise_all};
 use bodyshape_synth::{Camera, Rig};
 use std::f64::consts::PI;
 
@@ -199,9 +199,9 @@ fn shared_edges_are_covered_exactly_once() {
         vec![[0, 1, 2], [0, 2, 3]],
     )
     .expect("quad");
-    let both = rasterise(&quad, &cam).area();
-    let one = rasterise(&Mesh::new(quad.vertices.clone(), vec![[0, 1, 2]]).expect("t"), &cam).area();
-    let two = rasterise(&Mesh::new(quad.vertices.clone(), vec![[0, 2, 3]]).expect("t"), &cam).area();
+    let both = rasterise_all(&quad, &cam).area();
+    let one = rasterise_all(&Mesh::new(quad.vertices.clone(), vec![[0, 1, 2]]).expect("t"), &cam).area();
+    let two = rasterise_all(&Mesh::new(quad.vertices.clone(), vec![[0, 2, 3]]).expect("t"), &cam).area();
     assert_eq!(one + two, both, "the diagonal's pixels were counted twice or dropped");
     // Top-left rule on the square: left and top edges in, right and bottom out → 30 × 40.
     assert_eq!(both, 30 * 40);

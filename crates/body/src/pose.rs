@@ -44,15 +44,8 @@ impl Pose {
         let j = |n: &str| skeleton.index(n).ok_or_else(|| format!("skeleton has no joint '{n}'"));
         let deg = PI / 180.0;
         let x = Vector3::x_axis();
-        let arms_down = |pose: &mut Pose, below_horizontal: f64| -> Result<(), String> {
-            for (side, sign) in [("l", 1.0), ("r", -1.0)] {
-                let s = j(&format!("shoulder_{side}"))?;
-                let e = j(&format!("elbow_{side}"))?;
-                let rest = upper_arm_angle_below_horizontal(joints[s], joints[e]);
-                let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sign * (rest - below_horizontal));
-                pose.rotate(s, turn);
-            }
-            Ok(())
+        let arms_down = |pose: &mut Pose, below_horizontal: f64| {
+            set_arms_below_horizontal(pose, skeleton, joints, below_horizontal)
         };
         match name {
             "rest" => {}
@@ -100,6 +93,23 @@ impl Pose {
         }
         Ok(pose)
     }
+}
+
+/// Turns both shoulders (about z) so each upper arm is `below_horizontal` (rad) below
+/// the horizontal in the frontal plane, composing with `pose`'s shoulder rotations.
+pub fn set_arms_below_horizontal(
+    pose: &mut Pose,
+    skeleton: &Skeleton,
+    joints: &[Vector3<f64>],
+    below_horizontal: f64,
+) -> Result<(), String> {
+    for (side, sign) in [("l", 1.0), ("r", -1.0)] {
+        let s = skeleton.index(&format!("shoulder_{side}")).ok_or("skeleton has no shoulder")?;
+        let e = skeleton.index(&format!("elbow_{side}")).ok_or("skeleton has no elbow")?;
+        let rest = upper_arm_angle_below_horizontal(joints[s], joints[e]);
+        pose.rotate(s, UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sign * (rest - below_horizontal)));
+    }
+    Ok(())
 }
 
 /// Angle (rad) of the upper arm `shoulder → elbow` below the horizontal, in the frontal (x, y) plane.

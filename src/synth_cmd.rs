@@ -1,0 +1,296 @@
+//! `bodyshape synth`: rendered datasets on disk, one folder per sample.
+
+use crate::cli::write_mesh;
+use anyhow::{Context, Result, bail};
+use bodyshape_geometry::atomic::write_atomic;
+use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
+use bodyshape_scape::ScapeModel;
+use bodyshape_synth::Rig;
+use bodyshape_synth::render::{Background, Images, Layer, Lighting, render};
+use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Options of `bodyshape synth`.
+#[derive(clap::Args, Debug)]
+pub struct SynthArgs {
+    /// Number of samples (indices 0..N).
+    #[arg(long)]
+    pub n: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created; must not be a file).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Views to render, comma separated (default: every view of the rig).
+    #[arg(long)]
+    pub views: Option<String>,
+    /// Layers: mask, depth, normals, shading, photo, edges (comma separated).
+    #[arg(long, default_value = "mask")]
+    pub render: String,
+    /// Render only indices i with i % K == I ("I/K"): K machines make disjoint parts.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Camera file (CONVENTIONS.md layout; default: the default rig).
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// Shapes from the SCAPE prior (pca) or MakeHuman phenotypes (phenotype).
+    #[arg(long, default_value = "pca")]
+    pub shape: String,
+    /// Wider everyday poses instead of the standing measurement-pose family.
+    #[arg(long)]
+    pub wide_poses: bool,
+    /// Jitter camera distance, height and tilt per sample.
+    #[arg(long)]
+    pub camera_jitter: bool,
+    /// Photo background: flat, gradient or texture.
+    #[arg(long, default_value = "texture")]
+    pub background: String,
+    /// Also write each sample's posed mesh (mesh.obj).
+    #[arg(long)]
+    pub mesh: bool,
+    /// SCAPE model file (default: the embedded one).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Also write a contact sheet PNG: the first samples' rendered layers, ¼ size.
+    #[arg(long)]
+    pub contact_sheet: Option<PathBuf>,
+}
+
+fn parse_shard(s: &str) -> Result<(u64, u64)> {
+    let (i, k) = s.split_once('/').with_context(|| format!("--shard '{s}' is not I/K"))?;
+    let (i, k): (u64, u64) = (
+        i.trim().parse().context("--shard: I is not a number")?,
+        k.trim().parse().context("--shard: K is not a number")?,
+    );
+    if k == 0 || i >= k {
+        bail!("--shard {s}: need 0 ≤ I < K");
+    }
+    Ok((i, k))
+}
+
+pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
+    if args.n == 0 {
+        bail!("--n must be at least 1");
+    }
+    let layers: Vec<Layer> = args
+        .render
+        .split(',')
+        .map(|s| s.trim().parse::<Layer>())
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)
+        .context("--render")?;
+    let mut rig = match &args.cameras {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => Rig::default_rig(),
+    };
+    if let Some(v) = &args.views {
+        let names: Vec<String> = v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+        rig = rig.select(&names).map_err(anyhow::Error::msg).context("--views")?;
+    }
+    let shape = match args.shape.as_str() {
+        "pca" => ShapeSource::Pca,
+        "phenotype" => ShapeSource::Phenotype,
+        other => bail!("--shape: unknown shape source '{other}' (pca or phenotype)"),
+    };
+    let background = args.background.as_str();
+    if !matches!(background, "flat" | "gradient" | "texture") {
+        bail!("--background: unknown background '{background}' (flat, gradient or texture)");
+    }
+    let (shard, shards) = match &args.shard {
+        Some(s) => parse_shard(s)?,
+        None => (0, 1),
+    };
+    if args.out.exists() && !args.out.is_dir() {
+        bail!("--out {} exists and is not a folder", args.out.display());
+    }
+    let body = crate::cli::load_model(body_model)?;
+    let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
+    let config = SamplerConfig { shape, wide_poses: args.wide_poses, camera_jitter: args.camera_jitter, rig };
+    // The body must be in front of every camera: check the average body once.
+    let probe = sample::body(
+        &model,
+        &sample::draw(&model, &SamplerConfig { camera_jitter: false, ..config.clone() }, args.seed, 0),
+    );
+    for (name, cam) in &config.rig.views {
+        let behind = (0..probe.mesh.vertices.len())
+            .filter(|&i| cam.to_camera(&probe.mesh.vertex(i)).z <= bodyshape_synth::raster::NEAR)
+            .count();
+        if behind > 0 {
+            bail!(
+                "view '{name}': the body is behind the camera or closer than {} m ({behind} vertices)",
+                bodyshape_synth::raster::NEAR
+            );
+        }
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let indices: Vec<u64> = (0..args.n).filter(|i| i % shards == shard).collect();
+    let todo: Vec<u64> =
+        indices.iter().copied().filter(|&i| !sample_dir(&args.out, i).join("truth.json").exists()).collect();
+    let skipped = indices.len() - todo.len();
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} samples  {per_sec}  ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    if skipped > 0 {
+        eprintln!("{skipped} samples already complete, skipped");
+    }
+    todo.par_iter().try_for_each(|&i| -> Result<()> {
+        let params = sample::draw(&model, &config, args.seed, i);
+        write_sample(&args, &model, &params, &layers, background)?;
+        bar.inc(1);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    write_manifest(&args.out, args.n)?;
+    if let Some(sheet) = &args.contact_sheet {
+        contact_sheet(&args.out, &indices, &config.rig, &layers, sheet)?;
+        eprintln!("wrote {}", sheet.display());
+    }
+    eprintln!("wrote {} samples to {} ({} skipped as complete)", todo.len(), args.out.display(), skipped);
+    Ok(())
+}
+
+fn sample_dir(out: &Path, index: u64) -> PathBuf {
+    out.join(format!("{index:06}"))
+}
+
+fn write_png(path: &Path, data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<()> {
+    image::save_buffer_with_format(path, data, w, h, color, image::ImageFormat::Png)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_images(dir: &Path, view: &str, img: &Images) -> Result<()> {
+    let (w, h) = (img.width, img.height);
+    write_png(&dir.join(format!("mask_{view}.png")), &img.mask, w, h, image::ExtendedColorType::L8)?;
+    if let Some(d) = &img.depth {
+        // 16-bit millimetres, 0 outside the body.
+        let mm: Vec<u8> = d
+            .iter()
+            .flat_map(|&z| {
+                (if z.is_finite() { (z * 1000.0).round().clamp(0.0, 65535.0) as u16 } else { 0 }).to_be_bytes()
+            })
+            .collect();
+        write_png(&dir.join(format!("depth_{view}.png")), &mm, w, h, image::ExtendedColorType::L16)?;
+    }
+    if let Some(n) = &img.normals {
+        let rgb: Vec<u8> =
+            n.iter().flat_map(|v| v.map(|c| ((c + 1.0) * 127.5).round().clamp(0.0, 255.0) as u8)).collect();
+        write_png(&dir.join(format!("normals_{view}.png")), &rgb, w, h, image::ExtendedColorType::Rgb8)?;
+    }
+    if let Some(s) = &img.shading {
+        write_png(&dir.join(format!("shading_{view}.png")), s, w, h, image::ExtendedColorType::L8)?;
+    }
+    if let Some(p) = &img.photo {
+        write_png(&dir.join(format!("photo_{view}.png")), &p.concat(), w, h, image::ExtendedColorType::Rgb8)?;
+    }
+    if let Some(e) = &img.edges {
+        write_png(&dir.join(format!("edges_{view}.png")), e, w, h, image::ExtendedColorType::L8)?;
+    }
+    Ok(())
+}
+
+/// Renders and writes one sample into a temporary folder, then renames it into place.
+fn write_sample(
+    args: &SynthArgs,
+    model: &ScapeModel,
+    params: &SampleParams,
+    layers: &[Layer],
+    background: &str,
+) -> Result<()> {
+    let final_dir = sample_dir(&args.out, params.index);
+    let tmp = args.out.join(format!(".{:06}.{}.tmp", params.index, std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let result = (|| -> Result<()> {
+        let body = sample::body(model, params);
+        let bg = match background {
+            "flat" => Background::Flat([128, 128, 128]),
+            "gradient" => Background::Gradient([200, 210, 220], [90, 80, 70]),
+            _ => Background::Texture(args.seed.wrapping_mul(31).wrapping_add(params.index)),
+        };
+        for (name, cam) in &params.rig.views {
+            let img = render(&body.mesh, cam, layers, &Lighting::default(), bg);
+            write_images(&tmp, name, &img)?;
+        }
+        let standard = sample::standard_body(model, params);
+        let measurements = measure_body(&standard.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
+        if args.mesh {
+            write_mesh(&tmp.join("mesh.obj"), &body.mesh)?;
+        }
+        let pose: serde_json::Map<String, serde_json::Value> = model
+            .body
+            .skeleton
+            .names
+            .iter()
+            .zip(&params.pose.axis_angle)
+            .map(|(n, a)| (n.clone(), serde_json::json!([a.x, a.y, a.z])))
+            .collect();
+        let t = params.pose.root_translation;
+        let truth = serde_json::json!({
+            "index": params.index,
+            "seed": args.seed,
+            "shape": params.beta,
+            "phenotype": params.phenotype.map(|p| p.to_string()),
+            "pose": { "axis_angle": pose, "root_translation": [t.x, t.y, t.z] },
+            "cameras": params.rig.to_json(),
+            "measurements": measurements,
+            "mesh": args.mesh.then_some("mesh.obj"),
+        });
+        write_atomic(&tmp.join("truth.json"), serde_json::to_string_pretty(&truth)?.as_bytes())?;
+        let _ = std::fs::remove_dir_all(&final_dir);
+        std::fs::rename(&tmp, &final_dir).with_context(|| format!("moving {} into place", final_dir.display()))?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result
+}
+
+/// `manifest.jsonl`: one line per complete sample folder below `n`, by index.
+fn write_manifest(out: &Path, n: u64) -> Result<()> {
+    let mut lines = String::new();
+    for i in 0..n {
+        let dir = sample_dir(out, i);
+        if dir.join("truth.json").exists() {
+            lines.push_str(&serde_json::json!({ "index": i, "dir": format!("{i:06}") }).to_string());
+            lines.push('\n');
+        }
+    }
+    write_atomic(&out.join("manifest.jsonl"), lines.as_bytes())
+        .with_context(|| format!("writing {}/manifest.jsonl", out.display()))
+}
+
+/// A grid of the first (up to 4) samples: one row each, one tile per view and layer
+/// (mask, edges, shading, photo, whichever were rendered), at ¼ size.
+fn contact_sheet(out: &Path, indices: &[u64], rig: &Rig, layers: &[Layer], path: &Path) -> Result<()> {
+    let shown: Vec<Layer> =
+        [Layer::Mask, Layer::Edges, Layer::Shading, Layer::Photo].into_iter().filter(|l| layers.contains(l)).collect();
+    let rows: Vec<u64> = indices.iter().copied().take(4).collect();
+    let (tw, th) =
+        rig.views.iter().map(|(_, c)| (c.width / 4, c.height / 4)).fold((1, 1), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+    let cols = (shown.len() * rig.views.len()) as u32;
+    let mut sheet = image::RgbImage::from_pixel(cols * tw, rows.len() as u32 * th, image::Rgb([255, 255, 255]));
+    for (r, &i) in rows.iter().enumerate() {
+        let mut c = 0u32;
+        for (view, _) in &rig.views {
+            for layer in &shown {
+                let file = sample_dir(out, i).join(format!("{}_{view}.png", layer.name()));
+                let tile = image::open(&file).with_context(|| format!("reading {}", file.display()))?.to_rgb8();
+                let small = image::imageops::thumbnail(&tile, tw, th);
+                image::imageops::overlay(&mut sheet, &small, (c * tw) as i64, (r as u32 * th) as i64);
+                c += 1;
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    sheet
+        .write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .context("encoding the contact sheet")?;
+    write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
+}

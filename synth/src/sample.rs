@@ -1,0 +1,191 @@
+//! Random bodies, poses and cameras: every draw is a pure function of (seed, index).
+//!
+//! - Shape: β from the SCAPE model's PCA prior (Gaussian, each whitened coordinate
+//!   truncated at 3σ), or a MakeHuman phenotype from the adult box (then the body is
+//!   MakeHuman's, posed by DQS, and β is absent).
+//! - Pose: the standing "measurement pose" family around the A-pose — shoulder
+//!   abduction 30–60°, small elbow, hip, knee, torso and head variation, rotation about
+//!   the vertical ±15°, root translation ±5 cm — or, optionally, wider everyday poses.
+//! - Cameras: the rig as given, or jittered (distance ±0.3 m, height ±0.15 m, tilt ±3°).
+
+use crate::camera::{Camera, Rig};
+use bodyshape_body::{Body, Phenotype, Pose, Skinning};
+use bodyshape_scape::ScapeModel;
+use nalgebra::{DMatrix, Rotation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use std::f64::consts::PI;
+
+/// Where body shapes come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ShapeSource {
+    Pca,
+    Phenotype,
+}
+
+/// Sampler settings.
+#[derive(Clone, Debug)]
+pub struct SamplerConfig {
+    pub shape: ShapeSource,
+    /// Wider everyday poses instead of the measurement-pose family.
+    pub wide_poses: bool,
+    pub camera_jitter: bool,
+    pub rig: Rig,
+}
+
+impl Default for SamplerConfig {
+    fn default() -> Self {
+        Self { shape: ShapeSource::Pca, wide_poses: false, camera_jitter: false, rig: Rig::default_rig() }
+    }
+}
+
+/// The parameters of one sample.
+#[derive(Clone, Debug)]
+pub struct SampleParams {
+    pub index: u64,
+    pub beta: Option<Vec<f64>>,
+    pub phenotype: Option<Phenotype>,
+    pub pose: Pose,
+    pub rig: Rig,
+}
+
+/// The rng of sample `index` of dataset `seed`.
+pub fn sample_rng(seed: u64, index: u64) -> rand::rngs::StdRng {
+    // SplitMix-style mixing so neighbouring (seed, index) pairs are unrelated.
+    let mut z = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    rand::rngs::StdRng::seed_from_u64(z ^ (z >> 31))
+}
+
+fn normal(rng: &mut impl Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+fn uniform<R: Rng + ?Sized>(rng: &mut R, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) * rng.random::<f64>()
+}
+
+/// β from the PCA prior `N(mean, Σ)`, each whitened coordinate truncated at 3σ.
+pub fn sample_beta(model: &ScapeModel, rng: &mut impl Rng) -> Vec<f64> {
+    let k = model.components();
+    let cov = DMatrix::from_row_slice(k, k, &model.shape.prior_covariance);
+    let l = cov
+        .clone()
+        .cholesky()
+        .map(|c| c.l())
+        .unwrap_or_else(|| DMatrix::from_diagonal(&cov.diagonal().map(|x| x.max(0.0).sqrt())));
+    let z = nalgebra::DVector::from_iterator(
+        k,
+        (0..k).map(|_| {
+            loop {
+                let x = normal(rng);
+                if x.abs() <= 3.0 {
+                    break x;
+                }
+            }
+        }),
+    );
+    let b = l * z;
+    model.shape.prior_mean.iter().zip(b.iter()).map(|(m, d)| m + d).collect()
+}
+
+/// A pose of the measurement-pose family for a body with rest joints `joints`.
+pub fn measurement_pose(model: &ScapeModel, joints: &[Vector3<f64>], rng: &mut impl Rng) -> Pose {
+    let sk = &model.body.skeleton;
+    let mut pose = Pose::rest(sk.len());
+    let deg = PI / 180.0;
+    let abduction = uniform(rng, 30.0, 60.0) * deg;
+    let _ = bodyshape_body::pose::set_arms_below_horizontal(&mut pose, sk, joints, PI / 2.0 - abduction);
+    let jitter = |pose: &mut Pose, name: &str, amplitude_deg: [f64; 3], rng: &mut dyn rand::RngCore| {
+        if let Some(j) = sk.index(name) {
+            let r = Vector3::new(
+                uniform(rng, -amplitude_deg[0], amplitude_deg[0]),
+                uniform(rng, -amplitude_deg[1], amplitude_deg[1]),
+                uniform(rng, -amplitude_deg[2], amplitude_deg[2]),
+            ) * deg;
+            pose.rotate(j, UnitQuaternion::from_scaled_axis(r));
+        }
+    };
+    for side in ["l", "r"] {
+        jitter(&mut pose, &format!("elbow_{side}"), [8.0, 5.0, 5.0], rng);
+        jitter(&mut pose, &format!("hip_{side}"), [4.0, 3.0, 3.0], rng);
+        jitter(&mut pose, &format!("knee_{side}"), [4.0, 0.0, 0.0], rng);
+    }
+    jitter(&mut pose, "spine_lower", [3.0, 3.0, 3.0], rng);
+    jitter(&mut pose, "spine_upper", [3.0, 3.0, 3.0], rng);
+    jitter(&mut pose, "neck", [6.0, 8.0, 4.0], rng);
+    jitter(&mut pose, "head", [4.0, 6.0, 3.0], rng);
+    pose.axis_angle[0] = Vector3::y() * uniform(rng, -15.0, 15.0) * deg;
+    pose.root_translation = Vector3::new(uniform(rng, -0.05, 0.05), 0.0, uniform(rng, -0.05, 0.05));
+    pose
+}
+
+/// A camera moved along its view axis (±0.3 m), up or down (±0.15 m) and tilted
+/// about its x axis (±3°).
+pub fn jitter_camera(camera: &Camera, rng: &mut impl Rng) -> Camera {
+    let mut c = camera.clone();
+    let forward = c.rotation.row(2).transpose();
+    c.position += forward * uniform(rng, -0.3, 0.3) + Vector3::y() * uniform(rng, -0.15, 0.15);
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), uniform(rng, -3.0, 3.0) * PI / 180.0).into_inner();
+    c.rotation = tilt * c.rotation;
+    c
+}
+
+/// Draws sample `index` of dataset `seed`.
+pub fn draw(model: &ScapeModel, config: &SamplerConfig, seed: u64, index: u64) -> SampleParams {
+    let mut rng = sample_rng(seed, index);
+    let (beta, phenotype, joints) = match config.shape {
+        ShapeSource::Pca => {
+            let beta = sample_beta(model, &mut rng);
+            let joints = model.body.joints(&model.rest_vertices(&beta));
+            (Some(beta), None, joints)
+        }
+        ShapeSource::Phenotype => {
+            let p = bodyshape_body::import::random_adult_phenotype(&mut rng);
+            let joints = model.body.joints(&model.body.rest_vertices(&p));
+            (None, Some(p), joints)
+        }
+    };
+    let pose = if config.wide_poses {
+        let mut p = bodyshape_scape::train::random_pose(&model.body, &joints, &mut rng);
+        p.axis_angle[0] = Vector3::y() * uniform(&mut rng, -0.26, 0.26);
+        p
+    } else {
+        measurement_pose(model, &joints, &mut rng)
+    };
+    let rig = if config.camera_jitter {
+        Rig { views: config.rig.views.iter().map(|(n, c)| (n.clone(), jitter_camera(c, &mut rng))).collect() }
+    } else {
+        config.rig.clone()
+    };
+    SampleParams { index, beta, phenotype, pose, rig }
+}
+
+/// The placed body of a sample (SCAPE, or MakeHuman + DQS for phenotype samples).
+pub fn body(model: &ScapeModel, params: &SampleParams) -> Body {
+    match (&params.beta, &params.phenotype) {
+        (Some(beta), _) => model.body(beta, &params.pose),
+        (None, Some(p)) => model.body.body(p, &params.pose, Skinning::Dqs),
+        (None, None) => model.body(&vec![0.0; model.components()], &params.pose),
+    }
+}
+
+/// The sample's body in the standard measurement pose (A-pose, standing).
+pub fn standard_body(model: &ScapeModel, params: &SampleParams) -> Body {
+    match (&params.beta, &params.phenotype) {
+        (None, Some(p)) => {
+            let joints = model.body.joints(&model.body.rest_vertices(p));
+            let pose =
+                Pose::named("a-pose", &model.body.skeleton, &joints).unwrap_or_else(|_| Pose::rest(joints.len()));
+            model.body.body(p, &pose, Skinning::Dqs)
+        }
+        _ => {
+            let beta = params.beta.clone().unwrap_or_else(|| vec![0.0; model.components()]);
+            let joints = model.body.joints(&model.rest_vertices(&beta));
+            let pose =
+                Pose::named("a-pose", &model.body.skeleton, &joints).unwrap_or_else(|_| Pose::rest(joints.len()));
+            model.body(&beta, &pose)
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! `bodyshape synth`: determinism, shards, layout and bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bodyshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bodyshape-synth-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Every file below `dir` (relative path → bytes), sorted.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).expect("readable").flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).expect("below").to_string_lossy().into_owned();
+                out.push((rel, std::fs::read(&p).expect("read")));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn run_ok(args: &[&str]) {
+    let o = bodyshape(args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn same_seed_is_byte_identical_and_shards_make_the_whole() {
+    let (a, b, s) = (scratch("a"), scratch("b"), scratch("s"));
+    let common = ["synth", "--n", "4", "--seed", "5", "--render", "mask,edges,shading,photo,depth"];
+    let with_out = |out: &Path, extra: &[&str]| {
+        let mut v: Vec<String> = common.iter().map(|s| s.to_string()).collect();
+        v.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run = |args: Vec<String>| run_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    run(with_out(&a, &[]));
+    run(with_out(&b, &[]));
+    let fa = files(&a);
+    assert_eq!(fa, files(&b), "two runs with the same seed differ");
+    assert_eq!(fa.iter().filter(|(p, _)| p.ends_with("truth.json")).count(), 4);
+    run(with_out(&s, &["--shard", "0/2"]));
+    run(with_out(&s, &["--shard", "1/2"]));
+    assert_eq!(files(&s), fa, "shards 0/2 + 1/2 differ from the unsharded run");
+    // A rerun skips complete samples and leaves them as they were.
+    let o = bodyshape(&with_out(&a, &[]).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("4 samples already complete"));
+    assert_eq!(files(&a), fa);
+    // truth.json carries shape, pose, cameras and measurements.
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("000002/truth.json")).expect("truth")).expect("json");
+    assert!(truth["shape"].as_array().is_some_and(|b| !b.is_empty()));
+    assert!(truth["pose"]["axis_angle"]["shoulder_l"].is_array());
+    assert!(truth["measurements"]["height_m"].as_f64().is_some_and(|h| h > 1.3 && h < 2.2));
+    assert!(truth["cameras"]["views"]["front"]["fx"].as_f64() == Some(1100.0));
+}
+
+fn assert_bad(args: &[&str], needle: &str) {
+    let o = bodyshape(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(needle), "'{needle}' missing from: {err}");
+}
+
+#[test]
+fn bad_synth_input_is_a_clear_error() {
+    let d = scratch("bad");
+    let out = d.join("o");
+    let o = out.to_str().expect("utf8");
+    assert_bad(&["synth", "--n", "0", "--out", o], "--n");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--views", "back"], "unknown view 'back'");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--render", "mask,xray"], "unknown render layer 'xray'");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--shard", "2/2"], "--shard");
+    std::fs::create_dir_all(&d).expect("dir");
+    let file = d.join("file");
+    std::fs::write(&file, "x").expect("write");
+    assert_bad(&["synth", "--n", "1", "--out", file.to_str().expect("utf8")], "is not a folder");
+    let cams = |text: &str| {
+        let p = d.join("cams.json");
+        std::fs::write(&p, text).expect("write");
+        p.to_string_lossy().into_owned()
+    };
+    let good = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0.0, 1.0, 4.0], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
+    assert_bad(
+        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("\"fx\": 1100", "\"fx\": -3"))],
+        "focal",
+    );
+    assert_bad(
+        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[1,0,0],[0,-1,0]", "[1,0,0],[0,1,0]"))],
+        "orthonormal",
+    );
+    assert_bad(
+        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[0,0,-1]]", "[0,0,-1]], ]"))],
+        "JSON",
+    );
+    // Camera behind the body, looking away: the body is behind it.
+    assert_bad(
+        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[0.0, 1.0, 4.0]", "[0.0, 1.0, -4.0]"))],
+        "behind the camera",
+    );
+    assert!(!out.exists() || std::fs::read_dir(&out).map(|mut r| r.next().is_none()).unwrap_or(true));
+}
