@@ -120,6 +120,13 @@ pub fn run(command: ModelCommand, body_model: Option<&Path>) -> Result<()> {
                 );
                 println!("template at β = 0, θ = rest: max {:.2e} mm", report.template_max_mm);
                 println!("variance kept: {:.4}", report.variance_kept);
+                let curve = &model.shape.variance_curve;
+                let points: Vec<String> = [1usize, 2, 5, 10, 20, curve.len()]
+                    .iter()
+                    .filter(|&&k| k >= 1 && k <= curve.len())
+                    .map(|&k| format!("K={k}: {:.4}", curve[k - 1]))
+                    .collect();
+                println!("variance explained: {}", points.join(", "));
             }
             Ok(())
         }
@@ -231,6 +238,15 @@ fn build(
     }
     let bytes = model.to_bytes();
     write_atomic(out, &bytes).with_context(|| format!("writing {}", out.display()))?;
+    let meta = serde_json::json!({
+        "file": out.file_name().map(|n| n.to_string_lossy().into_owned()),
+        "format_version": bodyshape_scape::model::VERSION,
+        "training": serde_json::from_str::<serde_json::Value>(&model.info).unwrap_or_default(),
+        "licence": "CC0-1.0 (derived from MakeHuman's CC0 assets; see ATTRIBUTION.md)",
+    });
+    let meta_path = out.with_extension("").with_extension("json");
+    write_atomic(&meta_path, serde_json::to_string_pretty(&meta)?.as_bytes())
+        .with_context(|| format!("writing {}", meta_path.display()))?;
     log(&format!(
         "wrote {} ({:.1} MB, {} shape components)",
         out.display(),

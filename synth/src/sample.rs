@@ -189,3 +189,30 @@ pub fn standard_body(model: &ScapeModel, params: &SampleParams) -> Body {
         }
     }
 }
+
+/// The streaming API the learning stage uses (no files in between): samples
+/// `indices` of dataset `seed`, rendered with `layers` in every view of the rig,
+/// in parallel across samples (rayon), in index order when collected.
+pub fn stream<'a>(
+    model: &'a ScapeModel,
+    config: &'a SamplerConfig,
+    seed: u64,
+    indices: std::ops::Range<u64>,
+    layers: &'a [crate::render::Layer],
+) -> impl rayon::iter::IndexedParallelIterator<Item = (SampleParams, Vec<(String, crate::render::Images)>)> + 'a {
+    use rayon::prelude::*;
+    (indices.start as usize..indices.end as usize).into_par_iter().map(move |i| {
+        let i = i as u64;
+        let params = draw(model, config, seed, i);
+        let mesh = body(model, &params).mesh;
+        let lighting = crate::render::Lighting::default();
+        let background = crate::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(i));
+        let images = params
+            .rig
+            .views
+            .iter()
+            .map(|(name, cam)| (name.clone(), crate::render::render(&mesh, cam, layers, &lighting, background)))
+            .collect();
+        (params, images)
+    })
+}

@@ -24,6 +24,8 @@ pub struct EvalReport {
     pub template_max_mm: f64,
     pub components: usize,
     pub variance_kept: f64,
+    /// Fraction of the shape variance kept by the first k components, k = 1..K.
+    pub variance_curve: Vec<f64>,
     pub held_out_poses: usize,
     pub held_out_bodies: usize,
 }
@@ -98,6 +100,7 @@ pub fn evaluate(
         template_max_mm,
         components: k,
         variance_kept: model.shape.variance_curve.last().copied().unwrap_or(0.0),
+        variance_curve: model.shape.variance_curve.clone(),
         held_out_poses: poses.len(),
         held_out_bodies: bodies.len(),
     })
