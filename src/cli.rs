@@ -72,7 +72,8 @@ enum Command {
     },
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
     Synth(crate::synth_cmd::SynthArgs),
-    /// Make a seeded person, write it under ./demo-out/ and print its measurements.
+    /// Sample a seeded person, photograph it with the default rig into ./demo-out/
+    /// and print its measurements.
     Demo {
         #[arg(long, default_value_t = 7)]
         seed: u64,
@@ -113,7 +114,7 @@ pub fn run() -> Result<()> {
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {
             let model = load_model(cli.body_model.as_deref())?;
-            cmd_demo(&model, seed, &out)
+            cmd_demo(model, seed, &out)
         }
     }
 }
@@ -298,19 +299,34 @@ fn print_measurements(m: &Measurements, json: bool) -> Result<()> {
     Ok(())
 }
 
-fn cmd_demo(model: &BodyModel, seed: u64, out: &Path) -> Result<()> {
-    use rand::SeedableRng;
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let mut p = bodyshape_body::import::random_phenotype(&mut rng);
-    p.age = Phenotype::age_from_years(20.0 + 40.0 * rand::Rng::random::<f64>(&mut rng));
+fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
+    use bodyshape_synth::render::{Background, Layer, Lighting, render};
+    use bodyshape_synth::sample::{self, SamplerConfig};
+    let started = std::time::Instant::now();
+    let scape = crate::model_cmd::load_scape(None, model)?;
+    let config = SamplerConfig::default();
+    let params = sample::draw(&scape, &config, seed, 0);
+    let posed = sample::body(&scape, &params);
+    let standard = sample::standard_body(&scape, &params);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let body = make_body(model, &p.to_string(), "a-pose", "dqs")?;
-    let path = out.join("body.obj");
-    write_mesh(&path, &body.mesh)?;
-    let m = measure_body(&body.mesh, model, DEFAULT_DENSITY_KG_PER_L)?;
-    println!("person (seed {seed}): {p}");
-    println!("age {:.0} years; mesh written to {}", p.age_years(), path.display());
+    for (name, cam) in &params.rig.views {
+        let img =
+            render(&posed.mesh, cam, &[Layer::Mask, Layer::Photo], &Lighting::default(), Background::Texture(seed));
+        crate::synth_cmd::write_images(out, name, &img)?;
+    }
+    write_mesh(&out.join("mesh.obj"), &posed.mesh)?;
+    write_mesh(&out.join("mesh_standard.obj"), &standard.mesh)?;
+    write_atomic(&out.join("cameras.json"), serde_json::to_string_pretty(&params.rig.to_json())?.as_bytes())?;
+    let m = measure_body(&standard.mesh, &scape.body, DEFAULT_DENSITY_KG_PER_L)?;
+    println!("A person sampled from the SCAPE shape prior (seed {seed}), photographed by the default rig:");
+    println!(
+        "  {}/photo_front.png, photo_side.png, mask_*.png, mesh.obj (as photographed), mesh_standard.obj (A-pose)",
+        out.display()
+    );
     print_measurements(&m, false)?;
-    println!("(estimation from photos arrives with the synth, learning and refinement stages)");
+    println!(
+        "({:.1} s; estimating these from the photos arrives with the learning and refinement stages)",
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }

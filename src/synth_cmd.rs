@@ -164,7 +164,7 @@ fn write_png(path: &Path, data: &[u8], w: u32, h: u32, color: image::ExtendedCol
         .with_context(|| format!("writing {}", path.display()))
 }
 
-fn write_images(dir: &Path, view: &str, img: &Images) -> Result<()> {
+pub fn write_images(dir: &Path, view: &str, img: &Images) -> Result<()> {
     let (w, h) = (img.width, img.height);
     write_png(&dir.join(format!("mask_{view}.png")), &img.mask, w, h, image::ExtendedColorType::L8)?;
     if let Some(d) = &img.depth {
