@@ -70,8 +70,8 @@ fn parse_shard(s: &str) -> Result<(u64, u64)> {
 }
 
 pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
-    if args.n == 0 {
-        bail!("--n must be at least 1");
+    if args.n == 0 || args.n > MAX_SAMPLES {
+        bail!("--n must be in 1–{MAX_SAMPLES}, got {}", args.n);
     }
     let layers: Vec<Layer> = args
         .render
@@ -89,6 +89,9 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     };
     if let Some(v) = &args.views {
         let names: Vec<String> = v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+        if names.is_empty() {
+            bail!("--views names no view");
+        }
         rig = rig.select(&names).map_err(anyhow::Error::msg).context("--views")?;
     }
     let shape = match args.shape.as_str() {
@@ -127,6 +130,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         }
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    remove_stale_temporaries(&args.out);
     let indices: Vec<u64> = (0..args.n).filter(|i| i % shards == shard).collect();
     let todo: Vec<u64> =
         indices.iter().copied().filter(|&i| !sample_dir(&args.out, i).join("truth.json").exists()).collect();
@@ -153,6 +157,20 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     }
     eprintln!("wrote {} samples to {} ({} skipped as complete)", todo.len(), args.out.display(), skipped);
     Ok(())
+}
+
+/// The most samples one run may ask for.
+pub const MAX_SAMPLES: u64 = 100_000_000;
+
+/// Removes sample folders a killed run left half written (`.NNNNNN.<pid>.tmp`).
+fn remove_stale_temporaries(out: &Path) {
+    let Ok(entries) = std::fs::read_dir(out) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.ends_with(".tmp") && e.path().is_dir() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 fn sample_dir(out: &Path, index: u64) -> PathBuf {

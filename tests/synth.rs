@@ -82,6 +82,8 @@ fn bad_synth_input_is_a_clear_error() {
     let out = d.join("o");
     let o = out.to_str().expect("utf8");
     assert_bad(&["synth", "--n", "0", "--out", o], "--n");
+    assert_bad(&["synth", "--n", "1000000000000", "--out", o], "--n");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--views", ","], "--views");
     assert_bad(&["synth", "--n", "1", "--out", o, "--views", "back"], "unknown view 'back'");
     assert_bad(&["synth", "--n", "1", "--out", o, "--render", "mask,xray"], "unknown render layer 'xray'");
     assert_bad(&["synth", "--n", "1", "--out", o, "--shard", "2/2"], "--shard");

@@ -140,8 +140,9 @@ impl<'a> Reader<'a> {
     fn len_checked(&mut self, what: &str, elem: usize) -> Result<usize, BinError> {
         let n = self.u32(what)? as usize;
         let left = self.bytes.len() - self.pos;
-        if n.saturating_mul(elem) > left {
-            return Err(BinError::Truncated { what: what.to_string(), needed: n * elem - left });
+        let bytes = n.saturating_mul(elem);
+        if bytes > left {
+            return Err(BinError::Truncated { what: what.to_string(), needed: bytes - left });
         }
         Ok(n)
     }
@@ -200,5 +201,31 @@ mod tests {
         r.str("s").expect("s");
         r.f32s("f").expect("f");
         assert!(matches!(r.i16s("i"), Err(BinError::Truncated { .. })));
+    }
+}
+
+#[cfg(test)]
+mod damage_tests {
+    use super::*;
+
+    #[test]
+    fn absurd_lengths_and_random_bytes_never_panic() {
+        // A length field claiming 4 billion floats: a clear truncation error.
+        let mut w = Writer::new("TEST", 1);
+        w.u32(u32::MAX);
+        let bytes = w.bytes;
+        let mut r = Reader::new(&bytes, "TEST", 1).expect("header");
+        assert!(matches!(r.f32s("huge"), Err(BinError::Truncated { .. })));
+        // Pseudo-random garbage after a valid header.
+        let mut x: u32 = 12345;
+        for len in 0..200 {
+            let mut b = Writer::new("TEST", 1).bytes;
+            for _ in 0..len {
+                x = x.wrapping_mul(1664525).wrapping_add(1013904223);
+                b.push((x >> 24) as u8);
+            }
+            let mut r = Reader::new(&b, "TEST", 1).expect("header");
+            let _ = r.str("s").and_then(|_| r.f32s("f")).and_then(|_| r.u16s("u")).and_then(|_| r.i16s("i"));
+        }
     }
 }
