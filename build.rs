@@ -9,6 +9,11 @@ fn main() {
     if model.exists() {
         println!("cargo::rustc-cfg=embedded_body_model");
     }
+    println!("cargo::rerun-if-changed=assets/regressor.bsr.gz");
+    println!("cargo::rustc-check-cfg=cfg(embedded_regressor)");
+    if std::path::Path::new("assets/regressor.bsr.gz").exists() {
+        println!("cargo::rustc-cfg=embedded_regressor");
+    }
     println!("cargo::rerun-if-changed=assets/scape.bsm.gz");
     println!("cargo::rustc-check-cfg=cfg(embedded_scape_model)");
     if std::path::Path::new("assets/scape.bsm.gz").exists() {

@@ -70,6 +70,10 @@ enum Command {
         #[command(subcommand)]
         command: crate::model_cmd::ModelCommand,
     },
+    /// Learn a regressor from rendered masks to SCAPE shape (ridge baseline so far).
+    Train(crate::learn_cmd::TrainArgs),
+    /// Evaluate a regressor on held-out renders against the baselines.
+    Eval(crate::learn_cmd::EvalArgs),
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
     Synth(crate::synth_cmd::SynthArgs),
     /// Sample a seeded person, photograph it with the default rig into ./demo-out/
@@ -110,6 +114,8 @@ pub fn run() -> Result<()> {
         Command::Bench { json, model, n } => {
             crate::bench::run(cli.body_model.as_deref(), model.as_deref(), n.max(3), json)
         }
+        Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
+        Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {

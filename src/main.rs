@@ -3,6 +3,7 @@
 
 mod bench;
 mod cli;
+mod learn_cmd;
 mod model_cmd;
 mod synth_cmd;
 

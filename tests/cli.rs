@@ -244,3 +244,38 @@ fn model_build_learns_from_a_folder_of_scans() {
         Some(&out2),
     );
 }
+
+#[test]
+fn train_and_eval_produce_the_table() {
+    let dir = scratch("train");
+    let out = dir.join("r.bsr.gz");
+    let o = bodyshape(&["train", "--n", "60", "--seed", "4", "--out", out.to_str().expect("utf8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = bodyshape(&["eval", "--n", "4", "--regressor", out.to_str().expect("utf8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let rows = v["rows"].as_array().expect("rows");
+    // Three methods for each of the two view settings.
+    assert_eq!(rows.len(), 6);
+    for r in rows {
+        for k in ["vertex_mm", "height_mm", "chest_mm", "waist_mm", "hip_mm", "volume_pct", "mass_kg"] {
+            assert!(r[k]["mean"].as_f64().is_some_and(|x| x.is_finite() && x >= 0.0), "{k} in {r}");
+        }
+    }
+    // The ridge regressor beats the mean body on vertex error even from 60 samples.
+    let vertex =
+        |m: &str| rows.iter().find(|r| r["method"] == m).and_then(|r| r["vertex_mm"]["mean"].as_f64()).expect("row");
+    assert!(vertex("ridge") < vertex("mean-body"));
+    let bad = dir.join("bad.bsr.gz");
+    std::fs::write(&bad, b"not a regressor").expect("write");
+    assert_bad_input(
+        &bodyshape(&["eval", "--n", "2", "--regressor", bad.to_str().expect("utf8")]),
+        &["bad.bsr.gz"],
+        None,
+    );
+    assert_bad_input(
+        &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
+        &["--n"],
+        Some(&dir.join("x")),
+    );
+}

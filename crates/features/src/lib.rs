@@ -12,4 +12,5 @@
 
 pub mod contour;
 pub mod descriptors;
+pub mod extract;
 pub mod shape_context;
