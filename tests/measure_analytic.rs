@@ -7,35 +7,9 @@ use bodyshape_measure::volume;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
-/// UV sphere of radius `r` (m) with `rings` × `segments` quads (poles as fans).
+/// UV sphere of radius `r` (m) centred at the origin.
 fn sphere(r: f64, rings: usize, segments: usize) -> Mesh {
-    let mut v = vec![[0.0, r as f32, 0.0]];
-    for i in 1..rings {
-        let theta = PI * i as f64 / rings as f64;
-        for j in 0..segments {
-            let phi = 2.0 * PI * j as f64 / segments as f64;
-            v.push([
-                (r * theta.sin() * phi.cos()) as f32,
-                (r * theta.cos()) as f32,
-                (r * theta.sin() * phi.sin()) as f32,
-            ]);
-        }
-    }
-    v.push([0.0, -r as f32, 0.0]);
-    let south = (v.len() - 1) as u32;
-    let at = |i: usize, j: usize| (1 + (i - 1) * segments + j % segments) as u32;
-    let mut t = Vec::new();
-    for j in 0..segments {
-        t.push([0, at(1, j + 1), at(1, j)]);
-        t.push([south, at(rings - 1, j), at(rings - 1, j + 1)]);
-    }
-    for i in 1..rings - 1 {
-        for j in 0..segments {
-            t.push([at(i, j), at(i, j + 1), at(i + 1, j)]);
-            t.push([at(i, j + 1), at(i + 1, j + 1), at(i + 1, j)]);
-        }
-    }
-    Mesh::new(v, t).expect("sphere")
+    bodyshape_geometry::primitives::uv_sphere([0.0; 3], r, rings, segments)
 }
 
 /// Closed cylinder of radius `r`, height `h` (m), axis y, base at y = 0.

@@ -5,63 +5,7 @@ use bodyshape_synth::raster::{rasterise, rasterise_all};
 use bodyshape_synth::{Camera, Rig};
 use std::f64::consts::PI;
 
-/// UV sphere (outward, closed) of radius r (m) centred at c.
-fn sphere(c: [f64; 3], r: f64, rings: usize, segments: usize) -> Mesh {
-    let mut v = vec![[c[0] as f32, (c[1] + r) as f32, c[2] as f32]];
-    for i in 1..rings {
-        let th = PI * i as f64 / rings as f64;
-        for j in 0..segments {
-            let ph = 2.0 * PI * j as f64 / segments as f64;
-            v.push([
-                (c[0] + r * th.sin() * ph.cos()) as f32,
-                (c[1] + r * th.cos()) as f32,
-                (c[2] + r * th.sin() * ph.sin()) as f32,
-            ]);
-        }
-    }
-    v.push([c[0] as f32, (c[1] - r) as f32, c[2] as f32]);
-    let south = (v.len() - 1) as u32;
-    let at = |i: usize, j: usize| (1 + (i - 1) * segments + j % segments) as u32;
-    let mut t = Vec::new();
-    for j in 0..segments {
-        t.push([0, at(1, j + 1), at(1, j)]);
-        t.push([south, at(rings - 1, j), at(rings - 1, j + 1)]);
-    }
-    for i in 1..rings - 1 {
-        for j in 0..segments {
-            t.push([at(i, j), at(i, j + 1), at(i + 1, j)]);
-            t.push([at(i, j + 1), at(i + 1, j + 1), at(i + 1, j)]);
-        }
-    }
-    Mesh::new(v, t).expect("sphere")
-}
-
-/// Axis-aligned box between `lo` and `hi` (m), two triangles a face.
-fn cuboid(lo: [f64; 3], hi: [f64; 3]) -> Mesh {
-    let p = |x: usize, y: usize, z: usize| {
-        [
-            if x == 1 { hi[0] } else { lo[0] } as f32,
-            if y == 1 { hi[1] } else { lo[1] } as f32,
-            if z == 1 { hi[2] } else { lo[2] } as f32,
-        ]
-    };
-    let v = vec![p(0, 0, 0), p(1, 0, 0), p(1, 1, 0), p(0, 1, 0), p(0, 0, 1), p(1, 0, 1), p(1, 1, 1), p(0, 1, 1)];
-    let t = vec![
-        [0, 2, 1],
-        [0, 3, 2],
-        [4, 5, 6],
-        [4, 6, 7],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 3, 7],
-        [2, 7, 6],
-        [1, 2, 6],
-        [1, 6, 5],
-        [0, 4, 7],
-        [0, 7, 3],
-    ];
-    Mesh::new(v, t).expect("box")
-}
+use bodyshape_geometry::primitives::{cuboid, uv_sphere as sphere};
 
 fn cams() -> (Camera, Camera) {
     let rig = Rig::default_rig();

@@ -3,6 +3,7 @@
 //! - [`Mesh`]: a triangle mesh in meters, world frame (y up, body faces +z; see
 //!   `CONVENTIONS.md`), counter-clockwise faces seen from outside.
 //! - [`obj`] / [`ply`]: strict readers (errors name the line and the problem) and writers.
+//! - [`primitives`]: a UV sphere and a box, closed and outward, for checks.
 //! - [`topology`]: edge adjacency and the watertightness check that volume relies on.
 //! - [`rotation`]: axis-angle, quaternions and dual quaternions (Kavan et al. 2008).
 //! - [`binio`]: the little-endian, bounds-checked binary format of the model files.
@@ -13,6 +14,7 @@ pub mod binio;
 pub mod mesh;
 pub mod obj;
 pub mod ply;
+pub mod primitives;
 pub mod rotation;
 pub mod topology;
 
