@@ -71,7 +71,7 @@ pub fn run(
     let params0 = sample::draw(&scape, &config, 1, 0);
     let mesh0 = sample::body(&scape, &params0).mesh;
     let render_mask = time(n, || {
-        sink += bodyshape_synth::raster::rasterise(&mesh0, &front).area() as f64;
+        sink += bodyshape_synth::raster::rasterise_mask(&mesh0, &front).len() as f64;
     });
     let one_sample = |i: u64, layers: &[Layer]| -> f64 {
         let params = sample::draw(&scape, &config, 1, i);
@@ -90,13 +90,20 @@ pub fn run(
     });
     // Throughput on every core (rayon), as `bodyshape synth` runs.
     let threads = rayon::current_num_threads();
+    // Median of five runs of `count` samples each.
     let throughput = |layers: &[Layer], count: u64| -> f64 {
         use rayon::prelude::*;
         faer::set_global_parallelism(faer::Par::Seq);
-        let start = Instant::now();
-        let s: f64 = (0..count).into_par_iter().map(|i| one_sample(1000 + i, layers)).sum();
-        std::hint::black_box(s);
-        count as f64 / start.elapsed().as_secs_f64()
+        let mut rates: Vec<f64> = (0..5u64)
+            .map(|run| {
+                let start = Instant::now();
+                let s: f64 = (0..count).into_par_iter().map(|i| one_sample(1000 + run * count + i, layers)).sum();
+                std::hint::black_box(s);
+                count as f64 / start.elapsed().as_secs_f64()
+            })
+            .collect();
+        rates.sort_by(f64::total_cmp);
+        rates[2]
     };
     let two_masks_per_s = throughput(&[Layer::Mask], 200);
     let rich_per_s = throughput(&[Layer::Mask, Layer::Edges, Layer::Shading], 200);

@@ -76,6 +76,32 @@ fn rasterise_with(mesh: &Mesh, camera: &Camera, cull_back_faces: bool) -> Frame 
         triangle: vec![NO_TRIANGLE; w * h],
         depth: vec![f32::INFINITY; w * h],
     };
+    for_each_covered_pixel(mesh, camera, cull_back_faces, |k, t, z| {
+        if z < frame.depth[k] {
+            frame.depth[k] = z;
+            frame.triangle[k] = t as u32;
+        }
+    });
+    frame
+}
+
+/// The binary mask alone (255 body, 0 background): the same coverage as
+/// [`rasterise`] without a depth test, which a mask does not need.
+pub fn rasterise_mask(mesh: &Mesh, camera: &Camera) -> Vec<u8> {
+    let mut mask = vec![0u8; camera.width as usize * camera.height as usize];
+    for_each_covered_pixel(mesh, camera, true, |k, _, _| mask[k] = 255);
+    mask
+}
+
+/// Calls `visit(pixel index, triangle, depth m)` for every pixel centre each drawn
+/// triangle covers under the top-left rule, depth interpolated perspective-correctly.
+fn for_each_covered_pixel(
+    mesh: &Mesh,
+    camera: &Camera,
+    cull_back_faces: bool,
+    mut visit: impl FnMut(usize, usize, f32),
+) {
+    let (w, h) = (camera.width as usize, camera.height as usize);
     let projected: Vec<Projected> = (0..mesh.vertices.len()).map(|i| camera.project(&mesh.vertex(i))).collect();
     for (t, tri) in mesh.triangles.iter().enumerate() {
         if cull_back_faces {
@@ -125,15 +151,10 @@ fn rasterise_with(mesh: &Mesh, camera: &Camera, cull_back_faces: bool) -> Frame 
                     continue;
                 }
                 let z = (area / (w0 * iza + w1 * izb + w2 * izc)) as f32;
-                let k = j * w + i;
-                if z < frame.depth[k] {
-                    frame.depth[k] = z;
-                    frame.triangle[k] = t as u32;
-                }
+                visit(j * w + i, t, z);
             }
         }
     }
-    frame
 }
 
 /// Near plane (m): triangles closer than this to the camera are not drawn.

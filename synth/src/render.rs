@@ -103,6 +103,10 @@ pub const DEPTH_EDGE_M: f32 = 0.03;
 
 /// Renders the asked-for layers of `mesh` seen by `camera` (the mask always).
 pub fn render(mesh: &Mesh, camera: &Camera, layers: &[Layer], lighting: &Lighting, background: Background) -> Images {
+    if layers.iter().all(|&l| l == Layer::Mask) {
+        let mask = crate::raster::rasterise_mask(mesh, camera);
+        return Images { width: camera.width, height: camera.height, mask, ..Default::default() };
+    }
     let frame = rasterise(mesh, camera);
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut out = Images { width: camera.width, height: camera.height, mask: frame.mask(), ..Default::default() };

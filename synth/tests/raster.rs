@@ -86,6 +86,8 @@ fn closed_meshes_render_without_holes_and_contain_their_vertices() {
             let frame = rasterise(&mesh, cam);
             let (w, h) = (cam.width as usize, cam.height as usize);
             let mask = frame.mask();
+            // The depth-free mask path covers exactly the same pixels.
+            assert_eq!(bodyshape_synth::raster::rasterise_mask(&mesh, cam), mask);
             // Enclosed background is real between a body's touching fingers, never a
             // crack: no triangle may contain the centre of an uncovered pixel.
             for k in enclosed_background(&mask, w, h) {
