@@ -18,6 +18,19 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Runs `bodyshape` and asserts success.
+fn run_ok(args: &[&str]) -> Output {
+    let o = bodyshape(args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    o
+}
+
+/// `bodyshape measure MESH --json`, parsed.
+fn measure_json(mesh: &Path) -> serde_json::Value {
+    let o = run_ok(&["measure", mesh.to_str().expect("utf8"), "--json"]);
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
 /// Asserts exit code 2, a one-line error containing every `needle`, and no file at `out`.
 fn assert_bad_input(o: &Output, needles: &[&str], out: Option<&Path>) {
     let err = stderr(o);
@@ -36,10 +49,11 @@ fn average_male_and_female_measure_plausibly() {
     let dir = scratch("avg");
     for (gender, h_range, m_range) in [("1", (1.65, 1.85), (50.0, 90.0)), ("0", (1.50, 1.70), (40.0, 75.0))] {
         let out = dir.join(format!("g{gender}.obj"));
-        let o = bodyshape(&[
+        let phenotype = format!("gender={gender}");
+        run_ok(&[
             "body",
             "--phenotype",
-            &format!("gender={gender}"),
+            &phenotype,
             "--pose",
             "a-pose",
             "--skinning",
@@ -47,10 +61,7 @@ fn average_male_and_female_measure_plausibly() {
             "--out",
             out.to_str().expect("utf8"),
         ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let o = bodyshape(&["measure", out.to_str().expect("utf8"), "--json"]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let m: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        let m = measure_json(&out);
         for key in [
             "height_m",
             "volume_l",
@@ -137,22 +148,8 @@ fn model_sample_hits_height_and_mass() {
     let dir = scratch("sample");
     for (h, m, g) in [("1.80", "85", "male"), ("1.62", "58", "female")] {
         let out = dir.join(format!("s{g}.obj"));
-        let o = bodyshape(&[
-            "model",
-            "sample",
-            "--height",
-            h,
-            "--mass",
-            m,
-            "--gender",
-            g,
-            "--out",
-            out.to_str().expect("utf8"),
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let o = bodyshape(&["measure", out.to_str().expect("utf8"), "--json"]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        run_ok(&["model", "sample", "--height", h, "--mass", m, "--gender", g, "--out", out.to_str().expect("utf8")]);
+        let v = measure_json(&out);
         let (hm, mm) = (v["height_m"].as_f64().expect("h"), v["mass_kg"].as_f64().expect("m"));
         let (ht, mt): (f64, f64) = (h.parse().expect("h"), m.parse().expect("m"));
         assert!((hm - ht).abs() <= 0.01, "height {hm} for {ht}");

@@ -97,22 +97,15 @@ fn bad_synth_input_is_a_clear_error() {
         p.to_string_lossy().into_owned()
     };
     let good = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0.0, 1.0, 4.0], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
-    assert_bad(
-        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("\"fx\": 1100", "\"fx\": -3"))],
-        "focal",
-    );
-    assert_bad(
-        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[1,0,0],[0,-1,0]", "[1,0,0],[0,1,0]"))],
-        "orthonormal",
-    );
-    assert_bad(
-        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[0,0,-1]]", "[0,0,-1]], ]"))],
-        "JSON",
-    );
-    // Camera behind the body, looking away: the body is behind it.
-    assert_bad(
-        &["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace("[0.0, 1.0, 4.0]", "[0.0, 1.0, -4.0]"))],
-        "behind the camera",
-    );
+    // (edit of the good file, expected words): focal, rotation, syntax, and a camera
+    // behind the body looking away.
+    for (from, to, needle) in [
+        ("\"fx\": 1100", "\"fx\": -3", "focal"),
+        ("[1,0,0],[0,-1,0]", "[1,0,0],[0,1,0]", "orthonormal"),
+        ("[0,0,-1]]", "[0,0,-1]], ]", "JSON"),
+        ("[0.0, 1.0, 4.0]", "[0.0, 1.0, -4.0]", "behind the camera"),
+    ] {
+        assert_bad(&["synth", "--n", "1", "--out", o, "--cameras", &cams(&good.replace(from, to))], needle);
+    }
     assert!(!out.exists() || std::fs::read_dir(&out).map(|mut r| r.next().is_none()).unwrap_or(true));
 }

@@ -164,31 +164,7 @@ mod tests {
 
     #[test]
     fn unit_cube_volume_centroid_and_placement() {
-        let v = vec![
-            [0.0, 0.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [1.0, 1.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [1.0, 0.0, 1.0],
-            [1.0, 1.0, 1.0],
-            [0.0, 1.0, 1.0],
-        ];
-        let t = vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [2, 3, 7],
-            [2, 7, 6],
-            [1, 2, 6],
-            [1, 6, 5],
-            [0, 4, 7],
-            [0, 7, 3],
-        ];
-        let mut m = Mesh::new(v, t).expect("cube");
+        let mut m = crate::primitives::cuboid([0.0; 3], [1.0; 3]);
         m.translate(Vector3::new(2.0, 3.0, -1.0));
         assert!((signed_volume(&m) - 1.0).abs() < 1e-12);
         assert!((volume_centroid(&m) - Vector3::new(2.5, 3.5, -0.5)).norm() < 1e-12);
