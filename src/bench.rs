@@ -28,6 +28,7 @@ fn time(n: usize, mut f: impl FnMut()) -> Vec<f64> {
 pub fn run(
     body_model: Option<&std::path::Path>,
     scape_model: Option<&std::path::Path>,
+    regressor: Option<&std::path::Path>,
     n: usize,
     json: bool,
 ) -> Result<()> {
@@ -83,6 +84,39 @@ pub fn run(
             .map(|(_, c)| render(&mesh, c, layers, &Lighting::default(), Background::Flat([0, 0, 0])).mask.len() as f64)
             .sum()
     };
+    // Regression: features of the two masks, then every regressor of the default set.
+    let masks: Vec<(bodyshape_synth::Camera, Vec<u8>)> = params0
+        .rig
+        .views
+        .iter()
+        .map(|(_, c)| (c.clone(), bodyshape_synth::raster::rasterise_mask(&mesh0, c)))
+        .collect();
+    let views: Vec<(&bodyshape_synth::Camera, &[u8])> = masks.iter().map(|(c, m)| (c, m.as_slice())).collect();
+    let features_two_views = time(n, || {
+        sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f[0] as f64);
+    });
+    let mut regression = serde_json::Map::new();
+    if let Ok(set) = crate::learn_cmd::load_set(regressor) {
+        for (_, reg) in set.entries.iter().filter(|(s, _)| s.views.len() == 2 && !s.known_height) {
+            let t = time(n, || {
+                if let Ok(f) = bodyshape_features::extract::mask_features(&views) {
+                    sink += reg.predict(&f[..reg.inputs().min(f.len())])[0];
+                }
+            });
+            regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
+        }
+    }
+    let mut noise_rng = sample::sample_rng(5, 5);
+    let mask_noise = time(n, || {
+        let m = bodyshape_synth::noise::perturb_mask(
+            &masks[0].1,
+            front.width,
+            front.height,
+            &bodyshape_synth::noise::MaskNoise::default(),
+            &mut noise_rng,
+        );
+        sink += m[0] as f64;
+    });
     let mut i = 0u64;
     let sample_two_masks = time(n, || {
         i += 1;
@@ -117,8 +151,10 @@ pub fn run(
         })
         .map(|kb| kb / 1024.0);
     std::hint::black_box(sink);
-    let out = serde_json::json!({
+    let mut out = serde_json::json!({
         "render_mask_front": summary(render_mask),
+        "features_two_views": summary(features_two_views),
+        "mask_noise_front": summary(mask_noise),
         "synth_sample_two_masks": summary(sample_two_masks),
         "synth_throughput": {
             "two_masks_samples_per_s": two_masks_per_s,
@@ -135,6 +171,9 @@ pub fn run(
         "vertices": model.vertex_count(),
         "threads": 1,
     });
+    if let Some(o) = out.as_object_mut() {
+        o.extend(regression);
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {

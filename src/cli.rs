@@ -61,6 +61,9 @@ enum Command {
         /// SCAPE model file (default: the embedded one).
         #[arg(long)]
         model: Option<PathBuf>,
+        /// Regressor file (default: the embedded one).
+        #[arg(long)]
+        regressor: Option<PathBuf>,
         /// Repetitions per operation.
         #[arg(long, default_value_t = 50)]
         n: usize,
@@ -70,7 +73,7 @@ enum Command {
         #[command(subcommand)]
         command: crate::model_cmd::ModelCommand,
     },
-    /// Learn a regressor from rendered masks to SCAPE shape (ridge baseline so far).
+    /// Learn regressors (ridge, kernel, mixture of experts) from rendered masks to SCAPE shape and pose.
     Train(crate::learn_cmd::TrainArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
@@ -111,8 +114,8 @@ pub fn run() -> Result<()> {
             let model = load_model(cli.body_model.as_deref())?;
             cmd_measure(&model, &mesh, density, json)
         }
-        Command::Bench { json, model, n } => {
-            crate::bench::run(cli.body_model.as_deref(), model.as_deref(), n.max(3), json)
+        Command::Bench { json, model, regressor, n } => {
+            crate::bench::run(cli.body_model.as_deref(), model.as_deref(), regressor.as_deref(), n.max(3), json)
         }
         Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),

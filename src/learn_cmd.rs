@@ -1,34 +1,56 @@
-//! `bodyshape train` and `bodyshape eval`: the regression stage (issue 5, ridge
-//! baseline so far) and its held-out evaluation table.
+//! `bodyshape train` and `bodyshape eval`: the regression stage (ridge, kernel
+//! ridge, mixture of experts) and its held-out evaluation table.
 
 use anyhow::{Context, Result, bail};
+use bodyshape_body::Pose;
 use bodyshape_features::extract::mask_features;
 use bodyshape_geometry::atomic::write_atomic;
-use bodyshape_learn::Ridge;
+use bodyshape_learn::{FitOptions, Method, Regressor};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
+use bodyshape_synth::noise::{MaskNoise, perturb_mask};
 use bodyshape_synth::render::Layer;
 use bodyshape_synth::sample::{self, SampleParams, SamplerConfig};
+use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 pub struct TrainArgs {
     /// Training samples rendered on the fly.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 4000)]
     pub n: u64,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// View settings to learn, each a comma-separated list of default-rig views,
-    /// settings separated by ';' (default: two views, and the front view alone).
-    #[arg(long, default_value = "front,side;front")]
+    /// Settings to learn, separated by ';': each a comma-separated list of default-rig
+    /// views, `+height` where the known height is an input too, and optionally
+    /// `:METHODS` to learn only those regressors for it (default: two views and the
+    /// front view alone with every regressor, both with the known height by moe).
+    #[arg(long, default_value = "front,side;front;front,side+height:moe;front+height:moe")]
     pub views: String,
+    /// Regressors to learn for every setting: ridge, kernel (RBF kernel ridge on
+    /// random Fourier features), moe (mixture of kernel experts), comma separated.
+    #[arg(long, default_value = "ridge,kernel,moe")]
+    pub regressor: String,
+    /// Feature blocks of each view: contour (resampled outline), distance (signed
+    /// outline distances on a grid), comma separated.
+    #[arg(long, default_value = "contour,distance")]
+    pub features: String,
+    /// Random Fourier features of the kernel regressors.
+    #[arg(long, default_value_t = 1000)]
+    pub fourier: usize,
+    /// Experts of the mixture.
+    #[arg(long, default_value_t = 4)]
+    pub components: usize,
+    /// Train on noise-free masks (default: ±1 px boundary noise and small holes).
+    #[arg(long)]
+    pub clean: bool,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
     /// SCAPE model file (default: the embedded one).
     #[arg(long)]
-    pub model: Option<PathBuf>,
+    pub scape: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -38,17 +60,20 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 999)]
     pub seed: u64,
     /// Regressor file written by `bodyshape train` (default: the embedded one).
-    #[arg(long)]
-    pub regressor: Option<PathBuf>,
+    #[arg(long, alias = "regressor")]
+    pub model: Option<PathBuf>,
     /// Evaluate only this view setting (comma separated); default: every setting
     /// the regressor file holds.
     #[arg(long)]
     pub views: Option<String>,
+    /// Evaluate on noise-free masks (default: ±1 px boundary noise and small holes).
+    #[arg(long)]
+    pub clean: bool,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
     #[arg(long)]
-    pub model: Option<PathBuf>,
+    pub scape: Option<PathBuf>,
 }
 
 fn parse_views(v: &str) -> Result<Rig> {
@@ -59,56 +84,303 @@ fn parse_views(v: &str) -> Result<Rig> {
     Rig::default_rig().select(&names).map_err(anyhow::Error::msg).context("--views")
 }
 
-/// Features and true β of samples `range` of dataset `seed`.
-fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64) -> Result<Vec<(SampleParams, Vec<f32>)>> {
-    let config = SamplerConfig { rig: rig.clone(), ..SamplerConfig::default() };
-    sample::stream(model, &config, seed, 0..n, &[Layer::Mask])
-        .map(|(params, images)| {
-            let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
-                params.rig.views.iter().zip(&images).map(|((_, c), (_, img))| (c, img.mask.as_slice())).collect();
-            let f = mask_features(&views).with_context(|| format!("sample {}", params.index))?;
-            Ok((params, f))
+/// The feature blocks of one view, in the order [`mask_features`] writes them:
+/// name and length.
+const FEATURE_BLOCKS: [(&str, usize); 2] = [
+    ("contour", 2 * bodyshape_features::descriptors::CONTOUR_POINTS),
+    ("distance", bodyshape_features::descriptors::DISTANCE_GRID.0 * bodyshape_features::descriptors::DISTANCE_GRID.1),
+];
+
+/// Parses a comma-separated list of [`FEATURE_BLOCKS`] names into their indices.
+fn parse_feature_blocks(list: &str) -> Result<Vec<usize>> {
+    let mut blocks: Vec<usize> = list
+        .split(',')
+        .map(|b| {
+            FEATURE_BLOCKS
+                .iter()
+                .position(|(n, _)| *n == b.trim())
+                .with_context(|| format!("unknown feature block {b:?} (known: contour, distance)"))
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    blocks.sort_unstable();
+    blocks.dedup();
+    Ok(blocks)
 }
 
-/// Magic tag and version of a regressor set file (one regressor per view setting).
-pub const SET_MAGIC: &str = "BSREGSET";
-pub const SET_VERSION: u32 = 1;
+/// What a regressor reads: calibrated views, which feature blocks of each, and
+/// optionally the known height.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Setting {
+    pub views: Vec<String>,
+    /// Indices into [`FEATURE_BLOCKS`], ascending.
+    pub blocks: Vec<usize>,
+    /// The person's height (m, standard pose) is a feature too (`--height-m`).
+    pub known_height: bool,
+}
 
-/// Reads a regressor set: `(views, ridge)` per setting.
-pub fn read_set(bytes: &[u8]) -> Result<Vec<(Vec<String>, Ridge)>> {
-    let mut r = bodyshape_geometry::binio::Reader::new(bytes, SET_MAGIC, SET_VERSION)?;
-    let n = r.u32("setting count")? as usize;
-    let mut out = Vec::new();
-    for _ in 0..n.min(64) {
-        let views: Vec<String> = r.str("views")?.split(',').map(str::to_string).collect();
-        let blob = r.u32s("ridge")?;
-        let bytes: Vec<u8> = blob.iter().flat_map(|w| w.to_le_bytes()).collect();
-        let len = r.u32("ridge length")? as usize;
-        if len > bytes.len() {
-            bail!("regressor file: ridge block shorter than its length");
+impl Setting {
+    /// `front,side`, `front,side+height`, `front#contour` (a subset of the feature
+    /// blocks), as the regressor file stores it.
+    pub fn label(&self) -> String {
+        let mut s = self.views.join(",");
+        if self.known_height {
+            s.push_str("+height");
         }
-        out.push((views, Ridge::from_bytes(&bytes[..len])?));
+        if self.blocks.len() != FEATURE_BLOCKS.len() {
+            let names: Vec<&str> = self.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect();
+            s.push('#');
+            s.push_str(&names.join(","));
+        }
+        s
     }
-    r.finish()?;
-    if out.is_empty() {
-        bail!("regressor file holds no regressor");
+
+    /// Parses [`Setting::label`]; views must be in the default rig.
+    pub fn parse(label: &str) -> Result<Self> {
+        let (rest, blocks) = match label.split_once('#') {
+            Some((r, b)) => (r, parse_feature_blocks(b)?),
+            None => (label, (0..FEATURE_BLOCKS.len()).collect()),
+        };
+        let mut parts = rest.split('+');
+        let views = parse_views(parts.next().unwrap_or(""))?.views.into_iter().map(|v| v.0).collect();
+        let mut known_height = false;
+        for input in parts {
+            match input.trim() {
+                "height" => known_height = true,
+                other => bail!("{label:?}: unknown input {other:?} (the known input is height)"),
+            }
+        }
+        Ok(Self { views, blocks, known_height })
     }
-    Ok(out)
+
+    /// Features this setting reads.
+    pub fn len(&self) -> usize {
+        self.views.len() * self.blocks.iter().map(|&b| FEATURE_BLOCKS[b].1).sum::<usize>()
+            + usize::from(self.known_height)
+    }
+
+    /// The feature vector of this setting from a sample's full-rig features and
+    /// (if needed) its height.
+    pub fn features(&self, all_views: &[f32], rig: &Rig, height_m: f64) -> Vec<f32> {
+        let per_view: usize = FEATURE_BLOCKS.iter().map(|b| b.1).sum();
+        let mut f = Vec::with_capacity(self.len());
+        for name in &self.views {
+            if let Some(k) = rig.views.iter().position(|v| &v.0 == name) {
+                let view = &all_views[k * per_view..((k + 1) * per_view).min(all_views.len())];
+                let mut start = 0;
+                for (b, (_, len)) in FEATURE_BLOCKS.iter().enumerate() {
+                    if self.blocks.contains(&b) {
+                        f.extend_from_slice(&view[start..(start + len).min(view.len())]);
+                    }
+                    start += len;
+                }
+            }
+        }
+        if self.known_height {
+            f.push(height_m as f32);
+        }
+        f
+    }
 }
 
-fn write_set(set: &[(Vec<String>, Ridge)]) -> Vec<u8> {
+/// Seed offset of the mask-noise stream, so noise is independent of the sample.
+const NOISE_STREAM: u64 = 0x006E_6F69_7365;
+
+/// One rendered sample as the learning stage sees it.
+pub struct Example {
+    pub params: SampleParams,
+    /// Features of every view of the rig, view by view.
+    pub features: Vec<f32>,
+    /// Seconds spent extracting the features.
+    pub feature_seconds: f64,
+}
+
+/// Features of samples `0..n` of dataset `seed` in every view of `rig`, the masks
+/// perturbed by `noise` (seeded by the sample) when given.
+fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64, noise: Option<MaskNoise>) -> Result<Vec<Example>> {
+    let config = SamplerConfig { rig: rig.clone(), ..SamplerConfig::default() };
+    let progress = indicatif::ProgressBar::new(n).with_style(
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    progress.set_message(format!("rendering seed {seed}"));
+    let out = sample::stream(model, &config, seed, 0..n, &[Layer::Mask])
+        .map(|(params, images)| {
+            let mut rng = sample::sample_rng(seed ^ NOISE_STREAM, params.index);
+            let masks: Vec<Vec<u8>> = params
+                .rig
+                .views
+                .iter()
+                .zip(&images)
+                .map(|((_, c), (_, img))| match &noise {
+                    Some(z) => perturb_mask(&img.mask, c.width, c.height, z, &mut rng),
+                    None => img.mask.clone(),
+                })
+                .collect();
+            let started = std::time::Instant::now();
+            let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
+                params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
+            let features = mask_features(&views).with_context(|| format!("sample {}", params.index))?;
+            let feature_seconds = started.elapsed().as_secs_f64();
+            progress.inc(1);
+            Ok(Example { params, features, feature_seconds })
+        })
+        .collect::<Result<Vec<_>>>();
+    progress.finish_and_clear();
+    out
+}
+
+/// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
+/// rotations per joint (rad; joint 0's is the rotation about the vertical) and the
+/// root translation (m).
+pub fn targets(params: &SampleParams, components: usize) -> Vec<f64> {
+    let mut t = params.beta.clone().unwrap_or_else(|| vec![0.0; components]);
+    t.extend(params.pose.axis_angle.iter().flat_map(|a| [a.x, a.y, a.z]));
+    t.extend(params.pose.root_translation.iter());
+    t
+}
+
+/// β and pose out of a [`targets`] vector.
+pub fn split_targets(t: &[f64], components: usize, joints: usize) -> (Vec<f64>, Pose) {
+    let mut pose = Pose::rest(joints);
+    for (j, a) in pose.axis_angle.iter_mut().enumerate() {
+        let k = components + 3 * j;
+        if k + 2 < t.len() {
+            *a = Vector3::new(t[k], t[k + 1], t[k + 2]);
+        }
+    }
+    let r = components + 3 * joints;
+    if r + 2 < t.len() {
+        pose.root_translation = Vector3::new(t[r], t[r + 1], t[r + 2]);
+    }
+    (t[..components.min(t.len())].to_vec(), pose)
+}
+
+/// Stature as a linear function of β, `h ≈ a·β + b` (least squares over the
+/// training bodies), and the direction `g = Σ a / (aᵀ Σ a)` (Σ the PCA prior's
+/// covariance) along which a known height moves β: conditioning a Gaussian with
+/// covariance Σ on the linear observation `a·β = h − b`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeightModel {
+    pub gradient: Vec<f64>,
+    pub offset: f64,
+    pub direction: Vec<f64>,
+}
+
+impl HeightModel {
+    /// Fits on β `[N][K]` and statures `[N]` (m), with the prior covariance `[K × K]`.
+    pub fn fit(betas: &[Vec<f64>], heights: &[f64], prior_covariance: &[f64]) -> Result<Self> {
+        let x: Vec<Vec<f32>> = betas.iter().map(|b| b.iter().map(|&v| v as f32).collect()).collect();
+        let y: Vec<Vec<f64>> = heights.iter().map(|&h| vec![h]).collect();
+        let k = betas.first().map_or(0, Vec::len);
+        let ridge = Regressor::least_squares(&x, &y)?;
+        // Undo the standardisations: h = mean_h + scale_h (w₀ + Σ w_j (β_j − μ_j)/s_j).
+        let (map, head) = (&ridge.map, &ridge.heads[0]);
+        let (th, ts) = (ridge.target_mean[0], ridge.target_scale[0]);
+        let gradient: Vec<f64> = (0..k).map(|j| ts * head[1 + j] as f64 / map.scale[j]).collect();
+        let offset = th + ts * head[0] as f64 - (0..k).map(|j| gradient[j] * map.mean[j]).sum::<f64>();
+        let sa: Vec<f64> = (0..k).map(|r| (0..k).map(|c| prior_covariance[r * k + c] * gradient[c]).sum()).collect();
+        let asa: f64 = gradient.iter().zip(&sa).map(|(a, b)| a * b).sum();
+        if !(asa.is_finite() && asa > 0.0) {
+            bail!("stature does not depend on β in this model");
+        }
+        Ok(Self { gradient, offset, direction: sa.iter().map(|v| v / asa).collect() })
+    }
+
+    /// β moved so its body's stature is `height_m`: Newton steps along the
+    /// direction, each measuring the rebuilt body.
+    pub fn condition(&self, model: &ScapeModel, params: &SampleParams, beta: &[f64], height_m: f64) -> Vec<f64> {
+        let mut b = beta.to_vec();
+        for _ in 0..2 {
+            let p = SampleParams { beta: Some(b.clone()), phenotype: None, ..params.clone() };
+            let dh = height_m - standard_height(model, &p);
+            b.iter_mut().zip(&self.direction).for_each(|(v, g)| *v += g * dh);
+        }
+        b
+    }
+}
+
+/// Magic tag and version of a regressor set file (regressors per view setting).
+pub const SET_MAGIC: &str = "BSREGSET";
+pub const SET_VERSION: u32 = 2;
+
+/// One regressor of a set: what it reads and the model.
+pub type SetEntry = (Setting, Regressor);
+
+/// The regressors of a file and the stature model the known-height settings use.
+#[derive(Debug)]
+pub struct RegressorSet {
+    pub entries: Vec<SetEntry>,
+    pub height: Option<HeightModel>,
+}
+
+/// Reads a regressor set.
+pub fn read_set(bytes: &[u8]) -> Result<RegressorSet> {
+    let mut r = bodyshape_geometry::binio::Reader::new(bytes, SET_MAGIC, SET_VERSION)?;
+    let n = r.u32("entry count")? as usize;
+    if n == 0 || n > 64 {
+        bail!("regressor file: {n} entries (expected 1 to 64)");
+    }
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let setting = Setting::parse(&r.str("setting")?)?;
+        let blob = r.u32s("regressor")?;
+        let bytes: Vec<u8> = blob.iter().flat_map(|w| w.to_le_bytes()).collect();
+        let len = r.u32("regressor length")? as usize;
+        if len > bytes.len() {
+            bail!("regressor file: a regressor block is shorter than its length");
+        }
+        let reg = Regressor::from_bytes(&bytes[..len])?;
+        let expected = setting.len();
+        if reg.inputs() != expected {
+            bail!(
+                "regressor file: a {} regressor reads {} features, its setting {} needs {expected}",
+                reg.method.name(),
+                reg.inputs(),
+                setting.label()
+            );
+        }
+        out.push((setting, reg));
+    }
+    let height = match r.u32("height model flag")? {
+        0 => None,
+        _ => {
+            let (gradient, direction) = (r.f32s("height gradient")?, r.f32s("height direction")?);
+            let offset = r.f64("height offset")?;
+            if gradient.len() != direction.len() || gradient.iter().chain(&direction).any(|v| !v.is_finite()) {
+                bail!("regressor file: malformed height model");
+            }
+            let f = |v: Vec<f32>| v.into_iter().map(f64::from).collect();
+            Some(HeightModel { gradient: f(gradient), offset, direction: f(direction) })
+        }
+    };
+    r.finish()?;
+    if out.iter().any(|(s, _)| s.known_height) && height.is_none() {
+        bail!("regressor file: known-height regressors without a height model");
+    }
+    Ok(RegressorSet { entries: out, height })
+}
+
+fn write_set(set: &[SetEntry], height: Option<&HeightModel>) -> Vec<u8> {
     let mut w = bodyshape_geometry::binio::Writer::new(SET_MAGIC, SET_VERSION);
     w.u32(set.len() as u32);
-    for (views, ridge) in set {
-        w.str(&views.join(","));
-        let mut bytes = ridge.to_bytes();
+    for (setting, reg) in set {
+        w.str(&setting.label());
+        let mut bytes = reg.to_bytes();
         let len = bytes.len();
         bytes.resize(len.div_ceil(4) * 4, 0);
         let words: Vec<u32> = bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
         w.u32s(&words);
         w.u32(len as u32);
+    }
+    match height {
+        None => w.u32(0),
+        Some(h) => {
+            w.u32(1);
+            let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+            w.f32s(&f(&h.gradient));
+            w.f32s(&f(&h.direction));
+            w.f64(h.offset);
+        }
     }
     w.bytes
 }
@@ -119,10 +391,10 @@ const EMBEDDED: Option<&[u8]> = Some(include_bytes!("../assets/regressor.bsr.gz"
 const EMBEDDED: Option<&[u8]> = None;
 
 /// The regressor set from `path` or the embedded default.
-pub fn load_set(path: Option<&Path>) -> Result<Vec<(Vec<String>, Ridge)>> {
+pub fn load_set(path: Option<&Path>) -> Result<RegressorSet> {
     let bytes = match path {
         Some(p) => std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?,
-        None => EMBEDDED.context("this binary was built without assets/regressor.bsr.gz; run `bodyshape train` and rebuild, or pass --regressor FILE")?.to_vec(),
+        None => EMBEDDED.context("this binary was built without assets/regressor.bsr.gz; run `bodyshape train` and rebuild, or pass --model FILE")?.to_vec(),
     };
     let name = path.map_or("embedded regressor".to_string(), |p| p.display().to_string());
     let raw = bodyshape_geometry::binio::gunzip(&bytes)
@@ -130,50 +402,133 @@ pub fn load_set(path: Option<&Path>) -> Result<Vec<(Vec<String>, Ridge)>> {
     read_set(&raw).with_context(|| name.clone())
 }
 
+/// The fitting options for `n` examples of `outputs` targets of which the first
+/// `components` are β: β counts fully in validation, each pose target a quarter.
+fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOptions {
+    let weights = (0..outputs).map(|c| if c < components { 1.0 } else { 0.25 }).collect();
+    FitOptions {
+        fourier: args.fourier,
+        components: args.components.max(1),
+        output_weights: Some(weights),
+        seed: args.seed,
+        ..FitOptions::default()
+    }
+}
+
 pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n < 50 {
         bail!("--n must be at least 50");
     }
-    let settings: Vec<Rig> = args.views.split(';').map(parse_views).collect::<Result<_>>()?;
-    let model = crate::model_cmd::load_scape(args.model.as_deref(), crate::cli::load_model(body_model)?)?;
+    let parse_methods = |list: &str| -> Result<Vec<Method>> {
+        list.split(',')
+            .map(|m| Method::parse(m.trim()).with_context(|| format!("regressor {m:?}: expected ridge, kernel or moe")))
+            .collect()
+    };
+    let default_methods = parse_methods(&args.regressor).context("--regressor")?;
+    // Each `--views` item: VIEWS[+height][:METHODS].
+    let settings: Vec<(Setting, Vec<Method>)> = args
+        .views
+        .split(';')
+        .map(|item| -> Result<(Setting, Vec<Method>)> {
+            let (label, methods) = match item.split_once(':') {
+                Some((l, m)) => (l, parse_methods(m)?),
+                None => (item, default_methods.clone()),
+            };
+            let mut setting = Setting::parse(label)?;
+            setting.blocks = parse_feature_blocks(&args.features).context("--features")?;
+            Ok((setting, methods))
+        })
+        .collect::<Result<_>>()
+        .context("--views")?;
+    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
     let started = std::time::Instant::now();
     let all = Rig::default_rig();
-    eprintln!("rendering {} training samples (seed {}) and extracting features", args.n, args.seed);
-    let data = dataset(&model, &all, args.seed, args.n)?;
+    let noise = (!args.clean).then(MaskNoise::default);
+    eprintln!(
+        "rendering {} training samples (seed {}, {} masks) and extracting features",
+        args.n,
+        args.seed,
+        if args.clean { "clean" } else { "noisy" }
+    );
+    let data = dataset(&model, &all, args.seed, args.n, noise)?;
+    let k = model.components();
+    let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k)).collect();
+    // Heights (m) of the standard-pose bodies, where a setting takes the known height.
+    let heights: Vec<f64> = if settings.iter().any(|(s, _)| s.known_height) {
+        eprintln!("[{:.1}s] measuring heights for the known-height settings", started.elapsed().as_secs_f64());
+        data.par_iter().map(|d| standard_height(&model, &d.params)).collect()
+    } else {
+        vec![0.0; data.len()]
+    };
+    let height_model = if settings.iter().any(|(s, _)| s.known_height) {
+        let betas: Vec<Vec<f64>> = data.iter().map(|d| d.params.beta.clone().unwrap_or_default()).collect();
+        Some(HeightModel::fit(&betas, &heights, &model.shape.prior_covariance)?)
+    } else {
+        None
+    };
     let mut set = Vec::new();
-    for rig in &settings {
-        let names: Vec<String> = rig.views.iter().map(|v| v.0.clone()).collect();
+    for (setting, methods) in &settings {
+        let names = setting.label();
         // Features of a setting: the listed views' blocks of the full-rig features.
-        let x: Vec<Vec<f32>> = data.iter().map(|d| select_views(&d.1, &all, &names)).collect();
-        let y: Vec<Vec<f64>> = data.iter().map(|d| d.0.beta.clone().unwrap_or_default()).collect();
-        eprintln!(
-            "[{:.1}s] {}: ridge regression, {} features → {} shape coefficients",
-            started.elapsed().as_secs_f64(),
-            names.join("+"),
-            x[0].len(),
-            y[0].len()
-        );
-        let mut ridge = Ridge::fit_validated(&x, &y, &[1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0], 0.15)?;
-        ridge.info = serde_json::json!({ "method": "ridge", "views": names, "features": "contour+distance", "n": args.n, "seed": args.seed }).to_string();
-        set.push((names, ridge));
+        let x: Vec<Vec<f32>> =
+            data.iter().zip(&heights).map(|(d, &h)| setting.features(&d.features, &all, h)).collect();
+        // The mixture's experts use the bandwidth validated for the kernel regressor.
+        let mut kernel_sigma_factor: Option<f64> = None;
+        for &method in methods {
+            let t0 = std::time::Instant::now();
+            eprintln!(
+                "[{:.1}s] {}: {} regression, {} features → {} targets",
+                started.elapsed().as_secs_f64(),
+                names,
+                method.name(),
+                x[0].len(),
+                y[0].len()
+            );
+            let mut opts = fit_options(&args, y[0].len(), k);
+            if let (Method::Mixture, Some(f)) = (method, kernel_sigma_factor) {
+                opts.sigma_factors = vec![f];
+            }
+            let mut reg = Regressor::fit(method, &x, &y, &opts)?;
+            if method == Method::Kernel {
+                kernel_sigma_factor = Some(reg.map.sigma / (reg.map.principal.max(1) as f64).sqrt());
+            }
+            reg.info = serde_json::json!({
+                "method": method.name(), "views": setting.views, "known_height": setting.known_height,
+                "features": setting.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect::<Vec<_>>(),
+                "n": args.n, "seed": args.seed, "mask_noise": !args.clean,
+                "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation": 3 },
+                "lambda_linear": reg.lambda_linear, "lambda_kernel": reg.lambda_kernel, "sigma": reg.map.sigma,
+                "fit_seconds": t0.elapsed().as_secs_f64(),
+            })
+            .to_string();
+            eprintln!(
+                "    λ_linear {} λ_kernel {} σ {:.2} ({:.1}s)",
+                reg.lambda_linear,
+                reg.lambda_kernel,
+                reg.map.sigma,
+                t0.elapsed().as_secs_f64()
+            );
+            set.push((setting.clone(), reg));
+        }
     }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     }
-    write_atomic(&args.out, &bodyshape_geometry::binio::gzip(&write_set(&set)))
+    write_atomic(&args.out, &bodyshape_geometry::binio::gzip(&write_set(&set, height_model.as_ref())))
         .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!("[{:.1}s] wrote {}", started.elapsed().as_secs_f64(), args.out.display());
     Ok(())
 }
 
-/// The feature blocks of `names` out of features computed for every view of `rig`.
-fn select_views(features: &[f32], rig: &Rig, names: &[String]) -> Vec<f32> {
-    let per_view = features.len() / rig.views.len().max(1);
-    names
+/// Height (m) of a sample's body in the standard measurement pose: its top, the
+/// lowest vertex standing on y = 0.
+fn standard_height(model: &ScapeModel, params: &SampleParams) -> f64 {
+    let mesh = sample::standard_body(model, params).mesh;
+    let (lo, hi) = mesh
+        .vertices
         .iter()
-        .filter_map(|n| rig.views.iter().position(|v| &v.0 == n))
-        .flat_map(|k| features[k * per_view..(k + 1) * per_view].iter().copied())
-        .collect()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[1] as f64), hi.max(v[1] as f64)));
+    hi - lo
 }
 
 /// Mean, median and 90th percentile of absolute errors.
@@ -183,122 +538,258 @@ fn stats(mut v: Vec<f64>) -> serde_json::Value {
     serde_json::json!({ "mean": v.iter().sum::<f64>() / v.len() as f64, "median": q(0.5), "p90": q(0.9) })
 }
 
-/// A method's shape prediction for held-out case i.
+/// A method's prediction (a [`targets`] vector) for held-out case i.
 type Predictor<'a> = Box<dyn Fn(usize) -> Vec<f64> + Sync + 'a>;
+
+/// Angle (rad) between two axis-angle rotations.
+fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let (qa, qb) = (UnitQuaternion::from_scaled_axis(*a), UnitQuaternion::from_scaled_axis(*b));
+    qa.angle_to(&qb)
+}
+
+/// Errors of one case: vertex, height, chest, waist, hip (mm), volume (%), mass
+/// (kg), pose (deg, mean over the varied joints), yaw (deg), translation (mm),
+/// seconds.
+fn case_errors(
+    model: &ScapeModel,
+    truth: &(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements),
+    prediction: &[f64],
+    varied: &[usize],
+    seconds: f64,
+) -> Result<[f64; 11]> {
+    let (tp, tb, t) = truth;
+    let (beta, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
+    let p = SampleParams { beta: Some(beta), phenotype: None, ..tp.clone() };
+    let body = sample::standard_body(model, &p);
+    let m = measure_body(&body.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
+    let vertex = body.mesh.vertices_f64().iter().zip(tb.mesh.vertices_f64()).map(|(a, b)| (a - b).norm()).sum::<f64>()
+        / body.mesh.vertices.len() as f64;
+    let d = |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)).abs() * 1e3;
+    let pose_deg = varied.iter().map(|&j| rotation_error(&pose.axis_angle[j], &tp.pose.axis_angle[j])).sum::<f64>()
+        / varied.len().max(1) as f64
+        * 180.0
+        / std::f64::consts::PI;
+    let yaw_deg = (pose.axis_angle[0].y - tp.pose.axis_angle[0].y).abs() * 180.0 / std::f64::consts::PI;
+    let dt = pose.root_translation - tp.pose.root_translation;
+    Ok([
+        vertex * 1e3,
+        (m.height_m - t.height_m).abs() * 1e3,
+        d(m.chest_circ_m, t.chest_circ_m),
+        d(m.waist_circ_m, t.waist_circ_m),
+        d(m.hip_circ_m, t.hip_circ_m),
+        (m.volume_l - t.volume_l).abs() / t.volume_l * 100.0,
+        (m.mass_kg - t.mass_kg).abs(),
+        pose_deg,
+        yaw_deg,
+        (dt.x * dt.x + dt.z * dt.z).sqrt() * 1e3,
+        seconds,
+    ])
+}
+
+/// Names of the [`case_errors`] columns as the eval JSON has them.
+const COLUMNS: [&str; 10] = [
+    "vertex_mm",
+    "height_mm",
+    "chest_mm",
+    "waist_mm",
+    "hip_mm",
+    "volume_pct",
+    "mass_kg",
+    "pose_deg",
+    "yaw_deg",
+    "translation_mm",
+];
 
 pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n == 0 {
         bail!("--n must be at least 1");
     }
-    let mut set = load_set(args.regressor.as_deref())?;
+    let RegressorSet { entries: mut set, height: height_model } = load_set(args.model.as_deref())?;
     if let Some(v) = &args.views {
         let wanted: Vec<String> = parse_views(v)?.views.into_iter().map(|x| x.0).collect();
-        set.retain(|(views, _)| *views == wanted);
+        set.retain(|(setting, _)| setting.views == wanted);
         if set.is_empty() {
             bail!("--views {v}: the regressor file has no regressor for this view setting");
         }
     }
-    let model = crate::model_cmd::load_scape(args.model.as_deref(), crate::cli::load_model(body_model)?)?;
+    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let (k, joints) = (model.components(), model.body.skeleton.len());
+    if let Some((_, r)) = set.iter().find(|(_, r)| r.outputs != k + 3 * joints + 3) {
+        bail!(
+            "the regressor predicts {} targets, this SCAPE model needs {} (β {k}, pose {}): retrain it with `bodyshape train`",
+            r.outputs,
+            k + 3 * joints + 3,
+            3 * joints + 3
+        );
+    }
     let all = Rig::default_rig();
-    // Baseline: linear map from true (height, mass) to β, fitted on training seeds.
-    let train_set = dataset(&model, &all, 1, (args.n * 4).clamp(50, 400))?;
-    let truth_hm = |p: &SampleParams| -> Result<(f64, f64)> {
-        let m = measure_body(&sample::standard_body(&model, p).mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
-        Ok((m.height_m, m.mass_kg))
+    let config = SamplerConfig::default();
+    let standard = |p: &SampleParams| -> Result<(bodyshape_body::Body, bodyshape_measure::Measurements)> {
+        let b = sample::standard_body(&model, p);
+        let m = measure_body(&b.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
+        Ok((b, m))
     };
-    let hm_x: Vec<Vec<f32>> =
-        train_set.par_iter().map(|(p, _)| truth_hm(p).map(|(h, m)| vec![h as f32, m as f32])).collect::<Result<_>>()?;
-    let hm_y: Vec<Vec<f64>> = train_set.iter().map(|(p, _)| p.beta.clone().unwrap_or_default()).collect();
-    let hm_ridge = Ridge::fit(&hm_x, &hm_y, 1e-6)?;
-    eprintln!("evaluating on {} held-out samples (seed {})", args.n, args.seed);
-    let test = dataset(&model, &all, args.seed, args.n)?;
-    let truths: Vec<(bodyshape_body::Body, bodyshape_measure::Measurements)> = test
+    // Baselines, fitted on training seed 1: the mean body (prior mean β, mean pose)
+    // and a linear map from true (height, mass) to every target (Bartol et al. 2022).
+    let train_params: Vec<SampleParams> =
+        (0..(args.n * 4).clamp(50, 1000)).map(|i| sample::draw(&model, &config, 1, i)).collect();
+    let hm_x: Vec<Vec<f32>> = train_params
         .par_iter()
-        .map(|(p, _)| {
-            let b = sample::standard_body(&model, p);
-            let m = measure_body(&b.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
-            Ok((b, m))
-        })
+        .map(|p| standard(p).map(|(_, m)| vec![m.height_m as f32, m.mass_kg as f32]))
         .collect::<Result<_>>()?;
+    let hm_y: Vec<Vec<f64>> = train_params.iter().map(|p| targets(p, k)).collect();
+    let hm = Regressor::least_squares(&hm_x, &hm_y)?;
+    let mut mean_targets: Vec<f64> =
+        (0..hm_y[0].len()).map(|c| hm_y.iter().map(|t| t[c]).sum::<f64>() / hm_y.len() as f64).collect();
+    mean_targets[..k].copy_from_slice(&model.shape.prior_mean);
+    eprintln!(
+        "evaluating on {} held-out samples (seed {}, {} masks)",
+        args.n,
+        args.seed,
+        if args.clean { "clean" } else { "noisy" }
+    );
+    let test = dataset(&model, &all, args.seed, args.n, (!args.clean).then(MaskNoise::default))?;
+    let truths: Vec<(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements)> =
+        test.par_iter().map(|e| standard(&e.params).map(|(b, m)| (e.params.clone(), b, m))).collect::<Result<_>>()?;
+    let varied: Vec<usize> =
+        (1..joints).filter(|&j| truths.iter().any(|t| t.0.pose.axis_angle[j].norm() > 1e-9)).collect();
+    let (truths, height_model, model) = (&truths, height_model.as_ref(), &model);
+    let mut settings: Vec<Setting> = Vec::new();
+    for (setting, _) in &set {
+        if !settings.contains(setting) {
+            settings.push(setting.clone());
+        }
+    }
     let mut table = Vec::new();
-    for (views, ridge) in &set {
-        let methods: Vec<(&str, Predictor<'_>)> = vec![
-            ("ridge", Box::new(|i: usize| ridge.predict(&select_views(&test[i].1, &all, views)))),
-            ("mean-body", Box::new(|_| model.shape.prior_mean.clone())),
-            (
-                "height-mass-linear",
-                Box::new(|i: usize| hm_ridge.predict(&[truths[i].1.height_m as f32, truths[i].1.mass_kg as f32])),
-            ),
-        ];
-        for (method, predict) in &methods {
-            let rows: Vec<[f64; 8]> = (0..test.len())
+    let (test, all) = (&test, &all);
+    for setting in &settings {
+        let views = &setting.views;
+        let mut methods: Vec<(&str, bool, Predictor<'_>)> = set
+            .iter()
+            .filter(|(s, _)| s == setting)
+            .map(|(_, reg)| -> (&str, bool, Predictor<'_>) {
+                (
+                    reg.method.name(),
+                    true,
+                    Box::new(move |i: usize| {
+                        let h = truths[i].2.height_m;
+                        let mut t = reg.predict(&setting.features(&test[i].features, all, h));
+                        if let (true, Some(hm)) = (setting.known_height, height_model) {
+                            let b = hm.condition(model, &truths[i].0, &t[..k], h);
+                            t[..k].copy_from_slice(&b);
+                        }
+                        t
+                    }),
+                )
+            })
+            .collect();
+        methods.push(("mean-body", false, Box::new(|_| mean_targets.clone())));
+        methods.push((
+            "height-mass-linear",
+            false,
+            Box::new(|i: usize| hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32])),
+        ));
+        for (method, uses_images, predict) in &methods {
+            let rows: Vec<[f64; 11]> = (0..test.len())
                 .into_par_iter()
-                .map(|i| -> Result<[f64; 8]> {
+                .map(|i| {
                     let started = std::time::Instant::now();
-                    let beta = predict(i);
-                    let seconds = started.elapsed().as_secs_f64();
-                    let p = SampleParams { beta: Some(beta), phenotype: None, ..test[i].0.clone() };
-                    let body = sample::standard_body(&model, &p);
-                    let m = measure_body(&body.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
-                    let (tb, t) = &truths[i];
-                    let vertex = body
-                        .mesh
-                        .vertices_f64()
-                        .iter()
-                        .zip(tb.mesh.vertices_f64())
-                        .map(|(a, b)| (a - b).norm())
-                        .sum::<f64>()
-                        / body.mesh.vertices.len() as f64;
-                    let d =
-                        |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)).abs() * 1e3;
-                    Ok([
-                        vertex * 1e3,
-                        (m.height_m - t.height_m).abs() * 1e3,
-                        d(m.chest_circ_m, t.chest_circ_m),
-                        d(m.waist_circ_m, t.waist_circ_m),
-                        d(m.hip_circ_m, t.hip_circ_m),
-                        (m.volume_l - t.volume_l).abs() / t.volume_l * 100.0,
-                        (m.mass_kg - t.mass_kg).abs(),
-                        seconds,
-                    ])
+                    let prediction = predict(i);
+                    let mut seconds = started.elapsed().as_secs_f64();
+                    if *uses_images {
+                        seconds += test[i].feature_seconds * views.len() as f64 / all.views.len() as f64;
+                    }
+                    case_errors(model, &truths[i], &prediction, &varied, seconds)
                 })
                 .collect::<Result<_>>()?;
             let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
-            let mut secs = col(7);
+            let mut secs = col(10);
             secs.sort_by(f64::total_cmp);
-            table.push(serde_json::json!({
-                "method": method, "views": views, "refined": false, "input": "mask",
-                "vertex_mm": stats(col(0)), "height_mm": stats(col(1)), "chest_mm": stats(col(2)),
-                "waist_mm": stats(col(3)), "hip_mm": stats(col(4)), "volume_pct": stats(col(5)),
-                "mass_kg": stats(col(6)), "seconds_per_case": { "median": secs[secs.len() / 2] },
-            }));
+            let inputs: Vec<&str> = if setting.known_height { vec!["height"] } else { vec![] };
+            let mut row = serde_json::json!({
+                "method": method, "views": views, "known_inputs": inputs, "refined": false, "input": "mask",
+                "mask_noise": !args.clean,
+            });
+            for (c, name) in COLUMNS.iter().enumerate() {
+                row[*name] = stats(col(c));
+            }
+            row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
+            table.push(row);
         }
     }
     let doc = serde_json::json!({ "n": args.n, "seed": args.seed, "rows": table });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
-        println!(
-            "{:<20} {:<11} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            "method (MAE)", "views", "vertex mm", "height mm", "chest mm", "waist mm", "hip mm", "volume %", "mass kg"
-        );
-        for r in &table {
-            let g = |k: &str| r[k]["mean"].as_f64().unwrap_or(f64::NAN);
-            let v: Vec<&str> =
-                r["views"].as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect()).unwrap_or_default();
-            println!(
-                "{:<20} {:<11} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.2} {:>9.2}",
-                r["method"].as_str().unwrap_or(""),
-                v.join("+"),
-                g("vertex_mm"),
-                g("height_mm"),
-                g("chest_mm"),
-                g("waist_mm"),
-                g("hip_mm"),
-                g("volume_pct"),
-                g("mass_kg")
-            );
-        }
+        print_table(&table);
     }
     Ok(())
+}
+
+/// The eval table for people: mean absolute errors, one row per method and setting.
+fn print_table(table: &[serde_json::Value]) {
+    println!(
+        "{:<19} {:<17} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>6}",
+        "method (MAE)",
+        "views",
+        "vert mm",
+        "hgt mm",
+        "chst mm",
+        "wst mm",
+        "hip mm",
+        "vol %",
+        "mass kg",
+        "pose °",
+        "yaw °",
+        "ms"
+    );
+    for r in table {
+        let g = |k: &str| r[k]["mean"].as_f64().unwrap_or(f64::NAN);
+        let mut v: Vec<&str> =
+            r["views"].as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect()).unwrap_or_default();
+        v.extend(r["known_inputs"].as_array().into_iter().flatten().filter_map(|x| x.as_str()));
+        println!(
+            "{:<19} {:<17} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.2} {:>7.2} {:>7.2} {:>6.2} {:>6.2}",
+            r["method"].as_str().unwrap_or(""),
+            v.join("+"),
+            g("vertex_mm"),
+            g("height_mm"),
+            g("chest_mm"),
+            g("waist_mm"),
+            g("hip_mm"),
+            g("volume_pct"),
+            g("mass_kg"),
+            g("pose_deg"),
+            g("yaw_deg"),
+            r["seconds_per_case"]["median"].as_f64().unwrap_or(f64::NAN) * 1e3
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_round_trip_and_select_their_features() {
+        let rig = Rig::default_rig();
+        for label in ["front,side", "front+height", "side#contour", "front,side+height#distance"] {
+            let s = Setting::parse(label).expect("parses");
+            assert_eq!(s.label(), label);
+            // Full-rig features: view k's block b filled with 10k + b.
+            let all: Vec<f32> = (0..2)
+                .flat_map(|k| {
+                    FEATURE_BLOCKS.iter().enumerate().flat_map(move |(b, (_, n))| vec![(10 * k + b) as f32; *n])
+                })
+                .collect();
+            let f = s.features(&all, &rig, 1.75);
+            assert_eq!(f.len(), s.len(), "{label}");
+            assert_eq!(f.last() == Some(&1.75), s.known_height, "{label}");
+            let side_contour = f.contains(&10.0);
+            assert_eq!(side_contour, s.views.contains(&"side".to_string()) && s.blocks.contains(&0), "{label}");
+        }
+        assert!(Setting::parse("front+weight").is_err());
+        assert!(Setting::parse("top").is_err());
+        assert!(Setting::parse("front#colour").is_err());
+    }
 }

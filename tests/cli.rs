@@ -248,16 +248,28 @@ fn train_and_eval_produce_the_table() {
     let out = dir.join("r.bsr.gz");
     let o = bodyshape(&["train", "--n", "60", "--seed", "4", "--out", out.to_str().expect("utf8")]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = bodyshape(&["eval", "--n", "4", "--regressor", out.to_str().expect("utf8"), "--json"]);
+    let o = bodyshape(&["eval", "--n", "4", "--model", out.to_str().expect("utf8"), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let rows = v["rows"].as_array().expect("rows");
-    // Three methods for each of the two view settings.
-    assert_eq!(rows.len(), 6);
+    // Three regressors and two baselines for each of the two view settings; moe (and
+    // the baselines) for the same two settings with the known height.
+    let methods: Vec<&str> = rows.iter().filter_map(|r| r["method"].as_str()).collect();
+    assert_eq!(methods.len(), 16, "{methods:?}");
+    for (m, count) in [("ridge", 2), ("kernel", 2), ("moe", 4), ("mean-body", 4), ("height-mass-linear", 4)] {
+        assert_eq!(methods.iter().filter(|x| **x == m).count(), count, "{m} in {methods:?}");
+    }
+    // A known height is met by the conditioned estimate.
+    for r in rows.iter().filter(|r| r["known_inputs"][0] == "height" && r["method"] == "moe") {
+        assert!(r["height_mm"]["mean"].as_f64().expect("height") < 0.5, "{r}");
+    }
     for r in rows {
-        for k in ["vertex_mm", "height_mm", "chest_mm", "waist_mm", "hip_mm", "volume_pct", "mass_kg"] {
+        for k in
+            ["vertex_mm", "height_mm", "chest_mm", "waist_mm", "hip_mm", "volume_pct", "mass_kg", "pose_deg", "yaw_deg"]
+        {
             assert!(r[k]["mean"].as_f64().is_some_and(|x| x.is_finite() && x >= 0.0), "{k} in {r}");
         }
+        assert_eq!(r["refined"], false);
     }
     // The ridge regressor beats the mean body on vertex error even from 60 samples.
     let vertex =
@@ -265,11 +277,7 @@ fn train_and_eval_produce_the_table() {
     assert!(vertex("ridge") < vertex("mean-body"));
     let bad = dir.join("bad.bsr.gz");
     std::fs::write(&bad, b"not a regressor").expect("write");
-    assert_bad_input(
-        &bodyshape(&["eval", "--n", "2", "--regressor", bad.to_str().expect("utf8")]),
-        &["bad.bsr.gz"],
-        None,
-    );
+    assert_bad_input(&bodyshape(&["eval", "--n", "2", "--model", bad.to_str().expect("utf8")]), &["bad.bsr.gz"], None);
     assert_bad_input(
         &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
         &["--n"],

@@ -6,6 +6,7 @@
 //! normals, shading, photo, edges).
 
 pub mod camera;
+pub mod noise;
 pub mod raster;
 
 pub use camera::{Camera, Rig};

@@ -13,19 +13,41 @@ pub enum MaskError {
 }
 
 /// The longest outer contour (pixel centres, u = i + ½, v = j + ½) of `mask`
-/// (`width × height`, > 127 is body), in imageproc's tracing order.
+/// (`width × height`, > 127 is body), in imageproc's tracing order. Contours are
+/// traced in the body's bounding box only (the rest of the image holds none).
 pub fn outer_contour(mask: &[u8], width: u32, height: u32) -> Result<Vec<(f64, f64)>, MaskError> {
-    if mask.len() != (width as usize) * (height as usize) {
+    let (w, h) = (width as usize, height as usize);
+    if mask.len() != w * h {
         return Err(MaskError::Size { got: mask.len(), width, height });
     }
-    let binary: Vec<u8> = mask.iter().map(|&m| if m > 127 { 255 } else { 0 }).collect();
-    let img = GrayImage::from_raw(width, height, binary).ok_or(MaskError::Empty)?;
+    let (mut i0, mut i1, mut j0, mut j1) = (usize::MAX, 0, usize::MAX, 0);
+    for (j, row) in mask.chunks_exact(w.max(1)).enumerate() {
+        if let Some(first) = row.iter().position(|&m| m > 127) {
+            let last = row.iter().rposition(|&m| m > 127).unwrap_or(first);
+            (i0, i1, j0, j1) = (i0.min(first), i1.max(last), j0.min(j), j);
+        }
+    }
+    if i0 == usize::MAX {
+        return Err(MaskError::Empty);
+    }
+    // A one-pixel empty frame around the box, so contours close inside the crop.
+    let (cw, ch) = (i1 - i0 + 3, j1 - j0 + 3);
+    let mut crop = vec![0u8; cw * ch];
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            if mask[j * w + i] > 127 {
+                crop[(j - j0 + 1) * cw + (i - i0 + 1)] = 255;
+            }
+        }
+    }
+    let img = GrayImage::from_raw(cw as u32, ch as u32, crop).ok_or(MaskError::Empty)?;
     let best = find_contours::<u32>(&img)
         .into_iter()
         .filter(|c| c.border_type == BorderType::Outer)
         .max_by_key(|c| c.points.len())
         .ok_or(MaskError::Empty)?;
-    Ok(best.points.iter().map(|p| (p.x as f64 + 0.5, p.y as f64 + 0.5)).collect())
+    let (du, dv) = (i0 as f64 - 0.5, j0 as f64 - 0.5);
+    Ok(best.points.iter().map(|p| (p.x as f64 + du, p.y as f64 + dv)).collect())
 }
 
 /// Length (px) of a closed polyline.
