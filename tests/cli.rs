@@ -215,31 +215,19 @@ fn model_build_learns_from_a_folder_of_scans() {
     )
     .expect("write");
     let out2 = dir.join("m2.bsm.gz");
-    assert_bad_input(
-        &bodyshape(&[
+    let build_out2 = || {
+        bodyshape(&[
             "model",
             "build",
             "--from-scans",
             dir.to_str().expect("utf8"),
             "--out",
             out2.to_str().expect("utf8"),
-        ]),
-        &["missing.obj"],
-        Some(&out2),
-    );
+        ])
+    };
+    assert_bad_input(&build_out2(), &["missing.obj"], Some(&out2));
     std::fs::write(dir.join("examples.json"), "{not json").expect("write");
-    assert_bad_input(
-        &bodyshape(&[
-            "model",
-            "build",
-            "--from-scans",
-            dir.to_str().expect("utf8"),
-            "--out",
-            out2.to_str().expect("utf8"),
-        ]),
-        &["examples.json", "JSON"],
-        Some(&out2),
-    );
+    assert_bad_input(&build_out2(), &["examples.json", "JSON"], Some(&out2));
 }
 
 #[test]
