@@ -1,7 +1,7 @@
 //! `bodyshape bench`: medians of the core operations on one thread (faer's
 //! parallelism off), warm caches. Keys as CONVENTIONS.md (`mesh_from_params`,
 //! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
-//! throughput runs on every core, as `bodyshape synth` does.
+//! throughput and `estimate_two_views` (regression + refinement) run on every core.
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -104,6 +104,37 @@ pub fn run(
                 }
             });
             regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
+        }
+        // Regression + refinement of the best two-view regressor, on every core.
+        if let Some((_, reg)) = set
+            .entries
+            .iter()
+            .filter(|(s, _)| s.views.len() == 2 && !s.known_height)
+            .max_by_key(|(_, r)| r.method == bodyshape_learn::Method::Mixture)
+        {
+            let fit_views: Vec<bodyshape_fit::View> = params0
+                .rig
+                .views
+                .iter()
+                .zip(&masks)
+                .map(|((name, _), (c, m))| bodyshape_fit::View {
+                    name: name.clone(),
+                    camera: c.clone(),
+                    mask: m.clone(),
+                })
+                .collect();
+            let (k, joints) = (scape.components(), scape.body.skeleton.len());
+            let t = time(n.min(5), || {
+                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return };
+                let (beta, pose) = crate::learn_cmd::split_targets(&reg.predict(&f), k, joints);
+                let Ok(images) = bodyshape_fit::Images::new(fit_views.clone()) else { return };
+                if let Ok(fit) =
+                    bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
+                {
+                    sink += fit.beta[0];
+                }
+            });
+            regression.insert("estimate_two_views".into(), summary(t));
         }
     }
     let mut noise_rng = sample::sample_rng(5, 5);

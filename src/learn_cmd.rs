@@ -4,6 +4,7 @@
 use anyhow::{Context, Result, bail};
 use bodyshape_body::Pose;
 use bodyshape_features::extract::mask_features;
+use bodyshape_fit::{Images, RefineOptions, View, refine};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_learn::{FitOptions, Method, Regressor};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
@@ -69,6 +70,13 @@ pub struct EvalArgs {
     /// Evaluate on noise-free masks (default: ±1 px boundary noise and small holes).
     #[arg(long)]
     pub clean: bool,
+    /// Also refine the best regressor's answer against the masks (`"refined": true` rows).
+    #[arg(long)]
+    pub refine: bool,
+    /// With --refine, also start each case's refinement from a β 2σ (Mahalanobis)
+    /// off the truth and report the fraction that ends within 5 mm vertex error.
+    #[arg(long)]
+    pub refine_perturbed: bool,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -205,17 +213,8 @@ fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64, noise: Option<MaskN
     progress.set_message(format!("rendering seed {seed}"));
     let out = sample::stream(model, &config, seed, 0..n, &[Layer::Mask])
         .map(|(params, images)| {
-            let mut rng = sample::sample_rng(seed ^ NOISE_STREAM, params.index);
-            let masks: Vec<Vec<u8>> = params
-                .rig
-                .views
-                .iter()
-                .zip(&images)
-                .map(|((_, c), (_, img))| match &noise {
-                    Some(z) => perturb_mask(&img.mask, c.width, c.height, z, &mut rng),
-                    None => img.mask.clone(),
-                })
-                .collect();
+            let masks =
+                with_noise(&params, images.into_iter().map(|(_, img)| img.mask).collect(), seed, noise.as_ref());
             let started = std::time::Instant::now();
             let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
                 params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
@@ -227,6 +226,20 @@ fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64, noise: Option<MaskN
         .collect::<Result<Vec<_>>>();
     progress.finish_and_clear();
     out
+}
+
+/// The masks of a sample (one per view of its rig) with the sample's seeded noise.
+fn with_noise(params: &SampleParams, masks: Vec<Vec<u8>>, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
+    let Some(z) = noise else { return masks };
+    let mut rng = sample::sample_rng(seed ^ NOISE_STREAM, params.index);
+    params.rig.views.iter().zip(masks).map(|((_, c), m)| perturb_mask(&m, c.width, c.height, z, &mut rng)).collect()
+}
+
+/// The masks `dataset` made for a sample, rendered again (for refinement).
+fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
+    let mesh = sample::body(model, params).mesh;
+    let clean = params.rig.views.iter().map(|(_, c)| bodyshape_synth::raster::rasterise_mask(&mesh, c)).collect();
+    with_noise(params, clean, seed, noise)
 }
 
 /// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
@@ -586,6 +599,21 @@ fn case_errors(
     ])
 }
 
+/// β at Mahalanobis distance 2 from `truth` under the PCA prior, in a seeded
+/// random direction.
+fn two_sigma_off(model: &ScapeModel, truth: &[f64], seed: u64) -> Vec<f64> {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let k = truth.len();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x2515 ^ seed);
+    let z: Vec<f64> = (0..k).map(|_| rand_distr::StandardNormal.sample(&mut rng)).collect();
+    let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
+    let cov = nalgebra::DMatrix::from_row_slice(k, k, &model.shape.prior_covariance);
+    let l = cov.cholesky().map(|c| c.l()).unwrap_or_else(|| nalgebra::DMatrix::identity(k, k));
+    let d = l * nalgebra::DVector::from_iterator(k, z.iter().map(|v| 2.0 * v / norm));
+    truth.iter().zip(d.iter()).map(|(a, b)| a + b).collect()
+}
+
 /// Names of the [`case_errors`] columns as the eval JSON has them.
 const COLUMNS: [&str; 10] = [
     "vertex_mm",
@@ -689,6 +717,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             false,
             Box::new(|i: usize| hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32])),
         ));
+        let mut regression_rows: Vec<(&str, Vec<[f64; 11]>)> = Vec::new();
         for (method, uses_images, predict) in &methods {
             let rows: Vec<[f64; 11]> = (0..test.len())
                 .into_par_iter()
@@ -715,6 +744,107 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             }
             row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
             table.push(row);
+            regression_rows.push((method, rows));
+        }
+        if args.refine && !setting.known_height {
+            // Refine the best regressor of the setting (moe when present).
+            let best = set
+                .iter()
+                .filter(|(s, _)| s == setting)
+                .max_by_key(|(_, r)| match r.method {
+                    Method::Ridge => 0,
+                    Method::Kernel => 1,
+                    Method::Mixture => 2,
+                })
+                .map(|(_, r)| r);
+            if let Some(reg) = best {
+                eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
+                let noise = (!args.clean).then(MaskNoise::default);
+                // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
+                // ceiling) and, with --refine-perturbed, whether a start 2σ off converged.
+                type Refined = ([f64; 11], Vec<f64>, Vec<f64>, Option<bool>);
+                let refined: Vec<Refined> = (0..test.len())
+                    .into_par_iter()
+                    .map(|i| -> Result<Refined> {
+                        let started = std::time::Instant::now();
+                        let prediction = reg.predict(&setting.features(&test[i].features, all, truths[i].2.height_m));
+                        let (beta0, pose0) = split_targets(&prediction, k, joints);
+                        let params = &test[i].params;
+                        let masks = sample_masks(model, params, args.seed, noise.as_ref());
+                        let views: Vec<View> = params
+                            .rig
+                            .views
+                            .iter()
+                            .zip(masks)
+                            .filter(|((name, _), _)| setting.views.contains(name))
+                            .map(|((name, camera), mask)| View { name: name.clone(), camera: camera.clone(), mask })
+                            .collect();
+                        let images = Images::new(views)?;
+                        let fit = refine(model, &images, &beta0, &pose0, &RefineOptions::default())?;
+                        let refined_targets = |fit: &bodyshape_fit::Fit| {
+                            let p =
+                                SampleParams { beta: Some(fit.beta.clone()), pose: fit.pose.clone(), ..params.clone() };
+                            let mut t = targets(&p, k);
+                            t[k + 1] += fit.turn;
+                            t
+                        };
+                        let seconds = started.elapsed().as_secs_f64() + test[i].feature_seconds;
+                        let errors = case_errors(model, &truths[i], &refined_targets(&fit), &varied, seconds)?;
+                        let truth_mesh = sample::body(model, params).mesh;
+                        let truth_iou = images
+                            .views
+                            .iter()
+                            .map(|v| {
+                                bodyshape_fit::refine::iou(
+                                    &bodyshape_synth::raster::rasterise_mask(&truth_mesh, &v.camera),
+                                    &v.mask,
+                                )
+                            })
+                            .collect();
+                        let converged = if args.refine_perturbed {
+                            let start = two_sigma_off(model, params.beta.as_deref().unwrap_or(&beta0), i as u64);
+                            let f = refine(model, &images, &start, &pose0, &RefineOptions::default())?;
+                            let e = case_errors(model, &truths[i], &refined_targets(&f), &varied, 0.0)?;
+                            Some(e[0] <= 5.0)
+                        } else {
+                            None
+                        };
+                        Ok((errors, fit.iou.iter().map(|v| v.1).collect(), truth_iou, converged))
+                    })
+                    .collect::<Result<_>>()?;
+                let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
+                let improved = before.map_or(f64::NAN, |b| {
+                    refined.iter().zip(b).filter(|(r, b)| r.0[0] < b[0]).count() as f64 / refined.len() as f64
+                });
+                let col = |c: usize| refined.iter().map(|r| r.0[c]).collect::<Vec<f64>>();
+                let ious: Vec<f64> = refined.iter().flat_map(|r| r.1.iter().copied()).collect();
+                let mut secs = col(10);
+                secs.sort_by(f64::total_cmp);
+                let mut row = serde_json::json!({
+                    "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
+                    "input": "mask", "mask_noise": !args.clean,
+                });
+                for (c, name) in COLUMNS.iter().enumerate() {
+                    row[*name] = stats(col(c));
+                }
+                row["iou"] = serde_json::json!({
+                    "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
+                    "min": ious.iter().copied().fold(f64::INFINITY, f64::min),
+                    "fraction_at_least_0.98": ious.iter().filter(|&&x| x >= 0.98).count() as f64 / ious.len().max(1) as f64,
+                });
+                row["improved_fraction"] = serde_json::json!(improved);
+                let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();
+                row["iou_of_truth"] = serde_json::json!({
+                    "mean": truth_ious.iter().sum::<f64>() / truth_ious.len().max(1) as f64,
+                    "min": truth_ious.iter().copied().fold(f64::INFINITY, f64::min),
+                });
+                if args.refine_perturbed {
+                    let c = refined.iter().filter(|r| r.3 == Some(true)).count();
+                    row["converged_from_2_sigma_fraction"] = serde_json::json!(c as f64 / refined.len().max(1) as f64);
+                }
+                row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
+                table.push(row);
+            }
         }
     }
     let doc = serde_json::json!({ "n": args.n, "seed": args.seed, "rows": table });

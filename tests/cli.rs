@@ -259,6 +259,26 @@ fn train_and_eval_produce_the_table() {
         }
         assert_eq!(r["refined"], false);
     }
+    // --refine adds a refined row for the setting's best regressor, with per-view IoU.
+    let o = bodyshape(&[
+        "eval",
+        "--n",
+        "2",
+        "--model",
+        out.to_str().expect("utf8"),
+        "--views",
+        "front,side",
+        "--refine",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let refined: Vec<&serde_json::Value> =
+        v["rows"].as_array().expect("rows").iter().filter(|r| r["refined"] == true).collect();
+    assert_eq!(refined.len(), 1, "{v}");
+    assert_eq!(refined[0]["method"], "moe");
+    let iou = &refined[0]["iou"];
+    assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
     // The ridge regressor beats the mean body on vertex error even from 60 samples.
     let vertex =
         |m: &str| rows.iter().find(|r| r["method"] == m).and_then(|r| r["vertex_mm"]["mean"].as_f64()).expect("row");

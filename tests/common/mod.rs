@@ -11,3 +11,12 @@ pub fn model() -> &'static BodyModel {
         BodyModel::load(&bodyshape_body::source_tree_model_path()).expect("assets/makehuman-body.bsb.gz loads")
     })
 }
+
+/// The committed default SCAPE model (loaded once per test binary).
+pub fn scape() -> &'static bodyshape_scape::ScapeModel {
+    static MODEL: OnceLock<bodyshape_scape::ScapeModel> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scape.bsm.gz");
+        bodyshape_scape::ScapeModel::load(&path, model().clone()).expect("assets/scape.bsm.gz loads")
+    })
+}

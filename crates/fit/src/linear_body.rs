@@ -1,0 +1,270 @@
+//! The body near a pose as a function of θ = [β (K), t (3), ψ, ω (3 per refined joint)].
+//!
+//! Shape is exact: SCAPE's gradients `A_t = R_p S_t(β) Q_t` are affine in β (Eq. 3.11
+//! with `S_t = I + Σ_k β_k U_k,t`) and the rebuild (Eq. 3.10) is linear in A, so the
+//! posed vertices are `P(β) = P_0 + Σ_k β_k D_k` — one rebuild per component.
+//! Pose is linearised: a small rotation `ω_j` of joint j (in its own frame) turns the
+//! vertices it drives (by dominant skinning joint) rigidly about the joint,
+//! `P_i + Σ_j (W_j ω_j) × (P_i − J_j)` with `W_j` the joint's world rotation; the
+//! refinement re-linearises (a true SCAPE rebuild) after each pose step.
+//! The world body is `X = R_y(ψ) (P − c) + c + t`.
+
+use bodyshape_body::Pose;
+use bodyshape_scape::ScapeModel;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+/// Placement parameters after β: translation (3) and turn ψ (1).
+pub const PLACEMENT: usize = 4;
+
+/// The joints whose rotations refinement adjusts (the measurement pose's joints).
+pub const REFINED_JOINTS: [&str; 14] = [
+    "spine_lower",
+    "spine_upper",
+    "neck",
+    "head",
+    "shoulder_l",
+    "shoulder_r",
+    "elbow_l",
+    "elbow_r",
+    "hip_l",
+    "hip_r",
+    "knee_l",
+    "knee_r",
+    "wrist_l",
+    "wrist_r",
+];
+
+/// The linearisation of a SCAPE model at a pose.
+#[derive(Clone, Debug)]
+pub struct LinearBody {
+    pub pose: Pose,
+    pub base: Vec<Vector3<f64>>,
+    /// `D_k` `[K][V]` (m per unit β_k).
+    pub basis: Vec<Vec<Vector3<f64>>>,
+    /// Pivot `c` of the turn: the centroid of `P_0` (m).
+    pub pivot: Vector3<f64>,
+    /// Offset from `P(β)` to where `ScapeModel::body` places the body (m), at the β
+    /// of the linearisation.
+    pub placement: Vector3<f64>,
+    /// Refined joints: skeleton index, position `J_j` in the `P` frame (m) and world
+    /// rotation `W_j`.
+    pub joints: Vec<(usize, Vector3<f64>, Matrix3<f64>)>,
+    /// The root joint (pelvis) in the `P` frame (m).
+    pub root: Vector3<f64>,
+    /// Per vertex, the refined joints (indices into `joints`) that drive it.
+    pub drivers: Vec<Vec<u8>>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Rotation by ψ about the world's vertical (y) axis.
+pub fn turn(psi: f64) -> Matrix3<f64> {
+    let (s, c) = psi.sin_cos();
+    Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+}
+
+/// `d turn(ψ) / dψ`.
+pub fn turn_derivative(psi: f64) -> Matrix3<f64> {
+    let (s, c) = psi.sin_cos();
+    Matrix3::new(-s, 0.0, c, 0.0, 0.0, 0.0, -c, 0.0, -s)
+}
+
+impl LinearBody {
+    /// The linearisation of `model` at `pose`, placed as `model.body(beta, pose)`
+    /// (K + 2 rebuilds, in parallel).
+    pub fn new(model: &ScapeModel, beta: &[f64], pose: &Pose) -> Self {
+        let k = model.components();
+        let zero = vec![0.0; k];
+        let base = model.rebuild(&model.gradients(&zero, pose, true));
+        let basis: Vec<Vec<Vector3<f64>>> = (0..k)
+            .into_par_iter()
+            .map(|c| {
+                let mut e = zero.clone();
+                e[c] = 1.0;
+                let v = model.rebuild(&model.gradients(&e, pose, true));
+                v.iter().zip(&base).map(|(a, b)| a - b).collect()
+            })
+            .collect();
+        let pivot = base.iter().sum::<Vector3<f64>>() / base.len().max(1) as f64;
+        let placed = model.body(beta, pose);
+        let mut body = Self {
+            pose: pose.clone(),
+            base,
+            basis,
+            pivot,
+            placement: Vector3::zeros(),
+            joints: Vec::new(),
+            root: Vector3::zeros(),
+            drivers: Vec::new(),
+            triangles: model.body.template.triangles.clone(),
+        };
+        let posed = body.posed(beta);
+        let world = placed.mesh.vertices_f64();
+        body.placement = world.iter().zip(&posed).map(|(w, p)| w - p).sum::<Vector3<f64>>() / world.len().max(1) as f64;
+        // World rotations W_j down the tree (parents come first).
+        let sk = &model.body.skeleton;
+        let local = pose.rotations();
+        let mut world_rot: Vec<UnitQuaternion<f64>> = Vec::with_capacity(sk.len());
+        for j in 0..sk.len() {
+            let w = match sk.parents[j] {
+                Some(p) => world_rot[p] * local[j],
+                None => local[j],
+            };
+            world_rot.push(w);
+        }
+        body.root = placed.joints[0] - body.placement;
+        body.joints = REFINED_JOINTS
+            .iter()
+            .filter_map(|name| sk.index(name))
+            .map(|j| (j, placed.joints[j] - body.placement, world_rot[j].to_rotation_matrix().into_inner()))
+            .collect();
+        let descends = |mut d: usize, j: usize| loop {
+            if d == j {
+                break true;
+            }
+            match sk.parents[d] {
+                Some(p) => d = p,
+                None => break false,
+            }
+        };
+        body.drivers = (0..body.base.len())
+            .map(|i| {
+                let d = model.body.skin.dominant(i);
+                (0..body.joints.len()).filter(|&r| descends(d, body.joints[r].0)).map(|r| r as u8).collect()
+            })
+            .collect();
+        body
+    }
+
+    /// Components K.
+    pub fn components(&self) -> usize {
+        self.basis.len()
+    }
+
+    /// Length of θ: K + 4 + 3 × refined joints.
+    pub fn parameters(&self) -> usize {
+        self.components() + PLACEMENT + 3 * self.joints.len()
+    }
+
+    /// θ at the linearisation for shape β: placed as the model places it, no turn,
+    /// no joint change.
+    pub fn initial_theta(&self, beta: &[f64]) -> Vec<f64> {
+        let mut t = beta.to_vec();
+        t.extend([self.placement.x, self.placement.y, self.placement.z, 0.0]);
+        t.extend(std::iter::repeat_n(0.0, 3 * self.joints.len()));
+        t
+    }
+
+    /// `P(β)` `[V]` at the linearisation's pose.
+    pub fn posed(&self, beta: &[f64]) -> Vec<Vector3<f64>> {
+        let mut p = self.base.clone();
+        for (d, &b) in self.basis.iter().zip(beta) {
+            if b != 0.0 {
+                for (x, dx) in p.iter_mut().zip(d) {
+                    *x += dx * b;
+                }
+            }
+        }
+        p
+    }
+
+    /// World-frame joint rotation vectors `W_j ω_j` of θ.
+    fn joint_turns(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
+        let o = self.components() + PLACEMENT;
+        self.joints
+            .iter()
+            .enumerate()
+            .map(|(r, (_, _, w))| w * Vector3::new(theta[o + 3 * r], theta[o + 3 * r + 1], theta[o + 3 * r + 2]))
+            .collect()
+    }
+
+    /// `P_i` with the first-order joint turns of θ applied `[V]`.
+    pub fn articulated(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
+        let turns = self.joint_turns(theta);
+        let mut p = self.posed(&theta[..self.components()]);
+        if turns.iter().any(|w| w.norm() > 0.0) {
+            for (i, x) in p.iter_mut().enumerate() {
+                let base = *x;
+                for &r in &self.drivers[i] {
+                    *x += turns[r as usize].cross(&(base - self.joints[r as usize].1));
+                }
+            }
+        }
+        p
+    }
+
+    /// World vertices `X(θ)` `[V]`.
+    pub fn world(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
+        let k = self.components();
+        let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
+        let r = turn(theta[k + 3]);
+        self.articulated(theta).into_iter().map(|p| r * (p - self.pivot) + self.pivot + t).collect()
+    }
+
+    /// The root joint in the world at θ, and its Jacobian columns `[K + 4 + 3J]`
+    /// (it moves with the placement only).
+    pub fn root_world(&self, theta: &[f64]) -> (Vector3<f64>, Vec<Vector3<f64>>) {
+        let k = self.components();
+        let psi = theta[k + 3];
+        let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
+        let at = turn(psi) * (self.root - self.pivot) + self.pivot + t;
+        let mut cols = vec![Vector3::zeros(); self.parameters()];
+        cols[k] = Vector3::x();
+        cols[k + 1] = Vector3::y();
+        cols[k + 2] = Vector3::z();
+        cols[k + 3] = turn_derivative(psi) * (self.root - self.pivot);
+        (at, cols)
+    }
+
+    /// `∂X_i/∂θ` as `[K + 4 + 3J]` columns, given `P_i(β)` (before joint turns) and
+    /// the articulated `P_i` of θ.
+    pub fn vertex_jacobian(
+        &self,
+        theta: &[f64],
+        i: usize,
+        posed_i: &Vector3<f64>,
+        articulated_i: &Vector3<f64>,
+    ) -> Vec<Vector3<f64>> {
+        let k = self.components();
+        let psi = theta[k + 3];
+        let r = turn(psi);
+        let turns = self.joint_turns(theta);
+        let mut cols: Vec<Vector3<f64>> = self
+            .basis
+            .iter()
+            .map(|d| {
+                // The joint turns act on P_i(β) too: d/dβ of ω × (P − J) is ω × D.
+                let mut c = d[i];
+                for &j in &self.drivers[i] {
+                    c += turns[j as usize].cross(&d[i]);
+                }
+                r * c
+            })
+            .collect();
+        cols.extend([Vector3::x(), Vector3::y(), Vector3::z()]);
+        cols.push(turn_derivative(psi) * (articulated_i - self.pivot));
+        let start = cols.len();
+        cols.resize(start + 3 * self.joints.len(), Vector3::zeros());
+        for &j in &self.drivers[i] {
+            let (_, at, w) = &self.joints[j as usize];
+            let arm = posed_i - at;
+            for a in 0..3 {
+                cols[start + 3 * j as usize + a] = r * w.column(a).cross(&arm);
+            }
+        }
+        cols
+    }
+
+    /// The pose with θ's joint turns applied (exactly, as rotations).
+    pub fn pose_after(&self, theta: &[f64]) -> Pose {
+        let o = self.components() + PLACEMENT;
+        let mut pose = self.pose.clone();
+        for (r, (j, _, _)) in self.joints.iter().enumerate() {
+            let w = Vector3::new(theta[o + 3 * r], theta[o + 3 * r + 1], theta[o + 3 * r + 2]);
+            if w.norm() > 0.0 {
+                pose.rotate(*j, UnitQuaternion::from_scaled_axis(w));
+            }
+        }
+        pose
+    }
+}

@@ -1,0 +1,618 @@
+//! Refinement by Gauss–Newton / Levenberg–Marquardt on a two-way silhouette energy
+//! (Balan et al. 2007), alternating with correspondences as 2D ICP does:
+//!
+//! `E(θ) = ½ w Σ_views [ Σ_{i ∈ rim} r_i² + Σ_{j} r_j² ] + ½ λ (β − μ)ᵀ Σ⁻¹ (β − μ)
+//!        + ½ λ_θ Σ_joints ‖a_j + ω_j‖² / σ_θ²`
+//!
+//! - model → image: the projections `q_i` of the model's rim vertices (normal ⟂ the
+//!   viewing ray, on the rendered outline) read the image's signed distance `S_I`;
+//! - image → model: each image outline point `c_j` (outward normal `n_j`) to its
+//!   nearest rim projection `m(j)`, point to line;
+//! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
+//!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 2°).
+//!
+//! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad)] of a [`LinearBody`].
+//! For fixed rim sets and correspondences the energy is smooth and its gradient
+//! analytic (projection Jacobians × `∂X/∂θ`). [`refine`] re-linearises the body (a
+//! true SCAPE rebuild at the new pose) after every step.
+
+use crate::image_terms::{OutlinePoint, SignedDistance, outline_points};
+use crate::linear_body::{LinearBody, PLACEMENT};
+use bodyshape_body::Pose;
+use bodyshape_features::contour::{MaskError, outer_contour};
+use bodyshape_geometry::Mesh;
+use bodyshape_scape::ScapeModel;
+use bodyshape_synth::Camera;
+use bodyshape_synth::raster::rasterise_mask;
+use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
+use rayon::prelude::*;
+
+/// Settings of [`refine`].
+#[derive(Clone, Debug)]
+pub struct RefineOptions {
+    /// Outer iterations (correspondences recomputed each).
+    pub iterations: usize,
+    /// Silhouette noise (px): residuals are divided by it.
+    pub sigma_px: f64,
+    /// Neighbouring outline residuals are correlated; each counts 1/`correlation`.
+    pub correlation: f64,
+    /// Weight of the PCA prior (4: chosen on validation seed 5 among 1, 4, 10, 25 —
+    /// not on the evaluation seed).
+    pub prior_weight: f64,
+    /// Residuals beyond this (px) are truncated (robust to outliers in the masks).
+    pub truncate_px: f64,
+    /// Stop when an outer iteration lowers the energy by less than this fraction.
+    pub tolerance: f64,
+    /// Weight of the joint prior, and its standard deviation (rad): 2°, the
+    /// regressor's own pose error on validation data — silhouettes leave some joint
+    /// rotations (an arm's twist, an arm in front of the torso in a side view) free.
+    pub pose_prior_weight: f64,
+    pub pose_sigma: f64,
+    /// Refine the joints' rotations (else only β and the placement).
+    pub refine_pose: bool,
+    /// The person stands on the ground plane y = 0 (CONVENTIONS.md): the lowest
+    /// vertex is held there with this standard deviation (m); None: no ground term.
+    /// With one view it is what fixes the distance (and so the size).
+    pub ground_sigma_m: Option<f64>,
+    /// The root joint stays near the regressor's placement horizontally, with this
+    /// standard deviation (m): a single view hardly sees depth (the feet's image
+    /// position gives it to ~1.5 cm a pixel at 4 m). None: no placement prior.
+    pub placement_sigma_m: Option<f64>,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        Self {
+            iterations: 30,
+            sigma_px: 1.0,
+            correlation: 4.0,
+            prior_weight: 4.0,
+            truncate_px: 25.0,
+            tolerance: 1e-4,
+            pose_prior_weight: 1.0,
+            pose_sigma: 2f64.to_radians(),
+            refine_pose: true,
+            ground_sigma_m: Some(0.002),
+            placement_sigma_m: Some(0.01),
+        }
+    }
+}
+
+/// Why refinement could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error("view {view}: {source}")]
+    Mask { view: String, source: MaskError },
+    #[error("no views given")]
+    NoViews,
+    #[error("the prior covariance is not positive definite")]
+    Prior,
+}
+
+/// One picture: its name, calibrated camera and mask (> 127 is body).
+#[derive(Clone, Debug)]
+pub struct View {
+    pub name: String,
+    pub camera: Camera,
+    pub mask: Vec<u8>,
+}
+
+/// What the image side of a view contributes, computed once.
+#[derive(Debug)]
+struct ViewTerms {
+    field: SignedDistance,
+    outline: Vec<OutlinePoint>,
+}
+
+/// The pictures as the energy reads them: each view's signed distance field and
+/// outline, computed once per fit.
+#[derive(Debug)]
+pub struct Images {
+    pub views: Vec<View>,
+    terms: Vec<ViewTerms>,
+}
+
+impl Images {
+    /// Fields and outlines of `views` (clear errors for an empty or mis-sized mask).
+    pub fn new(views: Vec<View>) -> Result<Self, FitError> {
+        if views.is_empty() {
+            return Err(FitError::NoViews);
+        }
+        let terms = views
+            .par_iter()
+            .map(|v| {
+                let (w, h) = (v.camera.width, v.camera.height);
+                let field = SignedDistance::of_mask(&v.mask, w, h)
+                    .map_err(|source| FitError::Mask { view: v.name.clone(), source })?;
+                let outline = outline_points(&v.mask, w, h, &field, 2)
+                    .map_err(|source| FitError::Mask { view: v.name.clone(), source })?;
+                Ok(ViewTerms { field, outline })
+            })
+            .collect::<Result<Vec<_>, FitError>>()?;
+        Ok(Self { views, terms })
+    }
+}
+
+/// The rim and correspondences of one view for the body at θ_c, where they were made.
+///
+/// Mesh vertices sit near, not on, the rendered outline; each residual subtracts the
+/// rendered body's own value at θ_c, so residuals vanish where the rendered and the
+/// image silhouettes agree (at the truth, exactly):
+/// `r_i = S_I(q_i(θ)) − S_M(q_i(θ_c))` and
+/// `r_j = S_M(c_j) + n_jᵀ (q_m(j)(θ) − q_m(j)(θ_c))` (the model outline moved along
+/// the image normal by its nearest rim vertex).
+#[derive(Clone, Debug, Default)]
+pub struct Correspondences {
+    /// Rim vertex indices and `S_M(q_i(θ_c))` (px).
+    pub rim: Vec<(usize, f64)>,
+    /// (image outline point j, rim vertex, `S_M(c_j)` (px), `q(θ_c)` (px)).
+    pub pairs: Vec<(usize, usize, f64, Vector2<f64>)>,
+}
+
+/// The energy's parts at a parameter vector.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Terms {
+    pub model_to_image: f64,
+    pub image_to_model: f64,
+    pub prior: f64,
+    pub pose_prior: f64,
+    pub ground: f64,
+    pub placement: f64,
+}
+
+impl Terms {
+    pub fn total(&self) -> f64 {
+        self.model_to_image + self.image_to_model + self.prior + self.pose_prior + self.ground + self.placement
+    }
+}
+
+/// Index and height (m) of the lowest vertex.
+fn lowest(world: &[Vector3<f64>]) -> (usize, f64) {
+    world.iter().enumerate().fold((0, f64::INFINITY), |b, (i, x)| if x.y < b.1 { (i, x.y) } else { b })
+}
+
+/// The refined body.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    pub beta: Vec<f64>,
+    /// The refined pose (the regressor's with the joint changes applied).
+    pub pose: Pose,
+    /// Where the body stands: translation (m) of `P(β)` and turn about the vertical
+    /// (rad, added to the pose's root rotation) at the final linearisation.
+    pub translation: Vector3<f64>,
+    pub turn: f64,
+    /// The fitted body in the world frame (m), the template's triangles.
+    pub mesh: Mesh,
+    pub terms: Terms,
+    /// Silhouette IoU per view (name, IoU).
+    pub iou: Vec<(String, f64)>,
+    pub iterations: usize,
+}
+
+/// The energy at one linearisation.
+#[derive(Debug)]
+pub struct Problem<'a> {
+    pub body: &'a LinearBody,
+    views: &'a [View],
+    terms: &'a [ViewTerms],
+    prior_mean: Vec<f64>,
+    /// Σ⁻¹ `[K × K]`.
+    prior_precision: DMatrix<f64>,
+    /// Joint changes `a_j` made so far `[3J]` (rad), which the joint prior counts.
+    pub pose_change: Vec<f64>,
+    /// Where the regressor put the root joint (world, m), for the placement prior.
+    pub root_reference: Option<Vector3<f64>>,
+    pub options: RefineOptions,
+}
+
+/// Projection `(u, v)` of world point `x` and its Jacobian `∂(u, v)/∂x` `[2 × 3]`.
+fn project_with_jacobian(camera: &Camera, x: &Vector3<f64>) -> (Vector2<f64>, Matrix2x3<f64>) {
+    let p = camera.to_camera(x);
+    let z = p.z.max(1e-6);
+    let r = &camera.rotation;
+    let du = (r.row(0) / z - r.row(2) * (p.x / (z * z))) * camera.fx;
+    let dv = (r.row(1) / z - r.row(2) * (p.y / (z * z))) * camera.fy;
+    let uv = Vector2::new(camera.fx * p.x / z + camera.cx, camera.fy * p.y / z + camera.cy);
+    (uv, Matrix2x3::from_rows(&[du, dv]))
+}
+
+/// Intersection over union of two masks (> 127 is body).
+pub fn iou(a: &[u8], b: &[u8]) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (&x, &y) in a.iter().zip(b) {
+        let (x, y) = (x > 127, y > 127);
+        inter += usize::from(x && y);
+        union += usize::from(x || y);
+    }
+    if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+}
+
+/// Truncation of a residual: the value (clamped) and whether it is still live.
+fn truncated(r: f64, limit: f64) -> (f64, bool) {
+    if r.abs() > limit { (limit * r.signum(), false) } else { (r, true) }
+}
+
+impl<'a> Problem<'a> {
+    /// The problem of `images` for `body`, with the PCA prior `(mean, covariance
+    /// [K × K])` and the joint changes made so far.
+    pub fn new(
+        body: &'a LinearBody,
+        images: &'a Images,
+        prior_mean: &[f64],
+        prior_covariance: &[f64],
+        pose_change: Vec<f64>,
+        options: RefineOptions,
+    ) -> Result<Self, FitError> {
+        let k = body.components();
+        let cov = DMatrix::from_row_slice(k, k, prior_covariance);
+        let prior_precision = cov.cholesky().ok_or(FitError::Prior)?.inverse();
+        let pose_change =
+            if pose_change.len() == 3 * body.joints.len() { pose_change } else { vec![0.0; 3 * body.joints.len()] };
+        Ok(Self {
+            body,
+            views: &images.views,
+            terms: &images.terms,
+            prior_mean: prior_mean.to_vec(),
+            prior_precision,
+            pose_change,
+            root_reference: None,
+            options,
+        })
+    }
+
+    /// The same problem with the placement prior centred on `root` (world, m).
+    pub fn with_root_reference(mut self, root: Vector3<f64>) -> Self {
+        self.root_reference = Some(root);
+        self
+    }
+
+    /// Horizontal offset of the root joint from its reference, in σ units, and its
+    /// Jacobian rows (x and z).
+    fn placement_residuals(&self, theta: &[f64]) -> Option<[(f64, Vec<f64>); 2]> {
+        let (reference, sigma) = (self.root_reference?, self.options.placement_sigma_m?);
+        let (at, cols) = self.body.root_world(theta);
+        let d = (at - reference) / sigma;
+        let row = |a: usize| cols.iter().map(|c| c[a] / sigma).collect::<Vec<f64>>();
+        Some([(d.x, row(0)), (d.z, row(2))])
+    }
+
+    fn pose_weight(&self) -> f64 {
+        if self.options.refine_pose { self.options.pose_prior_weight / self.options.pose_sigma.powi(2) } else { 0.0 }
+    }
+
+    fn weight(&self) -> f64 {
+        1.0 / (self.options.sigma_px.powi(2) * self.options.correlation)
+    }
+
+    /// The mesh of θ.
+    pub fn mesh(&self, theta: &[f64]) -> Mesh {
+        let mut mesh = Mesh { vertices: Vec::new(), triangles: self.body.triangles.clone() };
+        mesh.set_vertices_f64(&self.body.world(theta));
+        mesh
+    }
+
+    /// Rims and correspondences of the body at θ, one per view: rim vertices have a
+    /// normal within ~17° of perpendicular to the viewing ray and project within one
+    /// pixel of the rendered outline; each image outline point pairs with the nearest
+    /// rim projection within the truncation distance.
+    pub fn correspondences(&self, theta: &[f64]) -> Vec<Correspondences> {
+        let mesh = self.mesh(theta);
+        let normals = mesh.vertex_normals();
+        let world = mesh.vertices_f64();
+        self.views
+            .par_iter()
+            .zip(self.terms)
+            .map(|(view, terms)| {
+                let cam = &view.camera;
+                let (w, h) = (cam.width as usize, cam.height as usize);
+                let rendered = rasterise_mask(&mesh, cam);
+                let Ok(model_field) = SignedDistance::of_mask(&rendered, cam.width, cam.height) else {
+                    return Correspondences::default();
+                };
+                let mut on_outline = vec![false; w * h];
+                if let Ok(contour) = outer_contour(&rendered, cam.width, cam.height) {
+                    for (u, v) in contour {
+                        on_outline[(v as usize).min(h - 1) * w + (u as usize).min(w - 1)] = true;
+                    }
+                }
+                let near_outline = |u: f64, v: f64| {
+                    let (i, j) = (u.floor() as i64, v.floor() as i64);
+                    (-1..=1).any(|dj| {
+                        (-1..=1).any(|di| {
+                            let (x, y) = (i + di, j + dj);
+                            x >= 0
+                                && y >= 0
+                                && (x as usize) < w
+                                && (y as usize) < h
+                                && on_outline[y as usize * w + x as usize]
+                        })
+                    })
+                };
+                let mut rim = Vec::new();
+                let mut projected = Vec::new();
+                for (i, x) in world.iter().enumerate() {
+                    let ray = (x - cam.position).normalize();
+                    if normals[i].dot(&ray).abs() > 0.3 {
+                        continue;
+                    }
+                    let p = cam.project(x);
+                    if p.z > 0.0 && near_outline(p.u, p.v) {
+                        rim.push((i, model_field.sample(p.u, p.v).0));
+                        projected.push(Vector2::new(p.u, p.v));
+                    }
+                }
+                let ids: Vec<usize> = rim.iter().map(|r| r.0).collect();
+                let pairs = nearest_pairs(&terms.outline, &projected, self.options.truncate_px)
+                    .into_iter()
+                    .map(|(j, k)| {
+                        (j, ids[k], model_field.sample(terms.outline[j].at.x, terms.outline[j].at.y).0, projected[k])
+                    })
+                    .collect();
+                Correspondences { rim, pairs }
+            })
+            .collect()
+    }
+
+    /// The energy's terms at θ for fixed correspondences.
+    pub fn terms(&self, theta: &[f64], corr: &[Correspondences]) -> Terms {
+        let world = self.body.world(theta);
+        let w = self.weight();
+        let limit = self.options.truncate_px;
+        let mut t = Terms::default();
+        for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
+            for &(i, bias) in &c.rim {
+                let p = view.camera.project(&world[i]);
+                let (s, _) = terms.field.sample(p.u, p.v);
+                t.model_to_image += 0.5 * w * truncated(s - bias, limit).0.powi(2);
+            }
+            for &(j, i, s_model, q0) in &c.pairs {
+                let p = view.camera.project(&world[i]);
+                let o = &terms.outline[j];
+                let r = s_model + o.normal.dot(&(Vector2::new(p.u, p.v) - q0));
+                t.image_to_model += 0.5 * w * truncated(r, limit).0.powi(2);
+            }
+        }
+        t.prior = 0.5 * self.options.prior_weight * self.prior_quadratic(theta);
+        if let Some(sigma) = self.options.ground_sigma_m {
+            t.ground = 0.5 * (lowest(&world).1 / sigma).powi(2);
+        }
+        if let Some(rows) = self.placement_residuals(theta) {
+            t.placement = 0.5 * rows.iter().map(|r| r.0 * r.0).sum::<f64>();
+        }
+        let o = self.body.components() + PLACEMENT;
+        t.pose_prior = 0.5
+            * self.pose_weight()
+            * self.pose_change.iter().zip(&theta[o..]).map(|(a, w)| (a + w).powi(2)).sum::<f64>();
+        t
+    }
+
+    fn prior_quadratic(&self, theta: &[f64]) -> f64 {
+        let k = self.body.components();
+        let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
+        (d.transpose() * &self.prior_precision * &d)[(0, 0)]
+    }
+
+    /// Residual rows: (weighted residual, Jacobian row `[K + 4]`) for fixed correspondences.
+    fn residuals(&self, theta: &[f64], corr: &[Correspondences]) -> Vec<(f64, Vec<f64>)> {
+        let posed = self.body.posed(&theta[..self.body.components()]);
+        let articulated = self.body.articulated(theta);
+        let world = self.body.world(theta);
+        let sw = self.weight().sqrt();
+        let limit = self.options.truncate_px;
+        let live_params = if self.options.refine_pose { theta.len() } else { self.body.components() + PLACEMENT };
+        let mut rows = Vec::new();
+        for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
+            let row = |i: usize, direction: &Vector2<f64>| -> Vec<f64> {
+                let (_, dq) = project_with_jacobian(&view.camera, &world[i]);
+                let g = dq.transpose() * direction;
+                let cols = self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]);
+                cols.iter().enumerate().map(|(c, col)| if c < live_params { sw * g.dot(col) } else { 0.0 }).collect()
+            };
+            for &(i, bias) in &c.rim {
+                let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
+                let (s, grad) = terms.field.sample(uv.x, uv.y);
+                let (r, live) = truncated(s - bias, limit);
+                let jac = if live { row(i, &grad) } else { vec![0.0; theta.len()] };
+                rows.push((sw * r, jac));
+            }
+            for &(j, i, s_model, q0) in &c.pairs {
+                let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
+                let o = &terms.outline[j];
+                let (r, live) = truncated(s_model + o.normal.dot(&(uv - q0)), limit);
+                let jac = if live { row(i, &o.normal) } else { vec![0.0; theta.len()] };
+                rows.push((sw * r, jac));
+            }
+        }
+        if let Some(sigma) = self.options.ground_sigma_m {
+            let (i, y) = lowest(&world);
+            let cols = self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]);
+            let jac =
+                cols.iter().enumerate().map(|(c, col)| if c < live_params { col.y / sigma } else { 0.0 }).collect();
+            rows.push((y / sigma, jac));
+        }
+        if let Some(placement) = self.placement_residuals(theta) {
+            rows.extend(placement);
+        }
+        rows
+    }
+
+    /// Analytic gradient `∂E/∂θ` for fixed correspondences.
+    pub fn gradient(&self, theta: &[f64], corr: &[Correspondences]) -> Vec<f64> {
+        let (_, g) = self.normal_equations(theta, corr);
+        g.iter().copied().collect()
+    }
+
+    /// Gauss–Newton `JᵀJ` (+ prior Hessian) and the gradient `Jᵀr` (+ prior gradient).
+    fn normal_equations(&self, theta: &[f64], corr: &[Correspondences]) -> (DMatrix<f64>, DVector<f64>) {
+        let n = theta.len();
+        let k = self.body.components();
+        let mut h = DMatrix::<f64>::zeros(n, n);
+        let mut g = DVector::<f64>::zeros(n);
+        for (r, jac) in self.residuals(theta, corr) {
+            let j = DVector::from_vec(jac);
+            h += &j * j.transpose();
+            g += &j * r;
+        }
+        let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
+        let pw = self.options.prior_weight;
+        for r in 0..k {
+            for c in 0..k {
+                h[(r, c)] += pw * self.prior_precision[(r, c)];
+            }
+        }
+        let gp = &self.prior_precision * d * pw;
+        for c in 0..k {
+            g[c] += gp[c];
+        }
+        let (o, pwt) = (k + PLACEMENT, self.pose_weight());
+        for (r, a) in self.pose_change.iter().enumerate() {
+            h[(o + r, o + r)] += pwt;
+            g[o + r] += pwt * (a + theta[o + r]);
+        }
+        (h, g)
+    }
+
+    /// One damped Gauss–Newton step from θ for fixed correspondences: the best of a
+    /// few damping factors, or None when none lowers the energy.
+    fn step(&self, theta: &[f64], corr: &[Correspondences], energy: f64) -> Option<(Vec<f64>, f64)> {
+        let (h, g) = self.normal_equations(theta, corr);
+        let n = theta.len();
+        for damping in [1e-4, 1e-2, 1e-1, 1.0, 10.0] {
+            let mut a = h.clone();
+            for c in 0..n {
+                // Parameters that nothing constrains (joints held fixed) stay put.
+                a[(c, c)] += damping * h[(c, c)].max(1e-9) + if h[(c, c)] == 0.0 { 1.0 } else { 0.0 };
+            }
+            let Some(chol) = a.cholesky() else { continue };
+            let delta = chol.solve(&(-&g));
+            let next: Vec<f64> = theta.iter().zip(delta.iter()).map(|(a, b)| a + b).collect();
+            let e = self.terms(&next, corr).total();
+            if e < energy {
+                return Some((next, e));
+            }
+        }
+        None
+    }
+}
+
+/// For each image outline point, the index of the nearest rim projection within
+/// `limit` px (a uniform grid of `limit`-sized cells).
+fn nearest_pairs(outline: &[OutlinePoint], projected: &[Vector2<f64>], limit: f64) -> Vec<(usize, usize)> {
+    use std::collections::HashMap;
+    let cell = limit.max(1.0);
+    let key = |p: &Vector2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for (k, p) in projected.iter().enumerate() {
+        grid.entry(key(p)).or_default().push(k);
+    }
+    outline
+        .iter()
+        .enumerate()
+        .filter_map(|(j, o)| {
+            let (cx, cy) = key(&o.at);
+            let mut best: Option<(f64, usize)> = None;
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    for &k in grid.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                        let d = (projected[k] - o.at).norm_squared();
+                        if best.is_none_or(|b| d < b.0) {
+                            best = Some((d, k));
+                        }
+                    }
+                }
+            }
+            best.filter(|b| b.0 <= limit * limit).map(|(_, k)| (j, k))
+        })
+        .collect()
+}
+
+/// Refines β, the pose and the placement from the regressor's `beta`/`pose` against
+/// `images` (see the module docs): a damped Gauss–Newton step on the current
+/// linearisation, then a true rebuild at the new pose, new rims and
+/// correspondences; stops when the energy stops falling.
+pub fn refine(
+    model: &ScapeModel,
+    images: &Images,
+    beta: &[f64],
+    pose: &Pose,
+    options: &RefineOptions,
+) -> Result<Fit, FitError> {
+    let k = model.components();
+    let o = k + PLACEMENT;
+    let (mean, cov) = (&model.shape.prior_mean, &model.shape.prior_covariance);
+    let mut body = LinearBody::new(model, beta, pose);
+    let mut theta = body.initial_theta(beta);
+    let root_reference = body.root_world(&theta).0;
+    let mut pose_change = vec![0.0; 3 * body.joints.len()];
+    let (mut corr, mut energy) = {
+        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), options.clone())?
+            .with_root_reference(root_reference);
+        let corr = problem.correspondences(&theta);
+        let e = problem.terms(&theta, &corr).total();
+        (corr, e)
+    };
+    let mut iterations = 0;
+    for _ in 0..options.iterations {
+        iterations += 1;
+        let step = Problem::new(&body, images, mean, cov, pose_change.clone(), options.clone())?
+            .with_root_reference(root_reference)
+            .step(&theta, &corr, energy);
+        let Some((next, _)) = step else { break };
+        let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
+        // Re-linearise at the new pose (a true rebuild), keeping the body's centroid
+        // where the step put it.
+        let rebuilt = next[o..].iter().any(|w| *w != 0.0).then(|| {
+            let predicted = body.world(&next);
+            let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
+            let mut t = b.initial_theta(&next[..k]);
+            t[k..o].copy_from_slice(&next[k..o]);
+            let now = b.world(&t);
+            let shift =
+                (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>()) / now.len().max(1) as f64;
+            for a in 0..3 {
+                t[k + a] += shift[a];
+            }
+            (b, t)
+        });
+        let (next_corr, next_energy, next_theta) = {
+            let (b, t) = match &rebuilt {
+                Some((b, t)) => (b, t.clone()),
+                None => (&body, next.clone()),
+            };
+            let problem = Problem::new(b, images, mean, cov, change.clone(), options.clone())?
+                .with_root_reference(root_reference);
+            let c = problem.correspondences(&t);
+            let e = problem.terms(&t, &c).total();
+            (c, e, t)
+        };
+        if next_energy >= energy {
+            break;
+        }
+        let relative = (energy - next_energy) / energy.max(1e-12);
+        if let Some((b, _)) = rebuilt {
+            body = b;
+        }
+        pose_change = change;
+        theta = next_theta;
+        corr = next_corr;
+        energy = next_energy;
+        if relative < options.tolerance {
+            break;
+        }
+    }
+    let problem =
+        Problem::new(&body, images, mean, cov, pose_change, options.clone())?.with_root_reference(root_reference);
+    let mesh = problem.mesh(&theta);
+    let iou =
+        images.views.iter().map(|v| (v.name.clone(), self::iou(&rasterise_mask(&mesh, &v.camera), &v.mask))).collect();
+    Ok(Fit {
+        beta: theta[..k].to_vec(),
+        pose: body.pose_after(&theta),
+        translation: Vector3::new(theta[k], theta[k + 1], theta[k + 2]),
+        turn: theta[k + 3],
+        terms: problem.terms(&theta, &corr),
+        mesh,
+        iou,
+        iterations,
+    })
+}

@@ -1,0 +1,120 @@
+//! Refinement: the silhouette energy at and near the truth, its gradient, and
+//! recovery of a perturbed truth (noise-free renders of the default rig).
+
+mod common;
+
+use bodyshape_fit::{Images, LinearBody, Problem, RefineOptions, View, refine};
+use bodyshape_synth::raster::rasterise_mask;
+use bodyshape_synth::sample::{self, SamplerConfig};
+use nalgebra::Vector3;
+
+/// Sample `index` of seed 77: its params, the noise-free masks of its body, the
+/// linearised body of its pose and θ that reproduces the rendered body.
+fn setup(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec<Vector3<f64>>) {
+    let model = common::scape();
+    let params = sample::draw(model, &SamplerConfig::default(), 77, index);
+    let mesh = sample::body(model, &params).mesh;
+    let views: Vec<View> = params
+        .rig
+        .views
+        .iter()
+        .map(|(name, camera)| View { name: name.clone(), camera: camera.clone(), mask: rasterise_mask(&mesh, camera) })
+        .collect();
+    let beta = params.beta.clone().expect("PCA sample");
+    let body = LinearBody::new(model, &beta, &params.pose);
+    let theta = body.initial_theta(&beta);
+    let world = mesh.vertices_f64();
+    (params, Images::new(views).expect("masks"), body, theta, world)
+}
+
+fn problem<'a>(body: &'a LinearBody, images: &'a Images) -> Problem<'a> {
+    let model = common::scape();
+    Problem::new(body, images, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], RefineOptions::default())
+        .expect("problem")
+}
+
+fn mean_vertex_error(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).norm()).sum::<f64>() / a.len() as f64
+}
+
+#[test]
+fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
+    let (_, views, body, truth, world) = setup(0);
+    let p = problem(&body, &views);
+    assert!(mean_vertex_error(&body.world(&truth), &world) < 1e-6, "θ reproduces the rendered body");
+    let corr = p.correspondences(&truth);
+    let at_truth = p.terms(&truth, &corr);
+    // The rendered and the image silhouettes agree at the truth: residual RMS ≈ 0.
+    let count: usize = corr.iter().map(|c| c.rim.len() + c.pairs.len()).sum();
+    let w = 1.0 / (p.options.sigma_px.powi(2) * p.options.correlation);
+    let rms = (2.0 * (at_truth.model_to_image + at_truth.image_to_model) / (w * count as f64)).sqrt();
+    assert!(rms < 0.1, "RMS residual at the truth {rms} px over {count} residuals");
+    // Moving away in shape or place raises the data energy.
+    let k = body.components();
+    let o = k + 4;
+    for (c, step) in [(0, 0.5), (3, 0.5), (k, 0.01), (k + 1, 0.01), (k + 3, 0.03), (o + 14, 0.1), (o + 20, 0.1)] {
+        let mut moved = truth.clone();
+        moved[c] += step;
+        let cm = p.correspondences(&moved);
+        let e = p.terms(&moved, &cm);
+        assert!(
+            e.model_to_image + e.image_to_model > 2.0 * (at_truth.model_to_image + at_truth.image_to_model),
+            "parameter {c}: {e:?} vs {at_truth:?}"
+        );
+    }
+    // Analytic gradient against central differences, correspondences held fixed.
+    let mut theta = truth.clone();
+    theta[1] += 0.3;
+    theta[k] += 0.004;
+    theta[k + 3] += 0.01;
+    theta[o + 14] += 0.03;
+    theta[o + 1] -= 0.02;
+    let corr = p.correspondences(&theta);
+    let g = p.gradient(&theta, &corr);
+    for c in [0, 1, 5, k, k + 1, k + 2, k + 3, o, o + 1, o + 14, o + 19, o + 26] {
+        let h = if c < k { 1e-5 } else { 1e-7 };
+        let (mut a, mut b) = (theta.clone(), theta.clone());
+        a[c] += h;
+        b[c] -= h;
+        let fd = (p.terms(&a, &corr).total() - p.terms(&b, &corr).total()) / (2.0 * h);
+        assert!(
+            (fd - g[c]).abs() <= 1e-3 * fd.abs().max(g[c].abs()) + 1e-3,
+            "∂E/∂θ[{c}]: analytic {} vs FD {fd}",
+            g[c]
+        );
+    }
+}
+
+#[test]
+fn a_perturbed_truth_is_recovered() {
+    let model = common::scape();
+    let sk = &model.body.skeleton;
+    for index in [1, 2] {
+        let (params, images, _, _, world) = setup(index);
+        // β one prior standard deviation off along the first components; the arms
+        // 6° and an elbow 8° off; 2 cm off in place.
+        let k = model.components();
+        let mut beta = params.beta.clone().expect("PCA sample");
+        for c in 0..6 {
+            beta[c] += model.shape.prior_covariance[c * k + c].sqrt() * if c % 2 == 0 { 1.0 } else { -1.0 };
+        }
+        let mut pose = params.pose.clone();
+        let rot = |axis: Vector3<f64>, deg: f64| nalgebra::UnitQuaternion::from_scaled_axis(axis * deg.to_radians());
+        pose.rotate(sk.index("shoulder_l").expect("joint"), rot(Vector3::z(), 6.0));
+        pose.rotate(sk.index("shoulder_r").expect("joint"), rot(Vector3::z(), 6.0));
+        pose.rotate(sk.index("elbow_l").expect("joint"), rot(Vector3::x(), 8.0));
+        pose.root_translation += Vector3::new(0.02, 0.0, -0.02);
+        let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
+        let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+        let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
+        eprintln!("sample {index}: {before} m → {after} m after {} iterations, IoU {:?}", fit.iterations, fit.iou);
+        assert!(
+            after < 3e-3 && after < 0.1 * before,
+            "sample {index}: {before} m → {after} m after {} iterations",
+            fit.iterations
+        );
+        for (view, iou) in &fit.iou {
+            assert!(*iou > 0.98, "sample {index} {view}: IoU {iou}");
+        }
+    }
+}
