@@ -75,6 +75,8 @@ enum Command {
     },
     /// Learn regressors (ridge, kernel, mixture of experts) from rendered masks to SCAPE shape and pose.
     Train(crate::learn_cmd::TrainArgs),
+    /// Estimate a body, its measurements and mass from a front (and side) mask.
+    Estimate(crate::estimate_cmd::EstimateArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
@@ -119,6 +121,7 @@ pub fn run() -> Result<()> {
         }
         Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
+        Command::Estimate(args) => crate::estimate_cmd::run(args, cli.body_model.as_deref()),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {
@@ -328,14 +331,49 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
     write_atomic(&out.join("cameras.json"), serde_json::to_string_pretty(&params.rig.to_json())?.as_bytes())?;
     let m = measure_body(&standard.mesh, &scape.body, DEFAULT_DENSITY_KG_PER_L)?;
     println!("A person sampled from the SCAPE shape prior (seed {seed}), photographed by the default rig:");
+    println!("  {}/photo_*.png, mask_*.png, cameras.json, mesh.obj, mesh_standard.obj (the truth)", out.display());
+    // Estimate from the two masks, as a user would.
+    let estimate_dir = out.join("estimate");
+    crate::estimate_cmd::run(
+        crate::estimate_cmd::EstimateArgs {
+            front: out.join("mask_front.png"),
+            side: Some(out.join("mask_side.png")),
+            cameras: Some(out.join("cameras.json")),
+            height_m: None,
+            density: DEFAULT_DENSITY_KG_PER_L,
+            out: estimate_dir.clone(),
+            overwrite: true,
+            no_refine: false,
+            regressor: None,
+            scape: None,
+        },
+        None,
+    )?;
+    let result: serde_json::Value = serde_json::from_slice(&std::fs::read(estimate_dir.join("result.json"))?)?;
+    let truth = serde_json::to_value(&m)?;
+    println!("\n{:<20} {:>9} {:>9} {:>9}", "measurement", "truth", "estimate", "error");
+    for (key, label, unit, scale) in [
+        ("height_m", "height", "mm", 1e3),
+        ("volume_l", "volume", "L", 1.0),
+        ("mass_kg", "mass", "kg", 1.0),
+        ("chest_circ_m", "chest girth", "mm", 1e3),
+        ("waist_circ_m", "waist girth", "mm", 1e3),
+        ("hip_circ_m", "hip girth", "mm", 1e3),
+        ("neck_circ_m", "neck girth", "mm", 1e3),
+        ("upper_arm_circ_m", "upper-arm girth", "mm", 1e3),
+        ("thigh_circ_m", "thigh girth", "mm", 1e3),
+        ("inseam_m", "inseam", "mm", 1e3),
+        ("shoulder_breadth_m", "shoulder breadth", "mm", 1e3),
+        ("arm_length_m", "arm length", "mm", 1e3),
+    ] {
+        if let (Some(t), Some(e)) = (truth[key].as_f64(), result[key].as_f64()) {
+            println!("{label:<20} {:>9.1} {:>9.1} {:>+9.1} {unit}", t * scale, e * scale, (e - t) * scale);
+        }
+    }
     println!(
-        "  {}/photo_front.png, photo_side.png, mask_*.png, mesh.obj (as photographed), mesh_standard.obj (A-pose)",
-        out.display()
-    );
-    print_measurements(&m, false)?;
-    println!(
-        "({:.1} s; estimating these from the photos arrives with the learning and refinement stages)",
-        started.elapsed().as_secs_f64()
+        "({:.1} s in all; the estimate and its overlays are in {})",
+        started.elapsed().as_secs_f64(),
+        estimate_dir.display()
     );
     Ok(())
 }

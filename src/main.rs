@@ -3,6 +3,7 @@
 
 mod bench;
 mod cli;
+mod estimate_cmd;
 mod learn_cmd;
 mod model_cmd;
 mod synth_cmd;

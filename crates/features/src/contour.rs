@@ -10,6 +10,75 @@ pub enum MaskError {
     Size { got: usize, width: u32, height: u32 },
     #[error("mask is empty: no body pixels")]
     Empty,
+    #[error("{grey_percent:.0}% of the pixels are neither black nor white: this looks like a photo, not a mask")]
+    NotAMask { grey_percent: f64 },
+    #[error("the body covers only {percent:.2}% of the image: the mask is empty or the person is a speck")]
+    TooSmall { percent: f64 },
+    #[error("the mask covers {percent:.0}% of the image: that is not a person seen whole (an inverted mask?)")]
+    TooLarge { percent: f64 },
+    #[error("two large blobs ({largest} and {second} pixels): two people, or one split in two")]
+    TwoBodies { largest: usize, second: usize },
+    #[error("the body touches the image border: it is cut off; the whole person must be in the picture")]
+    TouchesBorder,
+}
+
+/// Limits of [`body_mask`]: the body covers at least `MIN` and at most `MAX` of the
+/// image; a second blob of `SECOND` × the largest's area is a second person; more
+/// than `GREY` of the pixels in 32..224 make it a photo.
+pub const BODY_FRACTION_MIN: f64 = 0.002;
+pub const BODY_FRACTION_MAX: f64 = 0.9;
+pub const SECOND_BLOB_FRACTION: f64 = 0.2;
+pub const GREY_FRACTION_MAX: f64 = 0.05;
+
+/// The single person of a user's mask (`width × height`, > 127 is body) as 0/255:
+/// its largest 8-connected blob, specks dropped; refused (see [`MaskError`]) when it
+/// is a photo, empty, nearly the whole image, two people, or cut off by the border.
+pub fn body_mask(mask: &[u8], width: u32, height: u32) -> Result<Vec<u8>, MaskError> {
+    use imageproc::region_labelling::{Connectivity, connected_components};
+    let (w, h) = (width as usize, height as usize);
+    if mask.len() != w * h || w == 0 || h == 0 {
+        return Err(MaskError::Size { got: mask.len(), width, height });
+    }
+    let grey = mask.iter().filter(|&&p| (32..224).contains(&p)).count() as f64 / mask.len() as f64;
+    if grey > GREY_FRACTION_MAX {
+        return Err(MaskError::NotAMask { grey_percent: grey * 100.0 });
+    }
+    let binary: Vec<u8> = mask.iter().map(|&p| if p > 127 { 255 } else { 0 }).collect();
+    let img = GrayImage::from_raw(width, height, binary).ok_or(MaskError::Empty)?;
+    let labels = connected_components(&img, Connectivity::Eight, image::Luma([0u8]));
+    let mut areas: Vec<usize> = Vec::new();
+    for &l in labels.as_raw() {
+        if l > 0 {
+            if areas.len() < l as usize {
+                areas.resize(l as usize, 0);
+            }
+            areas[l as usize - 1] += 1;
+        }
+    }
+    let fraction = areas.iter().sum::<usize>() as f64 / mask.len() as f64;
+    if areas.is_empty() {
+        return Err(MaskError::Empty);
+    }
+    if fraction < BODY_FRACTION_MIN {
+        return Err(MaskError::TooSmall { percent: fraction * 100.0 });
+    }
+    if fraction > BODY_FRACTION_MAX {
+        return Err(MaskError::TooLarge { percent: fraction * 100.0 });
+    }
+    let mut order: Vec<usize> = (0..areas.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(areas[i]));
+    let (largest, second) = (areas[order[0]], order.get(1).map_or(0, |&i| areas[i]));
+    if second as f64 >= SECOND_BLOB_FRACTION * largest as f64 {
+        return Err(MaskError::TwoBodies { largest, second });
+    }
+    let keep = order[0] as u32 + 1;
+    let body: Vec<u8> = labels.as_raw().iter().map(|&l| if l == keep { 255 } else { 0 }).collect();
+    let touches = (0..w).any(|i| body[i] > 0 || body[(h - 1) * w + i] > 0)
+        || (0..h).any(|j| body[j * w] > 0 || body[j * w + w - 1] > 0);
+    if touches {
+        return Err(MaskError::TouchesBorder);
+    }
+    Ok(body)
 }
 
 /// The longest outer contour (pixel centres, u = i + ½, v = j + ½) of `mask`
@@ -105,6 +174,22 @@ mod tests {
                 if (i - cx).powi(2) + (j - cy).powi(2) <= r * r { 255 } else { 0 }
             })
             .collect()
+    }
+
+    #[test]
+    fn body_masks_are_checked() {
+        let one = disc(200, 200, 100.0, 90.0, 40.0);
+        let mut speck = one.clone();
+        speck[5 * 200 + 5] = 255;
+        assert_eq!(body_mask(&speck, 200, 200).expect("one body"), one, "a speck is dropped");
+        let two: Vec<u8> =
+            one.iter().zip(disc(200, 200, 30.0, 170.0, 20.0)).map(|(a, b)| a.max(&b).to_owned()).collect();
+        assert!(matches!(body_mask(&two, 200, 200), Err(MaskError::TwoBodies { .. })));
+        assert!(matches!(body_mask(&disc(200, 200, 100.0, 190.0, 40.0), 200, 200), Err(MaskError::TouchesBorder)));
+        assert!(matches!(body_mask(&[0; 400], 20, 20), Err(MaskError::Empty)));
+        assert!(matches!(body_mask(&[255; 400], 20, 20), Err(MaskError::TooLarge { .. })));
+        assert!(matches!(body_mask(&[128; 400], 20, 20), Err(MaskError::NotAMask { .. })));
+        assert!(matches!(body_mask(&[0; 399], 20, 20), Err(MaskError::Size { .. })));
     }
 
     #[test]

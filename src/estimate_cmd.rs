@@ -1,0 +1,296 @@
+//! `bodyshape estimate`: masks seen by calibrated cameras → regression → refinement →
+//! a body, its measurements and mass, written into one folder atomically.
+//!
+//! Inputs are masks (CONVENTIONS.md: 8-bit grey or RGB, > 127 is body). Photo
+//! segmentation (background plates, GrabCut) is the rest of issue 7; a photo given
+//! as a mask is refused with that explanation.
+
+use crate::learn_cmd::{Setting, load_set, split_targets};
+use anyhow::{Context, Result, bail};
+use bodyshape_fit::{Images, RefineOptions, View, refine};
+use bodyshape_learn::Method;
+use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
+use bodyshape_synth::sample::{self, SampleParams};
+use bodyshape_synth::{Camera, Rig};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args, Debug)]
+pub struct EstimateArgs {
+    /// Mask of the front view (PNG; > 127 is body).
+    #[arg(long)]
+    pub front: PathBuf,
+    /// Mask of the side view (the body's left side, camera at +x).
+    #[arg(long)]
+    pub side: Option<PathBuf>,
+    /// Camera file (CONVENTIONS.md) naming the views "front" and "side"; default:
+    /// the default rig (said in the result's warnings).
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// The person's height (m), if known: a regressor input, and β is conditioned on it.
+    #[arg(long)]
+    pub height_m: Option<f64>,
+    /// Density (kg per litre) for mass = volume × density.
+    #[arg(long, default_value_t = DEFAULT_DENSITY_KG_PER_L)]
+    pub density: f64,
+    /// Output folder (created; replaced when it holds a previous estimate).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an existing output folder that is not from a previous estimate.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Regression only, no refinement.
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Regressor file (default: the embedded one).
+    #[arg(long)]
+    pub regressor: Option<PathBuf>,
+    /// SCAPE model file (default: the embedded one).
+    #[arg(long)]
+    pub scape: Option<PathBuf>,
+}
+
+/// Reads the mask at `path` for `camera` and keeps its one person
+/// ([`bodyshape_features::contour::body_mask`]); errors name the file.
+pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
+    let name = path.display();
+    let img = image::open(path).with_context(|| format!("{name}: not a readable PNG image"))?.to_luma8();
+    let (w, h) = img.dimensions();
+    if (w, h) != (camera.width, camera.height) {
+        bail!("{name} is {w}×{h} pixels, but camera '{view}' is {}×{}", camera.width, camera.height);
+    }
+    bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
+}
+
+/// The input mask in grey with the fitted body's outline in red (RGB).
+fn overlay(mask: &[u8], fitted: &[u8], width: u32, height: u32) -> Vec<u8> {
+    let (w, h) = (width as usize, height as usize);
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            let inside = fitted[k] > 127;
+            let edge = inside
+                && [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
+                    .iter()
+                    .any(|&(ok, n)| !ok || fitted[n] <= 127);
+            if edge {
+                rgb.extend([255, 0, 0]);
+            } else {
+                let g = if mask[k] > 127 { 170 } else { 40 };
+                rgb.extend([g, g, g]);
+            }
+        }
+    }
+    rgb
+}
+
+fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut bytes), data, w, h, color)?;
+    Ok(bytes)
+}
+
+/// The output folder: a previous estimate (holds `result.json`) is replaced; any
+/// other existing path needs `--overwrite`.
+fn check_out(out: &Path, overwrite: bool) -> Result<()> {
+    if out.exists() {
+        if !out.is_dir() {
+            bail!("--out {}: exists and is not a folder", out.display());
+        }
+        let previous = out.join("result.json").is_file();
+        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
+        if !previous && !empty && !overwrite {
+            bail!(
+                "--out {}: the folder exists and is not from a previous estimate; pass --overwrite to replace it",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Writes `files` (name, bytes) as folder `out`: into a temporary sibling, then
+/// renamed into place, so `out` is either the old folder or the complete new one.
+fn write_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    let stem = out.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "estimate".into());
+    let tmp = parent.join(format!(".{stem}.tmp-{}", std::process::id()));
+    let old = parent.join(format!(".{stem}.old-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let result = (|| -> Result<()> {
+        for (name, bytes) in files {
+            std::fs::write(tmp.join(name), bytes).with_context(|| format!("writing {name}"))?;
+        }
+        if out.exists() {
+            std::fs::rename(out, &old).with_context(|| format!("moving the old {} aside", out.display()))?;
+        }
+        std::fs::rename(&tmp, out).with_context(|| format!("renaming into {}", out.display()))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        if old.exists() && !out.exists() {
+            let _ = std::fs::rename(&old, out);
+        }
+    }
+    result
+}
+
+pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
+    let started = std::time::Instant::now();
+    if !(args.density.is_finite() && args.density > 0.0) {
+        bail!("--density {}: must be a positive number (kg per litre)", args.density);
+    }
+    if let Some(h) = args.height_m
+        && !(h.is_finite() && (0.8..=2.5).contains(&h))
+    {
+        bail!("--height-m {h}: expected a height in metres between 0.8 and 2.5");
+    }
+    check_out(&args.out, args.overwrite)?;
+    let mut warnings: Vec<String> = Vec::new();
+    let rig = match &args.cameras {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => {
+            warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
+            Rig::default_rig()
+        }
+    };
+    let mut inputs: Vec<(&str, &Path)> = vec![("front", args.front.as_path())];
+    if let Some(s) = &args.side {
+        inputs.push(("side", s.as_path()));
+    }
+    let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
+    let mut views: Vec<View> = Vec::new();
+    for (name, path) in &inputs {
+        let camera = rig
+            .views
+            .iter()
+            .find(|v| v.0 == *name)
+            .map(|v| v.1.clone())
+            .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
+        let mask = read_mask(path, name, &camera)?;
+        views.push(View { name: name.to_string(), camera, mask });
+    }
+    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let set = load_set(args.regressor.as_deref())?;
+    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
+    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: args.height_m.is_some() };
+    let pick = |s: &Setting| {
+        set.entries
+            .iter()
+            .filter(|(e, _)| e == s)
+            .max_by_key(|(_, r)| match r.method {
+                Method::Ridge => 0,
+                Method::Kernel => 1,
+                Method::Mixture => 2,
+            })
+            .map(|(_, r)| r)
+    };
+    let without_height = Setting { known_height: false, ..wanted.clone() };
+    let reg = pick(&wanted)
+        .or_else(|| pick(&without_height))
+        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
+    // Regression.
+    let t0 = std::time::Instant::now();
+    let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
+    let pairs: Vec<(&Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
+    let features = bodyshape_features::extract::mask_features(&pairs).context("features of the masks")?;
+    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
+    let prediction = reg.predict(&setting.features(&features, &sub_rig, args.height_m.unwrap_or(0.0)));
+    let (k, joints) = (model.components(), model.body.skeleton.len());
+    let (mut beta, mut pose) = split_targets(&prediction, k, joints);
+    let regress_s = t0.elapsed().as_secs_f64();
+    // Refinement.
+    let t1 = std::time::Instant::now();
+    let images = Images::new(views.clone())?;
+    let (mesh, iou) = if args.no_refine {
+        let mesh = model.body(&beta, &pose).mesh;
+        let iou = views
+            .iter()
+            .map(|v| {
+                (
+                    v.name.clone(),
+                    bodyshape_fit::refine::iou(&bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera), &v.mask),
+                )
+            })
+            .collect();
+        (mesh, iou)
+    } else {
+        let fit = refine(&model, &images, &beta, &pose, &RefineOptions::default())?;
+        beta = fit.beta.clone();
+        pose = fit.pose.clone();
+        pose.axis_angle[0].y += fit.turn;
+        (fit.mesh, fit.iou)
+    };
+    let refine_s = t1.elapsed().as_secs_f64();
+    let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };
+    if let Some(h) = args.height_m {
+        match &set.height {
+            Some(hm) => beta = hm.condition(&model, &params, &beta, h),
+            None => warnings.push("the regressor file has no stature model: --height-m used as a feature only".into()),
+        }
+    }
+    let params = SampleParams { beta: Some(beta.clone()), ..params };
+    let standard = sample::standard_body(&model, &params);
+    let m = measure_body(&standard.mesh, &model.body, args.density)?;
+    warnings.extend(m.warnings.iter().cloned());
+    for (view, v) in &iou {
+        if *v < 0.95 {
+            warnings.push(format!("the fitted silhouette matches the {view} mask poorly (IoU {v:.3})"));
+        }
+    }
+    let mut files: Vec<(String, Vec<u8>)> = vec![
+        ("mesh.obj".into(), bodyshape_geometry::obj::to_string(&mesh).into_bytes()),
+        ("mesh_standard.obj".into(), bodyshape_geometry::obj::to_string(&standard.mesh).into_bytes()),
+    ];
+    for v in &views {
+        let (w, h) = (v.camera.width, v.camera.height);
+        files.push((format!("mask_{}.png", v.name), png(&v.mask, w, h, image::ExtendedColorType::L8)?));
+        let fitted = bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera);
+        files.push((
+            format!("overlay_{}.png", v.name),
+            png(&overlay(&v.mask, &fitted, w, h), w, h, image::ExtendedColorType::Rgb8)?,
+        ));
+    }
+    let mut result = serde_json::to_value(&m)?;
+    result["shape"] = serde_json::json!(beta);
+    result["pose"] = serde_json::json!({
+        "axis_angle": pose.axis_angle.iter().map(|a| [a.x, a.y, a.z]).collect::<Vec<_>>(),
+        "joints": model.body.skeleton.names,
+    });
+    result["mesh"] = "mesh.obj".into();
+    result["mesh_standard"] = "mesh_standard.obj".into();
+    result["fit"] = serde_json::json!({
+        "silhouette_iou": iou.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+        "refined": !args.no_refine,
+        "regressor": reg.method.name(),
+        "setting": setting.label(),
+    });
+    result["timing_s"] =
+        serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });
+    result["warnings"] = serde_json::json!(warnings);
+    files.push(("result.json".into(), serde_json::to_string_pretty(&result)?.into_bytes()));
+    write_folder(&args.out, &files)?;
+    println!(
+        "{}: height {:.3} m, volume {:.1} L, mass {:.1} kg (density {}), chest {}, waist {}, hip {}; IoU {}",
+        args.out.display(),
+        m.height_m,
+        m.volume_l,
+        m.mass_kg,
+        args.density,
+        m.chest_circ_m.map_or("–".into(), |v| format!("{v:.3} m")),
+        m.waist_circ_m.map_or("–".into(), |v| format!("{v:.3} m")),
+        m.hip_circ_m.map_or("–".into(), |v| format!("{v:.3} m")),
+        iou.iter().map(|(n, v)| format!("{n} {v:.3}")).collect::<Vec<_>>().join(", ")
+    );
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
+}

@@ -1,0 +1,130 @@
+//! End-to-end: `bodyshape demo` (truth vs estimate) and `bodyshape estimate` with its
+//! bad inputs — each a one-line error naming the file and the problem, exit code 2,
+//! and no output folder.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bodyshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8 path")
+}
+
+fn assert_bad_input(o: &Output, needles: &[&str], out: &Path) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "exit code for: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "'{n}' missing from: {err}");
+    }
+    assert!(!out.exists(), "partial output {} left behind", out.display());
+}
+
+fn write_mask(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) {
+    let img = image::GrayImage::from_fn(w, h, |i, j| image::Luma([f(i, j)]));
+    img.save(path).expect("png");
+}
+
+#[test]
+fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-estimate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let demo = dir.join("demo");
+    let o = bodyshape(&["demo", "--out", s(&demo)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("truth") && table.contains("estimate") && table.contains("waist girth"), "{table}");
+    let result: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(demo.join("estimate/result.json")).expect("result.json")).expect("json");
+    for k in
+        ["height_m", "volume_l", "mass_kg", "density_kg_per_l", "chest_circ_m", "waist_circ_m", "hip_circ_m", "shape"]
+    {
+        assert!(!result[k].is_null(), "{k} in {result}");
+    }
+    for view in ["front", "side"] {
+        let iou = result["fit"]["silhouette_iou"][view].as_f64().expect("iou");
+        assert!(iou > 0.97, "{view} IoU {iou}");
+        assert!(demo.join(format!("estimate/overlay_{view}.png")).is_file());
+    }
+    // The demo's person is the truth: the estimate is within a centimetre in height.
+    let truth: serde_json::Value = {
+        let o = bodyshape(&["measure", s(&demo.join("mesh_standard.obj")), "--json"]);
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let dh = (result["height_m"].as_f64().expect("h") - truth["height_m"].as_f64().expect("h")).abs();
+    assert!(dh < 0.01, "height off by {dh} m");
+
+    let (front, side, cams) = (demo.join("mask_front.png"), demo.join("mask_side.png"), demo.join("cameras.json"));
+    let out = dir.join("out");
+    let run = |front: &Path, cams: &Path, out: &Path| {
+        bodyshape(&["estimate", "--front", s(front), "--side", s(&side), "--cameras", s(cams), "--out", s(out)])
+    };
+    let bad = |name: &str, f: &dyn Fn(u32, u32) -> u8| {
+        let p = dir.join(name);
+        write_mask(&p, 600, 1000, f);
+        p
+    };
+    // Not an image.
+    let junk = dir.join("junk.png");
+    std::fs::write(&junk, b"not a png").expect("write");
+    assert_bad_input(&run(&junk, &cams, &out), &["junk.png", "not a readable"], &out);
+    // Size that does not match the camera.
+    let small = dir.join("small.png");
+    write_mask(&small, 300, 500, |i, j| u8::from((100..200).contains(&i) && (100..400).contains(&j)) * 255);
+    assert_bad_input(&run(&small, &cams, &out), &["small.png", "300×500", "600×1000"], &out);
+    // Empty, nearly everything, cut off, two people, a photo.
+    assert_bad_input(&run(&bad("empty.png", &|_, _| 0), &cams, &out), &["empty.png", "empty"], &out);
+    assert_bad_input(&run(&bad("full.png", &|_, _| 255), &cams, &out), &["full.png", "covers"], &out);
+    let cut = bad("cut.png", &|i, j| u8::from(i < 100 && (200..800).contains(&j)) * 255);
+    assert_bad_input(&run(&cut, &cams, &out), &["cut.png", "border"], &out);
+    let two = bad("two.png", &|i, j| {
+        u8::from(((100..200).contains(&i) || (350..450).contains(&i)) && (200..800).contains(&j)) * 255
+    });
+    assert_bad_input(&run(&two, &cams, &out), &["two.png", "two large blobs"], &out);
+    let photo = bad("photo.png", &|i, j| ((i * 7 + j * 3) % 200 + 30) as u8);
+    assert_bad_input(&run(&photo, &cams, &out), &["photo.png", "photo"], &out);
+    // A camera file that breaks the conventions.
+    let text = std::fs::read_to_string(&cams).expect("cameras");
+    let broken = dir.join("broken.json");
+    std::fs::write(
+        &broken,
+        text.replacen("\"fx\": 1100.0", "\"fx\": -1.0", 1).replacen("\"fx\": 1100", "\"fx\": -1", 1),
+    )
+    .expect("write");
+    assert_bad_input(&run(&front, &broken, &out), &["broken.json"], &out);
+    let malformed = dir.join("malformed.json");
+    std::fs::write(&malformed, "{ not json").expect("write");
+    assert_bad_input(&run(&front, &malformed, &out), &["malformed.json"], &out);
+    // A missing required option.
+    let o = bodyshape(&["estimate", "--side", s(&side), "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--front"), "{}", stderr(&o));
+    // An existing folder that is not an estimate.
+    let other = dir.join("other");
+    std::fs::create_dir_all(&other).expect("dir");
+    std::fs::write(other.join("keep.txt"), "mine").expect("write");
+    let o = run(&front, &cams, &other);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--overwrite"), "{}", stderr(&o));
+    assert!(other.join("keep.txt").is_file(), "the user's folder is untouched");
+    // A previous estimate is replaced, atomically: no temporary folders remain.
+    let first = run(&front, &cams, &out);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let second = run(&front, &cams, &out);
+    assert!(second.status.success(), "{}", stderr(&second));
+    let leftovers: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
