@@ -106,12 +106,12 @@ pub fn run(
             regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
         }
         // Regression + refinement of the best two-view regressor, on every core.
-        if let Some((_, reg)) = set
-            .entries
-            .iter()
-            .filter(|(s, _)| s.views.len() == 2 && !s.known_height)
-            .max_by_key(|(_, r)| r.method == bodyshape_learn::Method::Mixture)
-        {
+        let two_views = crate::learn_cmd::Setting {
+            views: vec!["front".into(), "side".into()],
+            blocks: vec![0, 1],
+            known_height: false,
+        };
+        if let Some(reg) = crate::learn_cmd::best_regressor(&set.entries, &two_views) {
             let fit_views: Vec<bodyshape_fit::View> = params0
                 .rig
                 .views

@@ -5,10 +5,9 @@
 //! segmentation (background plates, GrabCut) is the rest of issue 7; a photo given
 //! as a mask is refused with that explanation.
 
-use crate::learn_cmd::{Setting, load_set, split_targets};
+use crate::learn_cmd::{Setting, best_regressor, load_set, split_targets};
 use anyhow::{Context, Result, bail};
 use bodyshape_fit::{Images, RefineOptions, View, refine};
-use bodyshape_learn::Method;
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_synth::sample::{self, SampleParams};
 use bodyshape_synth::{Camera, Rig};
@@ -181,17 +180,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let set = load_set(args.regressor.as_deref())?;
     let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
     let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: args.height_m.is_some() };
-    let pick = |s: &Setting| {
-        set.entries
-            .iter()
-            .filter(|(e, _)| e == s)
-            .max_by_key(|(_, r)| match r.method {
-                Method::Ridge => 0,
-                Method::Kernel => 1,
-                Method::Mixture => 2,
-            })
-            .map(|(_, r)| r)
-    };
+    let pick = |s: &Setting| best_regressor(&set.entries, s);
     let without_height = Setting { known_height: false, ..wanted.clone() };
     let reg = pick(&wanted)
         .or_else(|| pick(&without_height))

@@ -312,6 +312,17 @@ impl HeightModel {
     }
 }
 
+/// The best regressor of `entries` for `setting`: the mixture of experts, else
+/// kernel ridge, else ridge (the order of the eval table).
+pub fn best_regressor<'a>(entries: &'a [SetEntry], setting: &Setting) -> Option<&'a Regressor> {
+    let rank = |m: Method| match m {
+        Method::Ridge => 0,
+        Method::Kernel => 1,
+        Method::Mixture => 2,
+    };
+    entries.iter().filter(|(s, _)| s == setting).max_by_key(|(_, r)| rank(r.method)).map(|(_, r)| r)
+}
+
 /// Magic tag and version of a regressor set file (regressors per view setting).
 pub const SET_MAGIC: &str = "BSREGSET";
 pub const SET_VERSION: u32 = 2;
@@ -748,16 +759,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         }
         if args.refine && !setting.known_height {
             // Refine the best regressor of the setting (moe when present).
-            let best = set
-                .iter()
-                .filter(|(s, _)| s == setting)
-                .max_by_key(|(_, r)| match r.method {
-                    Method::Ridge => 0,
-                    Method::Kernel => 1,
-                    Method::Mixture => 2,
-                })
-                .map(|(_, r)| r);
-            if let Some(reg) = best {
+            if let Some(reg) = best_regressor(&set, setting) {
                 eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
                 let noise = (!args.clean).then(MaskNoise::default);
                 // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
