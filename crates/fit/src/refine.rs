@@ -9,7 +9,7 @@
 //! - image → model: each image outline point `c_j` (outward normal `n_j`) to its
 //!   nearest rim projection `m(j)`, point to line;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
-//!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 2°).
+//!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
 //!
 //! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad)] of a [`LinearBody`].
 //! For fixed rim sets and correspondences the energy is smooth and its gradient
@@ -36,16 +36,17 @@ pub struct RefineOptions {
     pub sigma_px: f64,
     /// Neighbouring outline residuals are correlated; each counts 1/`correlation`.
     pub correlation: f64,
-    /// Weight of the PCA prior (4: chosen on validation seed 5 among 1, 4, 10, 25 —
-    /// not on the evaluation seed).
+    /// Weight of the PCA prior (2: chosen with `pose_sigma` on validation seed 5 —
+    /// not the evaluation seed — among 1–25 and 0.5–10°).
     pub prior_weight: f64,
     /// Residuals beyond this (px) are truncated (robust to outliers in the masks).
     pub truncate_px: f64,
     /// Stop when an outer iteration lowers the energy by less than this fraction.
     pub tolerance: f64,
-    /// Weight of the joint prior, and its standard deviation (rad): 2°, the
-    /// regressor's own pose error on validation data — silhouettes leave some joint
-    /// rotations (an arm's twist, an arm in front of the torso in a side view) free.
+    /// Weight of the joint prior, and its standard deviation (rad): 1° (validated
+    /// with `prior_weight`; the regressor's own pose error is ~2°) — silhouettes leave
+    /// some joint rotations (an arm's twist, an arm in front of the torso in a side
+    /// view) nearly free, and noise would move them.
     pub pose_prior_weight: f64,
     pub pose_sigma: f64,
     /// Refine the joints' rotations (else only β and the placement).
@@ -66,11 +67,11 @@ impl Default for RefineOptions {
             iterations: 30,
             sigma_px: 1.0,
             correlation: 4.0,
-            prior_weight: 4.0,
+            prior_weight: 2.0,
             truncate_px: 25.0,
             tolerance: 1e-4,
             pose_prior_weight: 1.0,
-            pose_sigma: 2f64.to_radians(),
+            pose_sigma: 1f64.to_radians(),
             refine_pose: true,
             ground_sigma_m: Some(0.002),
             placement_sigma_m: Some(0.01),
