@@ -77,6 +77,8 @@ enum Command {
     Train(crate::learn_cmd::TrainArgs),
     /// Estimate a body, its measurements and mass from a front (and side) mask.
     Estimate(crate::estimate_cmd::EstimateArgs),
+    /// Mass, volume and girth change between two `estimate` folders.
+    WeightChange(crate::weight_change_cmd::WeightChangeArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
@@ -122,6 +124,7 @@ pub fn run() -> Result<()> {
         Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
         Command::Estimate(args) => crate::estimate_cmd::run(args, cli.body_model.as_deref()),
+        Command::WeightChange(args) => crate::weight_change_cmd::run(args),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {

@@ -60,6 +60,33 @@ pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
     bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
 }
 
+/// Standard deviation (L) of the standard body's volume under β's covariance
+/// `[K × K]` (Laplace approximation of the fit): `√(gᵀ Σ g)` with `g = ∂V/∂β` by
+/// forward differences.
+fn volume_sd(model: &bodyshape_scape::ScapeModel, params: &SampleParams, beta: &[f64], cov: &[f64]) -> Option<f64> {
+    use rayon::prelude::*;
+    let k = beta.len();
+    if cov.len() != k * k {
+        return None;
+    }
+    let volume = |b: &[f64]| {
+        let p = SampleParams { beta: Some(b.to_vec()), ..params.clone() };
+        bodyshape_geometry::mesh::signed_volume(&sample::standard_body(model, &p).mesh) * 1e3
+    };
+    let v0 = volume(beta);
+    let g: Vec<f64> = (0..k)
+        .into_par_iter()
+        .map(|c| {
+            let h = 1e-3 * (1.0 + model.shape.prior_covariance[c * k + c].sqrt());
+            let mut b = beta.to_vec();
+            b[c] += h;
+            (volume(&b) - v0) / h
+        })
+        .collect();
+    let var: f64 = (0..k).map(|r| (0..k).map(|c| g[r] * cov[r * k + c] * g[c]).sum::<f64>()).sum();
+    (var.is_finite() && var >= 0.0).then(|| var.sqrt())
+}
+
 /// The input mask in grey with the fitted body's outline in red (RGB).
 fn overlay(mask: &[u8], fitted: &[u8], width: u32, height: u32) -> Vec<u8> {
     let (w, h) = (width as usize, height as usize);
@@ -198,6 +225,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     // Refinement.
     let t1 = std::time::Instant::now();
     let images = Images::new(views.clone())?;
+    let mut beta_covariance: Vec<f64> = Vec::new();
     let (mesh, iou) = if args.no_refine {
         let mesh = model.body(&beta, &pose).mesh;
         let iou = views
@@ -212,6 +240,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         (mesh, iou)
     } else {
         let fit = refine(&model, &images, &beta, &pose, &RefineOptions::default())?;
+        beta_covariance = fit.beta_covariance.clone();
         beta = fit.beta.clone();
         pose = fit.pose.clone();
         pose.axis_angle[0].y += fit.turn;
@@ -229,6 +258,10 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let standard = sample::standard_body(&model, &params);
     let m = measure_body(&standard.mesh, &model.body, args.density)?;
     warnings.extend(m.warnings.iter().cloned());
+    let volume_sd_l = volume_sd(&model, &params, &beta, &beta_covariance);
+    if volume_sd_l.is_none() {
+        warnings.push("no shape uncertainty (regression only, or a singular fit): mass_sd_kg is absent".into());
+    }
     for (view, v) in &iou {
         if *v < 0.95 {
             warnings.push(format!("the fitted silhouette matches the {view} mask poorly (IoU {v:.3})"));
@@ -249,6 +282,10 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let mut result = serde_json::to_value(&m)?;
     result["shape"] = serde_json::json!(beta);
+    if let Some(sd) = volume_sd_l {
+        result["volume_sd_l"] = serde_json::json!(sd);
+        result["mass_sd_kg"] = serde_json::json!(sd * args.density);
+    }
     result["pose"] = serde_json::json!({
         "axis_angle": pose.axis_angle.iter().map(|a| [a.x, a.y, a.z]).collect::<Vec<_>>(),
         "joints": model.body.skeleton.names,

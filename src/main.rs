@@ -7,6 +7,7 @@ mod estimate_cmd;
 mod learn_cmd;
 mod model_cmd;
 mod synth_cmd;
+mod weight_change_cmd;
 
 use std::process::ExitCode;
 

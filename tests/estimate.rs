@@ -1,5 +1,5 @@
-//! End-to-end: `bodyshape demo` (truth vs estimate) and `bodyshape estimate` with its
-//! bad inputs — each a one-line error naming the file and the problem, exit code 2,
+//! End-to-end: `bodyshape demo` (truth vs estimate), `bodyshape estimate` with its
+//! bad inputs, and `bodyshape weight-change` between estimates — each a one-line error naming the file and the problem, exit code 2,
 //! and no output folder.
 
 use std::path::{Path, PathBuf};
@@ -126,5 +126,32 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
         .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+
+    // weight-change: the same pictures twice give no change, inside the interval.
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&demo.join("estimate")), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let wc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let dm = wc["mass_change_kg"].as_f64().expect("mass change");
+    let interval = wc["mass_change_interval_kg"].as_array().expect("interval");
+    let (lo, hi) = (interval[0].as_f64().expect("lo"), interval[1].as_f64().expect("hi"));
+    assert!(dm.abs() < 1e-9 && lo < 0.0 && hi > 0.0, "{wc}");
+    assert_eq!(wc["interval_probability"], 0.9);
+    assert!(wc["girth_change_m"]["waist"].as_f64().is_some(), "{wc}");
+    // A different person (5 cm taller) is refused unless --force; a folder without
+    // result.json is named.
+    let taller = dir.join("taller");
+    std::fs::create_dir_all(&taller).expect("dir");
+    let mut r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("read")).expect("json");
+    r["height_m"] = serde_json::json!(r["height_m"].as_f64().expect("h") + 0.05);
+    std::fs::write(taller.join("result.json"), r.to_string()).expect("write");
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&taller)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--force") && stderr(&o).contains("5.0 cm"), "{}", stderr(&o));
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&taller), "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&dir.join("nowhere"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("nowhere") && stderr(&o).contains("result.json"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -188,6 +188,9 @@ pub struct Fit {
     /// Silhouette IoU per view (name, IoU).
     pub iou: Vec<(String, f64)>,
     pub iterations: usize,
+    /// Laplace approximation of β's uncertainty: the β block of the inverse
+    /// Gauss–Newton Hessian at the fit `[K × K]` row-major (empty if singular).
+    pub beta_covariance: Vec<f64>,
 }
 
 /// The energy at one linearisation.
@@ -606,6 +609,21 @@ pub fn refine(
     let mesh = problem.mesh(&theta);
     let iou =
         images.views.iter().map(|v| (v.name.clone(), self::iou(&rasterise_mask(&mesh, &v.camera), &v.mask))).collect();
+    let (h, _) = problem.normal_equations(&theta, &corr);
+    let n = h.nrows();
+    let mut regularised = h.clone();
+    for c in 0..n {
+        if regularised[(c, c)] == 0.0 {
+            regularised[(c, c)] = 1.0;
+        }
+    }
+    let beta_covariance = regularised
+        .cholesky()
+        .map(|c| {
+            let inv = c.inverse();
+            (0..k).flat_map(|r| (0..k).map(move |q| (r, q))).map(|(r, q)| inv[(r, q)]).collect()
+        })
+        .unwrap_or_default();
     Ok(Fit {
         beta: theta[..k].to_vec(),
         pose: body.pose_after(&theta),
@@ -615,5 +633,6 @@ pub fn refine(
         mesh,
         iou,
         iterations,
+        beta_covariance,
     })
 }

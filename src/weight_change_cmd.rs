@@ -1,0 +1,150 @@
+//! `bodyshape weight-change`: two folders written by `estimate` → the change of mass
+//! (with an interval from each fit's shape uncertainty), volume and girths.
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args, Debug)]
+pub struct WeightChangeArgs {
+    /// Folder written by `bodyshape estimate` (the earlier pictures).
+    #[arg(long)]
+    pub before: PathBuf,
+    /// Folder written by `bodyshape estimate` (the later pictures).
+    #[arg(long)]
+    pub after: PathBuf,
+    /// Density (kg per litre) for both; default: the density the two estimates used
+    /// (they must agree).
+    #[arg(long)]
+    pub density: Option<f64>,
+    /// Compare even when the two heights differ by more than 3 cm.
+    #[arg(long)]
+    pub force: bool,
+    /// Print JSON (CONVENTIONS.md keys).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Two estimates of one person disagree on height by more than this (m) only if
+/// they are not the same person (or a fit failed).
+const HEIGHT_TOLERANCE_M: f64 = 0.03;
+/// Probability of the reported interval and its two-sided normal quantile.
+const INTERVAL_PROBABILITY: f64 = 0.9;
+const INTERVAL_Z: f64 = 1.644_853_626_951_472_2;
+
+/// The girths compared, as result.json names them.
+const GIRTHS: [(&str, &str); 6] = [
+    ("chest", "chest_circ_m"),
+    ("waist", "waist_circ_m"),
+    ("hip", "hip_circ_m"),
+    ("neck", "neck_circ_m"),
+    ("upper_arm", "upper_arm_circ_m"),
+    ("thigh", "thigh_circ_m"),
+];
+
+/// One estimate's numbers.
+struct Estimate {
+    height_m: f64,
+    volume_l: f64,
+    volume_sd_l: Option<f64>,
+    density: f64,
+    girths: Vec<Option<f64>>,
+}
+
+fn read_estimate(dir: &Path) -> Result<Estimate> {
+    let path = dir.join("result.json");
+    let name = path.display();
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!("cannot read {name} (is {} a folder written by `bodyshape estimate`?)", dir.display())
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{name}: malformed JSON"))?;
+    let number = |key: &str| -> Result<f64> {
+        let x =
+            v.get(key).and_then(serde_json::Value::as_f64).with_context(|| format!("{name}: no number \"{key}\""))?;
+        if !x.is_finite() || x <= 0.0 {
+            bail!("{name}: \"{key}\" is {x}, expected a positive number");
+        }
+        Ok(x)
+    };
+    Ok(Estimate {
+        height_m: number("height_m")?,
+        volume_l: number("volume_l")?,
+        density: number("density_kg_per_l")?,
+        volume_sd_l: v.get("volume_sd_l").and_then(serde_json::Value::as_f64).filter(|x| x.is_finite() && *x >= 0.0),
+        girths: GIRTHS
+            .iter()
+            .map(|(_, k)| v.get(*k).and_then(serde_json::Value::as_f64).filter(|x| x.is_finite()))
+            .collect(),
+    })
+}
+
+pub fn run(args: WeightChangeArgs) -> Result<()> {
+    let before = read_estimate(&args.before)?;
+    let after = read_estimate(&args.after)?;
+    let density = match args.density {
+        Some(d) if d.is_finite() && d > 0.0 => d,
+        Some(d) => bail!("--density {d}: must be a positive number (kg per litre)"),
+        None if (before.density - after.density).abs() < 1e-9 => before.density,
+        None => bail!(
+            "the estimates used different densities ({} and {} kg/L); pass --density to compare both at one",
+            before.density,
+            after.density
+        ),
+    };
+    let dh = after.height_m - before.height_m;
+    if dh.abs() > HEIGHT_TOLERANCE_M && !args.force {
+        bail!(
+            "the two estimates differ in height by {:.1} cm (more than {:.0} cm): not the same person, or a failed fit; pass --force to compare anyway",
+            dh * 100.0,
+            HEIGHT_TOLERANCE_M * 100.0
+        );
+    }
+    let dv = after.volume_l - before.volume_l;
+    let dm = dv * density;
+    let interval = match (before.volume_sd_l, after.volume_sd_l) {
+        (Some(a), Some(b)) => {
+            let half = INTERVAL_Z * (a * a + b * b).sqrt() * density;
+            Some([dm - half, dm + half])
+        }
+        _ => None,
+    };
+    let girths: serde_json::Map<String, serde_json::Value> = GIRTHS
+        .iter()
+        .zip(before.girths.iter().zip(&after.girths))
+        .filter_map(|((n, _), (a, b))| Some((n.to_string(), serde_json::json!((*b)? - (*a)?))))
+        .collect();
+    let mut doc = serde_json::json!({
+        "mass_change_kg": dm,
+        "volume_change_l": dv,
+        "density_kg_per_l": density,
+        "height_change_m": dh,
+        "girth_change_m": girths,
+        "interval_probability": INTERVAL_PROBABILITY,
+    });
+    let mut warnings = Vec::new();
+    match interval {
+        Some(i) => doc["mass_change_interval_kg"] = serde_json::json!(i),
+        None => warnings.push("an estimate has no shape uncertainty (volume_sd_l): no interval".to_string()),
+    }
+    if dh.abs() > HEIGHT_TOLERANCE_M {
+        warnings.push(format!("heights differ by {:.1} cm (compared with --force)", dh * 100.0));
+    }
+    doc["warnings"] = serde_json::json!(warnings);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        match interval {
+            Some([lo, hi]) => println!(
+                "mass change {dm:+.2} kg ({:.0}% interval {lo:+.2} to {hi:+.2} kg), volume {dv:+.2} L at {density} kg/L",
+                INTERVAL_PROBABILITY * 100.0
+            ),
+            None => println!("mass change {dm:+.2} kg, volume {dv:+.2} L at {density} kg/L"),
+        }
+        for (n, v) in &girths {
+            println!("  {n:<10} {:+.1} mm", v.as_f64().unwrap_or(f64::NAN) * 1e3);
+        }
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    Ok(())
+}
