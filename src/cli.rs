@@ -79,6 +79,8 @@ enum Command {
     Estimate(crate::estimate_cmd::EstimateArgs),
     /// Mass, volume and girth change between two `estimate` folders.
     WeightChange(crate::weight_change_cmd::WeightChangeArgs),
+    /// Synthetic weight-change pairs: the error of the estimated mass change.
+    WeightChangeEval(crate::weight_change_cmd::WeightChangeEvalArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
@@ -125,6 +127,7 @@ pub fn run() -> Result<()> {
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
         Command::Estimate(args) => crate::estimate_cmd::run(args, cli.body_model.as_deref()),
         Command::WeightChange(args) => crate::weight_change_cmd::run(args),
+        Command::WeightChangeEval(args) => crate::weight_change_cmd::run_eval(args, cli.body_model.as_deref()),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {

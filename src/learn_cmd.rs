@@ -236,7 +236,7 @@ fn with_noise(params: &SampleParams, masks: Vec<Vec<u8>>, seed: u64, noise: Opti
 }
 
 /// The masks `dataset` made for a sample, rendered again (for refinement).
-fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
+pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
     let mesh = sample::body(model, params).mesh;
     let clean = params.rig.views.iter().map(|(_, c)| bodyshape_synth::raster::rasterise_mask(&mesh, c)).collect();
     with_noise(params, clean, seed, noise)

@@ -148,3 +148,104 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[derive(clap::Args, Debug)]
+pub struct WeightChangeEvalArgs {
+    /// Pairs: one body, then the same body with its mass changed through the semantic map.
+    #[arg(long, default_value_t = 50)]
+    pub n: u64,
+    #[arg(long, default_value_t = 4242)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Mass (kg, default density) estimated from one synthetic sample's two noisy masks
+/// (its own jittered cameras): regression, then refinement.
+fn estimated_mass(
+    model: &bodyshape_scape::ScapeModel,
+    reg: &bodyshape_learn::Regressor,
+    params: &bodyshape_synth::sample::SampleParams,
+    seed: u64,
+) -> Result<f64> {
+    use bodyshape_fit::{Images, RefineOptions, View, refine};
+    let noise = bodyshape_synth::noise::MaskNoise::default();
+    let masks = crate::learn_cmd::sample_masks(model, params, seed, Some(&noise));
+    let views: Vec<View> = params
+        .rig
+        .views
+        .iter()
+        .zip(masks)
+        .map(|((name, camera), mask)| View { name: name.clone(), camera: camera.clone(), mask })
+        .collect();
+    let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
+    let features = bodyshape_features::extract::mask_features(&pairs)?;
+    let (k, joints) = (model.components(), model.body.skeleton.len());
+    let (beta, pose) = crate::learn_cmd::split_targets(&reg.predict(&features), k, joints);
+    let fit = refine(model, &Images::new(views)?, &beta, &pose, &RefineOptions::default())?;
+    let p = bodyshape_synth::sample::SampleParams { beta: Some(fit.beta), ..params.clone() };
+    let mesh = bodyshape_synth::sample::standard_body(model, &p).mesh;
+    Ok(bodyshape_geometry::mesh::signed_volume(&mesh) * 1e3 * bodyshape_measure::DEFAULT_DENSITY_KG_PER_L)
+}
+
+/// `bodyshape weight-change-eval`: synthetic pairs (a body; the same body with mass
+/// changed by ±3–15 kg through the semantic map), each picture with its own pose
+/// and camera jitter and mask noise; prints the error of the estimated change.
+pub fn run_eval(args: WeightChangeEvalArgs, body_model: Option<&Path>) -> Result<()> {
+    use bodyshape_synth::sample::{self, SampleParams, SamplerConfig};
+    use rand::Rng;
+    use rayon::prelude::*;
+    if args.n == 0 {
+        bail!("--n must be at least 1");
+    }
+    let model = crate::model_cmd::load_scape(None, crate::cli::load_model(body_model)?)?;
+    let set = crate::learn_cmd::load_set(None)?;
+    let two = crate::learn_cmd::Setting {
+        views: vec!["front".into(), "side".into()],
+        blocks: vec![0, 1],
+        known_height: false,
+    };
+    let reg =
+        crate::learn_cmd::best_regressor(&set.entries, &two).context("no two-view regressor in the default file")?;
+    let config = SamplerConfig { camera_jitter: true, ..SamplerConfig::default() };
+    let per_kg = model.semantic.direction(1);
+    let truth_mass = |p: &SampleParams| {
+        bodyshape_geometry::mesh::signed_volume(&sample::standard_body(&model, p).mesh)
+            * 1e3
+            * bodyshape_measure::DEFAULT_DENSITY_KG_PER_L
+    };
+    eprintln!("{} weight-change pairs (seed {}), two fits each", args.n, args.seed);
+    let rows: Vec<(f64, f64)> = (0..args.n)
+        .into_par_iter()
+        .map(|i| -> Result<(f64, f64)> {
+            let a = sample::draw(&model, &config, args.seed, 2 * i);
+            let mut rng = sample::sample_rng(args.seed ^ 0x5EED, i);
+            let change = rng.random_range(3.0..15.0) * if rng.random::<bool>() { 1.0 } else { -1.0 };
+            let beta_a = a.beta.clone().context("PCA sample")?;
+            let beta_b: Vec<f64> = beta_a.iter().zip(&per_kg).map(|(b, d)| b + change * d).collect();
+            let b = SampleParams { beta: Some(beta_b), ..sample::draw(&model, &config, args.seed, 2 * i + 1) };
+            let true_change = truth_mass(&b) - truth_mass(&a);
+            let estimated = estimated_mass(&model, reg, &b, args.seed)? - estimated_mass(&model, reg, &a, args.seed)?;
+            Ok((true_change, estimated))
+        })
+        .collect::<Result<_>>()?;
+    let n = rows.len() as f64;
+    let mae = rows.iter().map(|(t, e)| (e - t).abs()).sum::<f64>() / n;
+    let sign = rows.iter().filter(|(t, e)| t.signum() == e.signum()).count() as f64 / n;
+    let mean_change = rows.iter().map(|(t, _)| t.abs()).sum::<f64>() / n;
+    let doc = serde_json::json!({
+        "n": args.n, "seed": args.seed, "mass_change_mae_kg": mae, "sign_correct_fraction": sign,
+        "mean_true_abs_change_kg": mean_change,
+        "pairs": rows.iter().map(|(t, e)| serde_json::json!({"true_kg": t, "estimated_kg": e})).collect::<Vec<_>>(),
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!(
+            "{} pairs: mass-change MAE {mae:.2} kg, sign right in {:.0}%, mean true |change| {mean_change:.1} kg",
+            args.n,
+            sign * 100.0
+        );
+    }
+    Ok(())
+}

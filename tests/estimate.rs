@@ -153,5 +153,12 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&dir.join("nowhere"))]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("nowhere") && stderr(&o).contains("result.json"), "{}", stderr(&o));
+    // The synthetic weight-change evaluation runs and reports its numbers.
+    let o = bodyshape(&["weight-change-eval", "--n", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ev: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(ev["mass_change_mae_kg"].as_f64().is_some_and(f64::is_finite), "{ev}");
+    let true_change = ev["pairs"][0]["true_kg"].as_f64().expect("pair").abs();
+    assert!((2.0..20.0).contains(&true_change), "{ev}");
     let _ = std::fs::remove_dir_all(&dir);
 }
