@@ -33,21 +33,114 @@ pub struct ScapeModel {
     /// Training report (JSON) stored with the model.
     pub info: String,
     rebuilder: Rebuilder,
-    /// Rest-pose vertices of β = 0 `[V]` and per-component rest blend shapes `[K][3V]`
-    /// (m, f32: half the memory traffic).
+    /// Rest-pose vertices of β = 0 `[V]` and the rest blend shapes vertex-major
+    /// `[V][K][3]` (m per unit β_k, f32: one contiguous stream per body).
     rest_base: Vec<Vector3<f64>>,
-    rest_blend: Vec<Vec<f32>>,
-    /// Synthesis copies in 16 bits (half the memory traffic of f32, which bounds the
-    /// speed): shape components `[K]` and pose weights `[T]` with their scales.
-    shape_i16: Vec<(f32, Vec<i16>)>,
-    pose_i16: Vec<(f32, Vec<i16>)>,
+    rest_blend: Vec<f32>,
+    /// Rigid triangles' shape blend moved into vertex space, one block per part
+    /// ([`PartBlend`]); with them, synthesis streams 3 numbers per vertex and
+    /// component instead of 9 per triangle and component.
+    part_blends: Vec<PartBlend>,
+    /// Triangles with a pose-dependent deformation (non-empty drivers) `[N]`, and for
+    /// each one contiguous block (one stream per body): its shape components `[K][9]`
+    /// then its pose weights transposed `[6·|drivers|][9]`; block i starts at
+    /// `non_rigid_start[i]`.
+    non_rigid: Vec<u32>,
+    non_rigid_blocks: Vec<f32>,
+    non_rigid_start: Vec<usize>,
 }
 
-/// A vector as i16 with one scale (`x ≈ scale · q`).
-fn pack_i16(v: &[f32]) -> (f32, Vec<i16>) {
-    let max = v.iter().fold(0.0f32, |m, x| m.max(x.abs()));
-    let scale = if max > 0.0 { max / 32767.0 } else { 1.0 };
-    (scale, v.iter().map(|x| (x / scale).round() as i16).collect())
+/// The shape blend of one part's rigid triangles (Q_t = I), scattered into the
+/// reconstruction's right-hand side. Scatter is linear and a part's rotation R_p
+/// acts on every edge alike, so `Σ_{t∈p} Gₜᵀ vec(R_p S_t(β) X_t)
+/// = R_p (b_p + Σ_k β_k B_pk)` with per-vertex 3-vectors b_p, B_pk precomputed.
+#[derive(Debug)]
+struct PartBlend {
+    /// Vertices touched by the part's rigid triangles `[n]`.
+    vertices: Vec<u32>,
+    /// `b_p`: the scatter of the template edges X_t `[3n]` (m).
+    base: Vec<f32>,
+    /// `B_pk`: the scatter of U_kt X_t for each component `[K][3n]` (m per unit β_k).
+    components: Vec<Vec<f32>>,
+}
+
+/// Precomputes [`PartBlend`] for every part.
+fn part_blends(
+    rebuilder: &Rebuilder,
+    parts: &[u16],
+    drivers: &[Vec<u8>],
+    shape: &ShapeSpace,
+    part_count: usize,
+    vertex_count: usize,
+) -> Vec<PartBlend> {
+    let edges = rebuilder.edges();
+    let triangles = rebuilder.triangles();
+    let mut local = vec![u32::MAX; vertex_count];
+    (0..part_count)
+        .map(|p| {
+            let rigid: Vec<usize> =
+                (0..parts.len()).filter(|&t| parts[t] as usize == p && drivers[t].is_empty()).collect();
+            let mut vertices: Vec<u32> = rigid.iter().flat_map(|&t| triangles[t]).collect();
+            vertices.sort_unstable();
+            vertices.dedup();
+            for (i, &v) in vertices.iter().enumerate() {
+                local[v as usize] = i as u32;
+            }
+            // The scatter of Gᵀ vec(D_t X_t) over the part's rigid triangles, per vertex.
+            let scatter = |deform: &dyn Fn(usize) -> Matrix3<f64>| -> Vec<f32> {
+                let mut rhs = vec![0.0f64; 3 * vertices.len()];
+                for &t in &rigid {
+                    let target = deform(t) * edges[t];
+                    let tri = triangles[t];
+                    let first = local[tri[0] as usize] as usize;
+                    for k in 0..2 {
+                        let other = local[tri[k + 1] as usize] as usize;
+                        for c in 0..3 {
+                            rhs[3 * other + c] += target[(c, k)];
+                            rhs[3 * first + c] -= target[(c, k)];
+                        }
+                    }
+                }
+                rhs.into_iter().map(|x| x as f32).collect()
+            };
+            let base = scatter(&|_| Matrix3::identity());
+            let components = shape
+                .components
+                .iter()
+                .map(|u| scatter(&|t| Matrix3::from_fn(|r, c| u[9 * t + 3 * r + c] as f64)))
+                .collect();
+            for &v in &vertices {
+                local[v as usize] = u32::MAX;
+            }
+            PartBlend { base, vertices, components }
+        })
+        .collect()
+}
+
+/// `acc += w · x` (f32).
+#[inline]
+fn axpy(acc: &mut [f32], w: f32, x: &[f32]) {
+    for (a, &v) in acc.iter_mut().zip(x) {
+        *a += w * v;
+    }
+}
+
+/// `Σ_j w_j row_j` over rows of 9 values (`rows` is `[w.len()][9]`).
+#[inline]
+fn weighted_rows(w: &[f32], rows: &[f32]) -> [f32; 9] {
+    let mut m = [0.0f32; 9];
+    for (&wj, row) in w.iter().zip(rows.chunks_exact(9)) {
+        for (x, &v) in m.iter_mut().zip(row) {
+            *x += wj * v;
+        }
+    }
+    m
+}
+
+/// A 3 × 3 matrix `I + m` from 9 row-major f32 values.
+#[inline]
+fn identity_plus(m: &[f32]) -> Matrix3<f64> {
+    Matrix3::new(m[0] + 1.0, m[1], m[2], m[3], m[4] + 1.0, m[5], m[6], m[7], m[8] + 1.0).cast::<f64>()
 }
 
 /// Why a SCAPE model cannot be loaded or built.
@@ -82,19 +175,46 @@ impl ScapeModel {
         let identity = vec![Matrix3::identity(); t_count];
         let rest_base = rebuilder.rebuild(&identity);
         use rayon::prelude::*;
-        let rest_blend = shape
+        // Rebuild is linear with the anchor fixed: component u's rest blend shape is the
+        // rebuild of the gradients u_t alone; all K in one back-substitution.
+        let edges = rebuilder.edges();
+        let rhs: Vec<Vec<Vector3<f64>>> = shape
             .components
             .par_iter()
             .map(|u| {
-                let a: Vec<Matrix3<f64>> =
-                    (0..t_count).map(|t| Matrix3::from_fn(|r, c| u[9 * t + 3 * r + c] as f64)).collect();
-                // Rebuild is linear and A = I maps to rest_base: the response to u alone.
-                let with = rebuilder.rebuild(&a.iter().map(|m| m + Matrix3::identity()).collect::<Vec<_>>());
-                with.iter().zip(&rest_base).flat_map(|(w, b)| (w - b).map(|x| x as f32).data.0[0]).collect()
+                let mut rhs = vec![Vector3::zeros(); rest_base.len()];
+                for (t, x) in edges.iter().enumerate() {
+                    let u_t = Matrix3::from_fn(|r, c| u[9 * t + 3 * r + c] as f64);
+                    rebuilder.scatter_edges(t, &(u_t * x), &mut rhs);
+                }
+                rhs
             })
             .collect();
-        let shape_i16 = shape.components.iter().map(|u| pack_i16(u)).collect();
-        let pose_i16 = pose.weights.iter().map(|w| pack_i16(w)).collect();
+        let per_component: Vec<Vec<f32>> = rebuilder
+            .solve_vertex_rhs_many(&rhs)
+            .iter()
+            .map(|v| v.iter().flat_map(|d| d.map(|x| x as f32).data.0[0]).collect())
+            .collect();
+        let rest_blend = (0..rest_base.len())
+            .flat_map(|v| per_component.iter().flat_map(move |b| b[3 * v..3 * v + 3].to_vec()))
+            .collect();
+
+        let part_blends =
+            part_blends(&rebuilder, &parts, &pose.drivers, &shape, body.skeleton.len(), body.vertex_count());
+        let non_rigid: Vec<u32> = (0..t_count as u32).filter(|&t| !pose.drivers[t as usize].is_empty()).collect();
+        let (mut non_rigid_blocks, mut non_rigid_start) = (Vec::new(), Vec::with_capacity(non_rigid.len() + 1));
+        for &t in &non_rigid {
+            let t = t as usize;
+            non_rigid_start.push(non_rigid_blocks.len());
+            for u in &shape.components {
+                non_rigid_blocks.extend_from_slice(&u[9 * t..9 * t + 9]);
+            }
+            let n = FEATURES_PER_JOINT * pose.drivers[t].len();
+            for j in 0..n {
+                non_rigid_blocks.extend((0..9).map(|d| pose.weights[t][d * n + j]));
+            }
+        }
+        non_rigid_start.push(non_rigid_blocks.len());
         Ok(Self {
             body,
             template,
@@ -106,8 +226,10 @@ impl ScapeModel {
             rebuilder,
             rest_base,
             rest_blend,
-            shape_i16,
-            pose_i16,
+            part_blends,
+            non_rigid,
+            non_rigid_blocks,
+            non_rigid_start,
         })
     }
 
@@ -118,37 +240,35 @@ impl ScapeModel {
 
     /// Rest-pose vertices of shape β (m; anchored, not placed): `V(β) = V_0 + Σ β_k B_k`.
     pub fn rest_vertices(&self, beta: &[f64]) -> Vec<Vector3<f64>> {
-        let mut acc = vec![0.0f32; 3 * self.rest_base.len()];
-        for (b, &w) in self.rest_blend.iter().zip(beta) {
-            if w != 0.0 {
-                let w = w as f32;
-                for (x, &d) in acc.iter_mut().zip(b) {
-                    *x += w * d;
-                }
-            }
-        }
+        let k = self.shape.len();
+        let beta32: Vec<f32> = beta.iter().take(k).map(|&b| b as f32).collect();
         self.rest_base
             .iter()
-            .zip(acc.chunks_exact(3))
-            .map(|(v, d)| v + Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64))
+            .zip(self.rest_blend.chunks_exact(3 * k))
+            .map(|(v, blend)| {
+                let mut d = [0.0f32; 3];
+                for (&b, u) in beta32.iter().zip(blend.chunks_exact(3)) {
+                    for (x, &y) in d.iter_mut().zip(u) {
+                        *x += b * y;
+                    }
+                }
+                v + Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64)
+            })
             .collect()
     }
 
     /// Deformation gradients `A_t = R_p[t] S_t Q_t` `[T]` (Eq. 3.11) for β and a pose;
     /// `non_rigid = false` drops Q (rigid parts only, the eval's baseline).
     ///
-    /// One fused pass: `vec(S − I) = Σ_k β_k u_k` accumulated in f32 from the 16-bit
-    /// components, then per triangle `Q_t = W_t f_p(θ)` and the product.
+    /// `vec(S − I) = Σ_k β_k u_k` (the PCA shape space) accumulated in f32, then per triangle
+    /// `Q_t = I + W_t f_p(θ)` (the linear pose regression) and the product.
     pub fn gradients(&self, beta: &[f64], pose: &Pose, non_rigid: bool) -> Vec<Matrix3<f64>> {
         let r = part_rotations(&self.body.skeleton, &pose.rotations());
         let t_count = self.parts.len();
         let mut flat = vec![0.0f32; 9 * t_count];
-        for ((scale, u), &b) in self.shape_i16.iter().zip(beta) {
+        for (u, &b) in self.shape.components.iter().zip(beta) {
             if b != 0.0 {
-                let w = b as f32 * scale;
-                for (x, &q) in flat.iter_mut().zip(u) {
-                    *x += w * q as f32;
-                }
+                axpy(&mut flat, b as f32, u);
             }
         }
         let table: Vec<[f32; FEATURES_PER_JOINT]> = if non_rigid {
@@ -156,33 +276,82 @@ impl ScapeModel {
         } else {
             Vec::new()
         };
-        let joints = self.body.skeleton.len();
         let mut f: Vec<f32> = Vec::with_capacity(64);
         (0..t_count)
             .map(|t| {
-                let m = &flat[9 * t..9 * t + 9];
-                let s =
-                    Matrix3::new(m[0] + 1.0, m[1], m[2], m[3], m[4] + 1.0, m[5], m[6], m[7], m[8] + 1.0).cast::<f64>();
+                let s = identity_plus(&flat[9 * t..9 * t + 9]);
                 let p = self.parts[t] as usize;
                 let rs = r[p] * s;
-                let drivers = &self.pose.drivers[t];
-                if !non_rigid || drivers.is_empty() {
+                if !non_rigid || self.pose.drivers[t].is_empty() {
                     return rs;
                 }
-                f.clear();
-                for &d in drivers {
-                    f.extend_from_slice(&table[p * joints + d as usize]);
-                }
-                let n = f.len();
-                let (scale, w) = &self.pose_i16[t];
-                let mut q = [0.0f32; 9];
-                for (d, row) in w.chunks_exact(n).enumerate() {
-                    q[d] = scale * row.iter().zip(&f).map(|(&a, &b)| a as f32 * b).sum::<f32>();
-                }
-                let q = Matrix3::new(q[0] + 1.0, q[1], q[2], q[3], q[4] + 1.0, q[5], q[6], q[7], q[8] + 1.0);
-                rs * q.cast::<f64>()
+                rs * self.pose_deformation(t, &table, &mut f)
             })
             .collect()
+    }
+
+    /// Pose-dependent deformation `Q_t = I + W_t f(θ)` (linear in the joint rotation features) of triangle `t`
+    /// from the table of per-(part, joint) rotation features `[P·J][6]`; `f` is
+    /// scratch space.
+    #[inline]
+    fn pose_deformation(&self, t: usize, table: &[[f32; FEATURES_PER_JOINT]], f: &mut Vec<f32>) -> Matrix3<f64> {
+        let joints = self.body.skeleton.len();
+        let p = self.parts[t] as usize;
+        f.clear();
+        for &d in &self.pose.drivers[t] {
+            f.extend_from_slice(&table[p * joints + d as usize]);
+        }
+        let n = f.len();
+        let mut q = [0.0f32; 9];
+        for (d, row) in self.pose.weights[t].chunks_exact(n).enumerate() {
+            q[d] = row.iter().zip(f.iter()).map(|(&a, &b)| a * b).sum::<f32>();
+        }
+        identity_plus(&q)
+    }
+
+    /// Posed vertices `[V]` (m, anchored, not placed) of shape β — the same as
+    /// `rebuild(gradients(β, pose, true))`, computed faster: the rigid triangles'
+    /// shape blend in vertex space per part ([`PartBlend`]), the rest triangle by
+    /// triangle (`A_t = R_p S_t Q_t`, Eq. 3.11), all scattered into one right-hand
+    /// side and solved once (Eq. 3.10).
+    pub fn posed_vertices(&self, beta: &[f64], pose: &Pose) -> Vec<Vector3<f64>> {
+        let r = part_rotations(&self.body.skeleton, &pose.rotations());
+        let mut rhs = vec![Vector3::zeros(); self.body.vertex_count()];
+        let mut acc = Vec::new();
+        for (blend, r_p) in self.part_blends.iter().zip(&r) {
+            acc.clear();
+            acc.extend_from_slice(&blend.base);
+            for (u, &b) in blend.components.iter().zip(beta) {
+                axpy(&mut acc, b as f32, u);
+            }
+            for (&v, d) in blend.vertices.iter().zip(acc.chunks_exact(3)) {
+                rhs[v as usize] += r_p * Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+            }
+        }
+        let table: Vec<[f32; FEATURES_PER_JOINT]> =
+            self.pose.pair_features(&pose.axis_angle).iter().map(|f| f.map(|x| x as f32)).collect();
+        let edges = self.rebuilder.edges();
+        let k = self.shape.len();
+        let beta32: Vec<f32> = (0..k).map(|i| beta.get(i).copied().unwrap_or(0.0) as f32).collect();
+        let joints = self.body.skeleton.len();
+        let mut f: Vec<f32> = Vec::with_capacity(64);
+        for (i, &t) in self.non_rigid.iter().enumerate() {
+            let t = t as usize;
+            let p = self.parts[t] as usize;
+            let (shape_rows, pose_rows) =
+                self.non_rigid_blocks[self.non_rigid_start[i]..self.non_rigid_start[i + 1]].split_at(9 * k);
+            // vec(S_t − I) = Σ_k β_k u_kt (the PCA shape space).
+            let s = weighted_rows(&beta32, shape_rows);
+            // vec(Q_t − I) = W_t f_p(θ), rows of Wᵀ weighted by the drivers' features.
+            f.clear();
+            for &d in &self.pose.drivers[t] {
+                f.extend_from_slice(&table[p * joints + d as usize]);
+            }
+            let q = weighted_rows(&f, pose_rows);
+            let a = r[p] * identity_plus(&s) * identity_plus(&q); // Eq. 3.11
+            self.rebuilder.scatter_edges(t, &(a * edges[t]), &mut rhs);
+        }
+        self.rebuilder.solve_vertex_rhs(&rhs)
     }
 
     /// Vertices `[V]` (m, anchored) rebuilt from gradients (Eq. 3.10).
@@ -213,7 +382,8 @@ impl ScapeModel {
             mesh.set_vertices_f64(&rest);
             return Body { mesh, joints };
         }
-        let mut posed = self.rebuild(&self.gradients(beta, pose, non_rigid));
+        let mut posed =
+            if non_rigid { self.posed_vertices(beta, pose) } else { self.rebuild(&self.gradients(beta, pose, false)) };
         // Place the root part rigidly: R_0 (v − J_0) + J_0 + t.
         let rotations = pose.rotations();
         let frames = self.body.skeleton.posed_frames(&joints, &rotations, pose.root_translation);

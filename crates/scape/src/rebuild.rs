@@ -62,34 +62,72 @@ impl Rebuilder {
         self.vertex_count
     }
 
-    /// Vertices `[V]` (m) best matching gradients `a` `[T]`, anchor vertex at the origin.
-    pub fn rebuild(&self, a: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
+    /// Template edge matrices `X_t = [x_2 − x_1, x_3 − x_1]` `[T]` (m, 3 × 2).
+    pub fn edges(&self) -> &[Matrix3x2<f64>] {
+        &self.edges
+    }
+
+    /// Triangles `[T]` (vertex indices).
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Adds triangle `t`'s share of `Gᵀ vec(target)` to the per-vertex right-hand side
+    /// `rhs` `[V]`: its two deformed edges `target` (3 × 2, m) pull vertex k by `+e_k`
+    /// and the first vertex by `−e_k`.
+    #[inline]
+    pub fn scatter_edges(&self, t: usize, target: &Matrix3x2<f64>, rhs: &mut [Vector3<f64>]) {
+        let tri = self.triangles[t];
+        let v1 = tri[0] as usize;
+        for k in 0..2 {
+            let e = target.column(k).into_owned();
+            rhs[tri[k + 1] as usize] += e;
+            rhs[v1] -= e;
+        }
+    }
+
+    /// Vertices `[V]` (m, anchor at the origin) solving `GᵀG y = rhs` for a per-vertex
+    /// right-hand side `[V]` built by [`Rebuilder::scatter_edges`] (the anchor's row
+    /// is dropped).
+    pub fn solve_vertex_rhs(&self, rhs: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+        self.solve_vertex_rhs_many(std::slice::from_ref(&rhs.to_vec())).pop().unwrap_or_default()
+    }
+
+    /// [`Rebuilder::solve_vertex_rhs`] for several right-hand sides `[M][V]` in one
+    /// back-substitution (M × 3 columns).
+    pub fn solve_vertex_rhs_many(&self, rhs: &[Vec<Vector3<f64>>]) -> Vec<Vec<Vector3<f64>>> {
         let n = self.vertex_count;
-        let mut rhs = Mat::<f64>::zeros(n - 1, 3);
         let anchor = self.anchor;
-        let index = |i: usize| unknown_index(i, anchor);
-        for (t, (x, tri)) in self.edges.iter().zip(&self.triangles).enumerate() {
-            let target = a[t] * x; // deformed edges, 3 × 2
-            let v1 = tri[0] as usize;
-            for k in 0..2 {
-                let vk = tri[k + 1] as usize;
-                let e = target.column(k);
-                for (vert, sign) in [(vk, 1.0), (v1, -1.0)] {
-                    if let Some(i) = index(vert) {
-                        for c in 0..3 {
-                            rhs[(i, c)] += sign * e[c];
-                        }
+        let mut b = Mat::<f64>::zeros(n - 1, 3 * rhs.len());
+        for (m, r) in rhs.iter().enumerate() {
+            for (i, v) in r.iter().enumerate() {
+                if let Some(row) = unknown_index(i, anchor) {
+                    for c in 0..3 {
+                        b[(row, 3 * m + c)] = v[c];
                     }
                 }
             }
         }
-        self.solver.solve(&mut rhs);
-        (0..n)
-            .map(|i| match index(i) {
-                Some(r) => Vector3::new(rhs[(r, 0)], rhs[(r, 1)], rhs[(r, 2)]),
-                None => Vector3::zeros(),
+        self.solver.solve(&mut b);
+        (0..rhs.len())
+            .map(|m| {
+                (0..n)
+                    .map(|i| match unknown_index(i, anchor) {
+                        Some(r) => Vector3::new(b[(r, 3 * m)], b[(r, 3 * m + 1)], b[(r, 3 * m + 2)]),
+                        None => Vector3::zeros(),
+                    })
+                    .collect()
             })
             .collect()
+    }
+
+    /// Vertices `[V]` (m) best matching gradients `a` `[T]`, anchor vertex at the origin.
+    pub fn rebuild(&self, a: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
+        let mut rhs = vec![Vector3::zeros(); self.vertex_count];
+        for (t, (x, a)) in self.edges.iter().zip(a).enumerate() {
+            self.scatter_edges(t, &(a * x), &mut rhs);
+        }
+        self.solve_vertex_rhs(&rhs)
     }
 }
 

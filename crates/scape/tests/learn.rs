@@ -54,6 +54,25 @@ fn posed_body_keeps_the_rest_body_where_nothing_moves() {
 }
 
 #[test]
+fn fast_synthesis_matches_gradients_then_rebuild() {
+    let model = small_model();
+    let k = model.components();
+    let sd = |i: usize| model.shape.prior_covariance[i * k + i].sqrt();
+    let beta: Vec<f64> = (0..k).map(|i| model.shape.prior_mean[i] + [1.5, -0.8, 0.4][i % 3] * sd(i)).collect();
+    let mut pose = Pose::rest(model.body.skeleton.len());
+    for (j, a) in pose.axis_angle.iter_mut().enumerate().skip(1) {
+        *a = nalgebra::Vector3::new(0.3, -0.2, 0.25) * ((j % 4) as f64 * 0.3);
+    }
+    let slow = model.rebuild(&model.gradients(&beta, &pose, true));
+    let fast = model.posed_vertices(&beta, &pose);
+    let (mean, p99) = mean_p99(aligned_errors_mm(&slow, &fast));
+    assert!(p99 < 1e-3, "vertex-space blend differs: mean {mean} mm, p99 {p99} mm");
+    // And it is a real pose: far from the rest body.
+    let rest = model.rebuild(&model.gradients(&beta, &Pose::rest(model.body.skeleton.len()), true));
+    assert!(mean_p99(aligned_errors_mm(&rest, &fast)).0 > 10.0);
+}
+
+#[test]
 fn model_file_round_trips_and_rejects_damage() {
     let model = small_model();
     let bytes = model.to_bytes();
