@@ -1,7 +1,10 @@
 //! `bodyshape bench`: medians of the core operations on one thread (faer's
 //! parallelism off), warm caches. Keys as CONVENTIONS.md (`mesh_from_params`,
 //! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
-//! throughput and `estimate_two_views` (regression + refinement) run on every core.
+//! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
+//! (`reshape_photo_front`: fit + edit + warp of a 600×1000 photo; `reshape_warp_front`:
+//! the edited body, the displacement field and resampling, given the fit) run on
+//! every core.
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -135,6 +138,44 @@ pub fn run(
                 }
             });
             regression.insert("estimate_two_views".into(), summary(t));
+        }
+        // Reshape one 600×1000 photo by +10 kg: fit (front regressor + refinement),
+        // semantic edit, warp and resampling; and the warp alone given the fit.
+        let front_view =
+            vec![bodyshape_fit::View { name: "front".into(), camera: front.clone(), mask: masks[0].1.clone() }];
+        let photo_img = render(&mesh0, &front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
+        let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
+        let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
+        let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
+        let t = time(n.min(5), || {
+            if let Ok(fitted) = crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, true)
+                && let Ok(r) =
+                    crate::reshape_cmd::reshape_fitted(&scape, &fitted, &front, &photo, &masks[0].1, change, density)
+            {
+                sink += r.photo[0] as f64;
+            }
+        });
+        regression.insert("reshape_photo_front".into(), summary(t));
+        if let Ok(fitted) = crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, true)
+            && let Ok(edit) = bodyshape_reshape::edit_shape(&scape, &fitted.beta, change, density)
+        {
+            let t = time(n.min(20), || {
+                let edited = bodyshape_reshape::body_in_photo(
+                    &scape,
+                    &fitted.mesh,
+                    &fitted.beta,
+                    &edit.beta,
+                    &fitted.pose,
+                    fitted.turn,
+                );
+                let options = bodyshape_reshape::WarpOptions::default();
+                if let Ok(field) = bodyshape_reshape::displacement_field(&fitted.mesh, &edited, &front, &options)
+                    && let Ok(out) = field.apply(&photo, 3)
+                {
+                    sink += out[0] as f64;
+                }
+            });
+            regression.insert("reshape_warp_front".into(), summary(t));
         }
     }
     let mut noise_rng = sample::sample_rng(5, 5);

@@ -81,6 +81,10 @@ enum Command {
     WeightChange(crate::weight_change_cmd::WeightChangeArgs),
     /// Synthetic weight-change pairs: the error of the estimated mass change.
     WeightChangeEval(crate::weight_change_cmd::WeightChangeEvalArgs),
+    /// Reshape a person in a photo: heavier, thinner, taller, following a 3D body.
+    Reshape(crate::reshape_cmd::ReshapeArgs),
+    /// Synthetic photos reshaped by +10 kg, −10 kg, +5 cm against direct renders.
+    ReshapeEval(crate::reshape_cmd::ReshapeEvalArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
     /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
@@ -128,6 +132,8 @@ pub fn run() -> Result<()> {
         Command::Estimate(args) => crate::estimate_cmd::run(args, cli.body_model.as_deref()),
         Command::WeightChange(args) => crate::weight_change_cmd::run(args),
         Command::WeightChangeEval(args) => crate::weight_change_cmd::run_eval(args, cli.body_model.as_deref()),
+        Command::Reshape(args) => crate::reshape_cmd::run(args, cli.body_model.as_deref()),
+        Command::ReshapeEval(args) => crate::reshape_cmd::run_eval(args, cli.body_model.as_deref()),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {

@@ -7,6 +7,7 @@
 
 use crate::learn_cmd::{Setting, best_regressor, load_set, split_targets};
 use anyhow::{Context, Result, bail};
+use bodyshape_body::Pose;
 use bodyshape_fit::{Images, RefineOptions, View, refine};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_synth::sample::{self, SampleParams};
@@ -46,6 +47,93 @@ pub struct EstimateArgs {
     /// SCAPE model file (default: the embedded one).
     #[arg(long)]
     pub scape: Option<PathBuf>,
+}
+
+/// A body fitted to calibrated masks: regression, then (optionally) refinement.
+#[derive(Debug)]
+pub struct Fitted {
+    pub beta: Vec<f64>,
+    /// The fitted pose without the turn.
+    pub pose: Pose,
+    /// Turn about the vertical (rad) of the refined placement (0 without refinement).
+    pub turn: f64,
+    /// The fitted body in the world frame.
+    pub mesh: bodyshape_geometry::Mesh,
+    /// Silhouette IoU per view.
+    pub iou: Vec<(String, f64)>,
+    /// β's Laplace covariance `[K × K]` (empty without refinement).
+    pub beta_covariance: Vec<f64>,
+    /// Regressor method and setting label.
+    pub regressor: String,
+    pub setting: String,
+    pub regress_s: f64,
+    pub refine_s: f64,
+}
+
+/// Regresses β and the pose from the views' masks with the best regressor of `set`
+/// for these views (and a known height, if given), then refines when `refine_fit`.
+pub fn fit_views(
+    model: &bodyshape_scape::ScapeModel,
+    set: &crate::learn_cmd::RegressorSet,
+    views: &[View],
+    height_m: Option<f64>,
+    refine_fit: bool,
+) -> Result<Fitted> {
+    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
+    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
+    let pick = |s: &Setting| best_regressor(&set.entries, s);
+    let without_height = Setting { known_height: false, ..wanted.clone() };
+    let reg = pick(&wanted)
+        .or_else(|| pick(&without_height))
+        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
+    let t0 = std::time::Instant::now();
+    let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
+    let pairs: Vec<(&Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
+    let features = bodyshape_features::extract::mask_features(&pairs).context("features of the masks")?;
+    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
+    let prediction = reg.predict(&setting.features(&features, &sub_rig, height_m.unwrap_or(0.0)));
+    let (k, joints) = (model.components(), model.body.skeleton.len());
+    let (beta, pose) = split_targets(&prediction, k, joints);
+    let regress_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let (regressor, setting) = (reg.method.name().to_string(), setting.label());
+    if !refine_fit {
+        let mesh = model.body(&beta, &pose).mesh;
+        let iou = views
+            .iter()
+            .map(|v| {
+                let fitted = bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera);
+                (v.name.clone(), bodyshape_fit::refine::iou(&fitted, &v.mask))
+            })
+            .collect();
+        let refine_s = t1.elapsed().as_secs_f64();
+        return Ok(Fitted {
+            beta,
+            pose,
+            turn: 0.0,
+            mesh,
+            iou,
+            beta_covariance: Vec::new(),
+            regressor,
+            setting,
+            regress_s,
+            refine_s,
+        });
+    }
+    let images = Images::new(views.to_vec())?;
+    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default())?;
+    Ok(Fitted {
+        beta: fit.beta,
+        pose: fit.pose,
+        turn: fit.turn,
+        mesh: fit.mesh,
+        iou: fit.iou,
+        beta_covariance: fit.beta_covariance,
+        regressor,
+        setting,
+        regress_s,
+        refine_s: t1.elapsed().as_secs_f64(),
+    })
 }
 
 /// Reads the mask at `path` for `camera` and keeps its one person
@@ -205,48 +293,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
     let set = load_set(args.regressor.as_deref())?;
-    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
-    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: args.height_m.is_some() };
-    let pick = |s: &Setting| best_regressor(&set.entries, s);
-    let without_height = Setting { known_height: false, ..wanted.clone() };
-    let reg = pick(&wanted)
-        .or_else(|| pick(&without_height))
-        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
-    // Regression.
-    let t0 = std::time::Instant::now();
+    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
+    let Fitted { mut beta, mut pose, turn, mesh, iou, beta_covariance, regressor, setting, regress_s, refine_s } =
+        fitted;
+    pose.axis_angle[0].y += turn;
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
-    let pairs: Vec<(&Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
-    let features = bodyshape_features::extract::mask_features(&pairs).context("features of the masks")?;
-    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
-    let prediction = reg.predict(&setting.features(&features, &sub_rig, args.height_m.unwrap_or(0.0)));
-    let (k, joints) = (model.components(), model.body.skeleton.len());
-    let (mut beta, mut pose) = split_targets(&prediction, k, joints);
-    let regress_s = t0.elapsed().as_secs_f64();
-    // Refinement.
-    let t1 = std::time::Instant::now();
-    let images = Images::new(views.clone())?;
-    let mut beta_covariance: Vec<f64> = Vec::new();
-    let (mesh, iou) = if args.no_refine {
-        let mesh = model.body(&beta, &pose).mesh;
-        let iou = views
-            .iter()
-            .map(|v| {
-                (
-                    v.name.clone(),
-                    bodyshape_fit::refine::iou(&bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera), &v.mask),
-                )
-            })
-            .collect();
-        (mesh, iou)
-    } else {
-        let fit = refine(&model, &images, &beta, &pose, &RefineOptions::default())?;
-        beta_covariance = fit.beta_covariance.clone();
-        beta = fit.beta.clone();
-        pose = fit.pose.clone();
-        pose.axis_angle[0].y += fit.turn;
-        (fit.mesh, fit.iou)
-    };
-    let refine_s = t1.elapsed().as_secs_f64();
     let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };
     if let Some(h) = args.height_m {
         match &set.height {
@@ -295,8 +346,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     result["fit"] = serde_json::json!({
         "silhouette_iou": iou.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
         "refined": !args.no_refine,
-        "regressor": reg.method.name(),
-        "setting": setting.label(),
+        "regressor": regressor,
+        "setting": setting,
     });
     result["timing_s"] =
         serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });

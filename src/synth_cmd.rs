@@ -260,6 +260,8 @@ fn write_sample(
             "mesh": args.mesh.then_some("mesh.obj"),
         });
         write_atomic(&tmp.join("truth.json"), serde_json::to_string_pretty(&truth)?.as_bytes())?;
+        // The sample's cameras on their own, as `estimate --cameras` and `reshape` read them.
+        write_atomic(&tmp.join("cameras.json"), serde_json::to_string_pretty(&params.rig.to_json())?.as_bytes())?;
         let _ = std::fs::remove_dir_all(&final_dir);
         std::fs::rename(&tmp, &final_dir).with_context(|| format!("moving {} into place", final_dir.display()))?;
         Ok(())

@@ -1,0 +1,447 @@
+//! `bodyshape reshape`: fit the body to one calibrated photo (its mask), change its
+//! height, mass or waist through the semantic map, and warp the photo so the person
+//! follows the changed body (crates/reshape). `bodyshape reshape-eval`: the same on
+//! synthetic photos, against direct renders of the changed true body.
+
+use crate::estimate_cmd::{Fitted, fit_views, read_mask};
+use crate::learn_cmd::{RegressorSet, load_set};
+use anyhow::{Context, Result, bail};
+use bodyshape_fit::View;
+use bodyshape_geometry::atomic::write_atomic;
+use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
+use bodyshape_reshape::{Change, EditError, WarpOptions, body_in_photo, displacement_field, edit_shape};
+use bodyshape_scape::ScapeModel;
+use bodyshape_synth::{Camera, Rig};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args, Debug)]
+pub struct ReshapeArgs {
+    /// The photo (PNG, RGB or grey).
+    #[arg(long)]
+    pub photo: PathBuf,
+    /// The person's mask in the photo (PNG, > 127 is body). Required: automatic
+    /// segmentation of photos is not built yet.
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+    /// Camera file (CONVENTIONS.md) with the photo's view.
+    #[arg(long)]
+    pub cameras: PathBuf,
+    /// The view of the camera file the photo was taken from.
+    #[arg(long, default_value = "front")]
+    pub view: String,
+    /// The person's height (m), if known (a regressor input).
+    #[arg(long)]
+    pub height_m: Option<f64>,
+    /// Mass change (kg).
+    #[arg(long, allow_hyphen_values = true)]
+    pub delta_mass_kg: Option<f64>,
+    /// Height change (m).
+    #[arg(long, allow_hyphen_values = true)]
+    pub delta_height_m: Option<f64>,
+    /// Waist girth change (m).
+    #[arg(long, allow_hyphen_values = true)]
+    pub delta_waist_m: Option<f64>,
+    /// Density (kg per litre) for mass = volume × density.
+    #[arg(long, default_value_t = DEFAULT_DENSITY_KG_PER_L)]
+    pub density: f64,
+    /// The reshaped photo (PNG).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the photo and the reshaped photo side by side (PNG).
+    #[arg(long)]
+    pub side_by_side: Option<PathBuf>,
+    /// Regression only, no refinement of the fit.
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Regressor file (default: the embedded one).
+    #[arg(long)]
+    pub regressor: Option<PathBuf>,
+    /// SCAPE model file (default: the embedded one).
+    #[arg(long)]
+    pub scape: Option<PathBuf>,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// An RGB photo `[H·W·3]` read from `path`, checked against the camera's size.
+fn read_photo(path: &Path, camera: &Camera) -> Result<Vec<u8>> {
+    let img = image::ImageReader::open(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .with_guessed_format()
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let (w, h) = img
+        .into_dimensions()
+        .map_err(|e| anyhow::anyhow!("{}: not a readable image ({e}); PNG is supported", path.display()))?;
+    if (w, h) != (camera.width, camera.height) {
+        bail!("{}: the photo is {w}×{h} but the camera is {}×{}", path.display(), camera.width, camera.height);
+    }
+    if u64::from(w) * u64::from(h) > 100_000_000 {
+        bail!("{}: {w}×{h} is larger than the 100-megapixel limit", path.display());
+    }
+    let img = image::open(path).map_err(|e| anyhow::anyhow!("{}: not a readable image ({e})", path.display()))?;
+    Ok(img.to_rgb8().into_raw())
+}
+
+fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut bytes),
+        data,
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok(bytes)
+}
+
+/// Two RGB images of one size side by side.
+fn side_by_side(a: &[u8], b: &[u8], w: u32, h: u32) -> Vec<u8> {
+    let row = 3 * w as usize;
+    (0..h as usize).flat_map(|y| a[y * row..(y + 1) * row].iter().chain(&b[y * row..(y + 1) * row]).copied()).collect()
+}
+
+fn check_png_path(path: &Path, flag: &str) -> Result<()> {
+    if path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
+        bail!("{flag} {}: must end in .png", path.display());
+    }
+    if path.is_dir() {
+        bail!("{flag} {}: is a folder", path.display());
+    }
+    Ok(())
+}
+
+/// What one reshape did.
+#[derive(Debug)]
+pub struct Reshaped {
+    pub photo: Vec<u8>,
+    pub mask: Vec<u8>,
+    pub edit: bodyshape_reshape::Edit,
+    pub field: bodyshape_reshape::Field,
+    pub warp_s: f64,
+}
+
+/// Edits a fitted body and warps the photo (RGB) and its mask to follow it.
+pub fn reshape_fitted(
+    model: &ScapeModel,
+    fitted: &Fitted,
+    camera: &Camera,
+    photo: &[u8],
+    mask: &[u8],
+    change: Change,
+    density: f64,
+) -> Result<Reshaped> {
+    let edit = edit_shape(model, &fitted.beta, change, density)?;
+    let t = std::time::Instant::now();
+    let edited_mesh = body_in_photo(model, &fitted.mesh, &fitted.beta, &edit.beta, &fitted.pose, fitted.turn);
+    let field = displacement_field(&fitted.mesh, &edited_mesh, camera, &WarpOptions::default())?;
+    let warped = field.apply(photo, 3)?;
+    let warped_mask = field.apply_mask(mask)?;
+    Ok(Reshaped { photo: warped, mask: warped_mask, edit, field, warp_s: t.elapsed().as_secs_f64() })
+}
+
+pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
+    let started = std::time::Instant::now();
+    if !(args.density.is_finite() && args.density > 0.0) {
+        bail!("--density {}: must be a positive number (kg per litre)", args.density);
+    }
+    if let Some(h) = args.height_m
+        && !(h.is_finite() && (0.8..=2.5).contains(&h))
+    {
+        bail!("--height-m {h}: expected a height in metres between 0.8 and 2.5");
+    }
+    let change = Change { mass_kg: args.delta_mass_kg, height_m: args.delta_height_m, waist_m: args.delta_waist_m };
+    if change == Change::default() {
+        bail!("nothing to change: give --delta-mass-kg, --delta-height-m and/or --delta-waist-m");
+    }
+    check_png_path(&args.out, "--out")?;
+    if let Some(p) = &args.side_by_side {
+        check_png_path(p, "--side-by-side")?;
+    }
+    let text =
+        std::fs::read_to_string(&args.cameras).with_context(|| format!("cannot read {}", args.cameras.display()))?;
+    let rig = Rig::from_json_str(&text).with_context(|| format!("{}", args.cameras.display()))?;
+    let camera = rig
+        .views
+        .iter()
+        .find(|v| v.0 == args.view)
+        .map(|v| v.1.clone())
+        .with_context(|| format!("{} has no view named '{}'", args.cameras.display(), args.view))?;
+    let photo = read_photo(&args.photo, &camera)?;
+    let Some(mask_path) = &args.mask else {
+        bail!(
+            "--mask is required: automatic person segmentation of photos is not built yet (give the person's mask as a PNG)"
+        );
+    };
+    let mask = read_mask(mask_path, &args.view, &camera)?;
+    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let set = load_set(args.regressor.as_deref())?;
+    let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone() }];
+    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
+    let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
+    let (w, h) = (camera.width, camera.height);
+    let out_png = png_bytes(&r.photo, w, h)?;
+    let pair_png = match &args.side_by_side {
+        Some(_) => Some(png_bytes(&side_by_side(&photo, &r.photo, w, h), 2 * w, h)?),
+        None => None,
+    };
+    write_atomic(&args.out, &out_png).with_context(|| format!("cannot write {}", args.out.display()))?;
+    if let (Some(p), Some(bytes)) = (&args.side_by_side, pair_png) {
+        write_atomic(p, &bytes).with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
+    let summary = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "before": r.edit.before,
+        "after": r.edit.after,
+        "density_kg_per_l": args.density,
+        "fit": { "silhouette_iou": iou, "refined": !args.no_refine, "regressor": fitted.regressor, "setting": fitted.setting },
+        "warp": {
+            "min_jacobian_det": r.field.min_jacobian,
+            "constraints": r.field.constraints,
+            "residual_rms_px": r.field.residual_rms_px,
+            "smoothness": r.field.smoothness,
+        },
+        "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let (b, a) = (r.edit.before, r.edit.after);
+        println!(
+            "{}: height {:.3} → {:.3} m, mass {:.1} → {:.1} kg, waist {:.3} → {:.3} m; fit IoU {iou:.3}; warp min det(J) {:.2}",
+            args.out.display(),
+            b.height_m,
+            a.height_m,
+            b.mass_kg,
+            a.mass_kg,
+            b.waist_m,
+            a.waist_m,
+            r.field.min_jacobian
+        );
+    }
+    if iou < 0.95 {
+        eprintln!(
+            "warning: the fitted silhouette matches the mask poorly (IoU {iou:.3}); the reshape follows that fit"
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ReshapeEvalArgs {
+    /// Number of synthetic photos.
+    #[arg(long, default_value_t = 10)]
+    pub n: u64,
+    /// Held-out seed of the photos (bodies, poses, backgrounds).
+    #[arg(long, default_value_t = 777)]
+    pub seed: u64,
+    /// Regression only, no refinement of the fit.
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Give the fit masks with ±1 px outline noise and small holes (the warp still
+    /// moves the photo; the warped mask is compared with the clean direct render).
+    #[arg(long)]
+    pub mask_noise: bool,
+    /// Jitter camera distance, height and tilt per photo.
+    #[arg(long)]
+    pub camera_jitter: bool,
+    #[arg(long)]
+    pub regressor: Option<PathBuf>,
+    #[arg(long)]
+    pub scape: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How the synthetic photos of `reshape-eval` are made.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EvalPhotos {
+    pub refine: bool,
+    pub mask_noise: bool,
+    pub camera_jitter: bool,
+}
+
+/// The acceptance changes: +10 kg, −10 kg, +5 cm.
+fn eval_changes() -> Vec<(&'static str, Change)> {
+    vec![
+        ("+10 kg", Change { mass_kg: Some(10.0), ..Default::default() }),
+        ("-10 kg", Change { mass_kg: Some(-10.0), ..Default::default() }),
+        ("+5 cm", Change { height_m: Some(0.05), ..Default::default() }),
+    ]
+}
+
+/// One photo's numbers for one change.
+#[derive(Debug)]
+pub struct CaseResult {
+    pub index: u64,
+    pub change: String,
+    /// IoU of the warped person region with the direct render of the changed true body.
+    pub iou: f64,
+    /// The same for the unwarped photo (how much the change moves the outline).
+    pub iou_unwarped: f64,
+    /// Mean |Δ grey| of background pixels farther than 30 px from both bodies.
+    pub background_grey_change: f64,
+    pub min_jacobian_det: f64,
+    pub fit_iou: f64,
+    pub fit_s: f64,
+    pub warp_s: f64,
+}
+
+impl CaseResult {
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "index": self.index,
+            "change": self.change,
+            "iou": self.iou,
+            "iou_unwarped": self.iou_unwarped,
+            "background_grey_change": self.background_grey_change,
+            "min_jacobian_det": self.min_jacobian_det,
+            "fit_iou": self.fit_iou,
+            "fit_s": self.fit_s,
+            "warp_s": self.warp_s,
+        })
+    }
+}
+
+/// Renders synthetic photo `index` of `seed`, fits it, applies every change and
+/// compares with direct renders of the truth changed the same way.
+pub fn evaluate_photo(
+    model: &ScapeModel,
+    set: &RegressorSet,
+    seed: u64,
+    index: u64,
+    how: EvalPhotos,
+    skipped: &mut Vec<String>,
+) -> Result<Vec<CaseResult>> {
+    use bodyshape_synth::render::{Background, Layer, Lighting, render};
+    use bodyshape_synth::sample::{self, SamplerConfig};
+    let config = SamplerConfig { camera_jitter: how.camera_jitter, ..SamplerConfig::default() };
+    let params = sample::draw(model, &config, seed, index);
+    let camera = params.rig.views[0].1.clone();
+    let truth = sample::body(model, &params).mesh;
+    let images = render(
+        &truth,
+        &camera,
+        &[Layer::Mask, Layer::Photo],
+        &Lighting::default(),
+        Background::Texture(seed.wrapping_mul(1_000_003).wrapping_add(index)),
+    );
+    let photo: Vec<u8> = images.photo.context("photo layer")?.into_iter().flatten().collect();
+    let mask = if how.mask_noise {
+        let mut rng = sample::sample_rng(seed ^ 0x006e_6f69_7365, index);
+        let noise = bodyshape_synth::noise::MaskNoise::default();
+        bodyshape_synth::noise::perturb_mask(&images.mask, camera.width, camera.height, &noise, &mut rng)
+    } else {
+        images.mask
+    };
+    let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone() }];
+    let t = std::time::Instant::now();
+    let fitted = fit_views(model, set, &views, None, how.refine)?;
+    let fit_s = t.elapsed().as_secs_f64();
+    let beta_true = params.beta.clone().context("PCA sample without β")?;
+    let (w, h) = (camera.width, camera.height);
+    let mut out = Vec::new();
+    for (label, change) in eval_changes() {
+        // A body the change would take outside the semantic map's range is refused
+        // (as the command refuses it): skipped and counted.
+        let edit_true = match edit_shape(model, &beta_true, change, DEFAULT_DENSITY_KG_PER_L) {
+            Err(EditError::OutOfRange { .. } | EditError::OutsidePrior { .. }) => {
+                skipped.push(format!("{index} {label}"));
+                continue;
+            }
+            other => other?,
+        };
+        let r = match reshape_fitted(model, &fitted, &camera, &photo, &mask, change, DEFAULT_DENSITY_KG_PER_L) {
+            Err(e)
+                if matches!(
+                    e.downcast_ref::<EditError>(),
+                    Some(EditError::OutOfRange { .. } | EditError::OutsidePrior { .. })
+                ) =>
+            {
+                skipped.push(format!("{index} {label} (fit)"));
+                continue;
+            }
+            other => other?,
+        };
+        let changed_truth = body_in_photo(model, &truth, &beta_true, &edit_true.beta, &params.pose, 0.0);
+        let direct = bodyshape_synth::raster::rasterise_mask(&changed_truth, &camera);
+        let background =
+            bodyshape_reshape::warp::background_grey_change(&photo, &r.photo, &[&mask, &direct], w, h, 30.0);
+        out.push(CaseResult {
+            index,
+            change: label.to_string(),
+            iou: bodyshape_fit::refine::iou(&r.mask, &direct),
+            iou_unwarped: bodyshape_fit::refine::iou(&mask, &direct),
+            background_grey_change: background,
+            min_jacobian_det: r.field.min_jacobian,
+            fit_iou: fitted.iou.first().map_or(f64::NAN, |v| v.1),
+            fit_s,
+            warp_s: r.warp_s,
+        });
+    }
+    Ok(out)
+}
+
+pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> {
+    if args.n == 0 || args.n > 10_000 {
+        bail!("--n must be in 1–10000, got {}", args.n);
+    }
+    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let set = load_set(args.regressor.as_deref())?;
+    let progress = indicatif::ProgressBar::new(args.n);
+    let (mut cases, mut skipped) = (Vec::new(), Vec::new());
+    for i in 0..args.n {
+        let how =
+            EvalPhotos { refine: !args.no_refine, mask_noise: args.mask_noise, camera_jitter: args.camera_jitter };
+        cases.extend(evaluate_photo(&model, &set, args.seed, i, how, &mut skipped)?);
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    let mut rows = Vec::new();
+    for (label, _) in eval_changes() {
+        let c: Vec<&CaseResult> = cases.iter().filter(|c| c.change == label).collect();
+        let mean = |f: &dyn Fn(&CaseResult) -> f64| c.iter().map(|x| f(x)).sum::<f64>() / c.len().max(1) as f64;
+        let min = |f: &dyn Fn(&CaseResult) -> f64| c.iter().map(|x| f(x)).fold(f64::INFINITY, f64::min);
+        let max = |f: &dyn Fn(&CaseResult) -> f64| c.iter().map(|x| f(x)).fold(f64::NEG_INFINITY, f64::max);
+        rows.push(serde_json::json!({
+            "change": label,
+            "n": c.len(),
+            "iou_mean": mean(&|x| x.iou),
+            "iou_min": min(&|x| x.iou),
+            "iou_unwarped_mean": mean(&|x| x.iou_unwarped),
+            "background_grey_change_mean": mean(&|x| x.background_grey_change),
+            "background_grey_change_max": max(&|x| x.background_grey_change),
+            "min_jacobian_det": min(&|x| x.min_jacobian_det),
+            "fit_iou_mean": mean(&|x| x.fit_iou),
+            "warp_s_mean": mean(&|x| x.warp_s),
+        }));
+    }
+    let report = serde_json::json!({ "seed": args.seed, "n": args.n, "refined": !args.no_refine,
+        "mask_noise": args.mask_noise, "camera_jitter": args.camera_jitter, "changes": rows,
+        "skipped_out_of_range": skipped,
+        "cases": cases.iter().map(CaseResult::to_json).collect::<Vec<_>>() });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{:<8} {:>9} {:>8} {:>10} {:>10} {:>9}",
+            "change", "IoU mean", "IoU min", "unwarped", "bg grey", "min detJ"
+        );
+        for r in &rows {
+            println!(
+                "{:<8} {:>9.4} {:>8.4} {:>10.4} {:>10.3} {:>9.3}",
+                r["change"].as_str().unwrap_or(""),
+                r["iou_mean"].as_f64().unwrap_or(f64::NAN),
+                r["iou_min"].as_f64().unwrap_or(f64::NAN),
+                r["iou_unwarped_mean"].as_f64().unwrap_or(f64::NAN),
+                r["background_grey_change_mean"].as_f64().unwrap_or(f64::NAN),
+                r["min_jacobian_det"].as_f64().unwrap_or(f64::NAN),
+            );
+        }
+        if !skipped.is_empty() {
+            println!("skipped (refused: the change leaves the learned range): {}", skipped.join(", "));
+        }
+    }
+    Ok(())
+}

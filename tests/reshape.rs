@@ -1,0 +1,93 @@
+//! End-to-end: `bodyshape reshape` on a synthetic photo (the change is measured on
+//! the edited body, both images written), its refusals (one line, exit code 2, no
+//! output), and `bodyshape reshape-eval` against direct renders of the changed truth.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bodyshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8 path")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bodyshape-reshape-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// A synthetic photo, its mask and cameras (seeded).
+fn sample(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "5", "--render", "mask,photo", "--out", s(&dir.join("synth"))]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = dir.join("synth/000000");
+    (d.join("photo_front.png"), d.join("mask_front.png"), d.join("cameras.json"))
+}
+
+fn refused(o: &Output, needle: &str, out: &Path) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "exit code for: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(err.contains(needle), "'{needle}' missing from: {err}");
+    assert!(!out.exists(), "{} written", out.display());
+}
+
+#[test]
+fn reshape_writes_the_changed_photo_and_refuses_bad_requests() {
+    let dir = scratch("cli");
+    let (photo, mask, cameras) = sample(&dir);
+    let (out, pair) = (dir.join("heavier.png"), dir.join("pair.png"));
+    let base = ["reshape", "--photo", s(&photo), "--mask", s(&mask), "--cameras", s(&cameras)];
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend(["--delta-mass-kg", "10", "--out", s(&out), "--side-by-side", s(&pair), "--json"]);
+    let o = bodyshape(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let mass = |k: &str| r[k]["mass_kg"].as_f64().expect("mass");
+    assert!((mass("after") - mass("before") - 10.0).abs() < 0.06, "{r}");
+    assert!(r["warp"]["min_jacobian_det"].as_f64().expect("det") > 0.0);
+    assert_eq!(image::image_dimensions(&out).expect("png"), (600, 1000));
+    assert_eq!(image::image_dimensions(&pair).expect("png"), (1200, 1000));
+    // The person changed, the top-left corner (background far from the body) did not.
+    let (a, b) = (image::open(&photo).expect("png").to_rgb8(), image::open(&out).expect("png").to_rgb8());
+    assert_eq!(a.get_pixel(5, 5), b.get_pixel(5, 5));
+    assert!(a.as_raw() != b.as_raw());
+
+    let bad = dir.join("bad.png");
+    let run = |extra: &[&str], from: &[&str]| {
+        let mut v: Vec<&str> = from.to_vec();
+        v.extend_from_slice(extra);
+        v.extend(["--out", s(&bad)]);
+        bodyshape(&v)
+    };
+    refused(&run(&["--delta-mass-kg", "200"], &base), "must lie in", &bad);
+    refused(&run(&["--delta-mass-kg", "2", "--delta-waist-m", "0.02"], &base), "not both", &bad);
+    refused(&run(&[], &base), "nothing to change", &bad);
+    let no_mask = ["reshape", "--photo", s(&photo), "--cameras", s(&cameras)];
+    refused(&run(&["--delta-mass-kg", "2"], &no_mask), "--mask is required", &bad);
+    let small = dir.join("small.png");
+    image::RgbImage::new(60, 100).save(&small).expect("write");
+    let wrong = ["reshape", "--photo", s(&small), "--mask", s(&mask), "--cameras", s(&cameras)];
+    refused(&run(&["--delta-mass-kg", "2"], &wrong), "the photo is 60×100", &bad);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn reshape_eval_meets_the_acceptance_numbers_on_held_out_photos() {
+    let o = bodyshape(&["reshape-eval", "--n", "2", "--seed", "31337", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let rows = r["changes"].as_array().expect("rows");
+    assert_eq!(rows.len(), 3);
+    for row in rows {
+        let f = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
+        assert!(row["n"].as_u64().unwrap_or(0) >= 1, "{row}");
+        assert!(f("iou_min") >= 0.95 && f("iou_min") > f("iou_unwarped_mean"), "{row}");
+        assert!(f("background_grey_change_max") <= 2.0, "{row}");
+        assert!(f("min_jacobian_det") > 0.0, "{row}");
+    }
+}
