@@ -96,14 +96,14 @@ pub fn run(
         .collect();
     let views: Vec<(&bodyshape_synth::Camera, &[u8])> = masks.iter().map(|(c, m)| (c, m.as_slice())).collect();
     let features_two_views = time(n, || {
-        sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f[0] as f64);
+        sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f.values[0] as f64);
     });
     let mut regression = serde_json::Map::new();
     if let Ok(set) = crate::learn_cmd::load_set(regressor) {
         for (_, reg) in set.entries.iter().filter(|(s, _)| s.views.len() == 2 && !s.known_height) {
             let t = time(n, || {
                 if let Ok(f) = bodyshape_features::extract::mask_features(&views) {
-                    sink += reg.predict(&f[..reg.inputs().min(f.len())])[0];
+                    sink += reg.predict(&f.values[..reg.inputs().min(f.values.len())])[0];
                 }
             });
             regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
@@ -129,7 +129,9 @@ pub fn run(
             let (k, joints) = (scape.components(), scape.body.skeleton.len());
             let t = time(n.min(5), || {
                 let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return };
-                let (beta, pose) = crate::learn_cmd::split_targets(&reg.predict(&f), k, joints);
+                let mut prediction = reg.predict(&f.values);
+                crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&f));
+                let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
                 let Ok(images) = bodyshape_fit::Images::new(fit_views.clone()) else { return };
                 if let Ok(fit) =
                     bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())

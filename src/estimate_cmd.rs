@@ -89,10 +89,12 @@ pub fn fit_views(
     let t0 = std::time::Instant::now();
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
     let pairs: Vec<(&Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
-    let features = bodyshape_features::extract::mask_features(&pairs).context("features of the masks")?;
+    let features = bodyshape_features::extract::mask_features(&pairs)
+        .with_context(|| format!("features of the {} mask", names.join(" and ")))?;
     let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
-    let prediction = reg.predict(&setting.features(&features, &sub_rig, height_m.unwrap_or(0.0)));
+    let mut prediction = reg.predict(&setting.features(&features.values, &sub_rig, height_m.unwrap_or(0.0)));
     let (k, joints) = (model.components(), model.body.skeleton.len());
+    crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&features));
     let (beta, pose) = split_targets(&prediction, k, joints);
     let regress_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
@@ -140,12 +142,25 @@ pub fn fit_views(
 /// ([`bodyshape_features::contour::body_mask`]); errors name the file.
 pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
     let name = path.display();
-    let img = image::open(path).with_context(|| format!("{name}: not a readable PNG image"))?.to_luma8();
+    let img = read_image(path, view, camera)?.to_luma8();
     let (w, h) = img.dimensions();
+    bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
+}
+
+/// Decodes the image at `path` after checking, from its header alone, that it is
+/// `camera`'s size (so a huge or wrong-sized file is refused before any pixel
+/// memory is allocated).
+pub fn read_image(path: &Path, view: &str, camera: &Camera) -> Result<image::DynamicImage> {
+    let name = path.display();
+    if !path.is_file() {
+        bail!("{name}: no such file");
+    }
+    let (w, h) =
+        image::image_dimensions(path).map_err(|e| anyhow::anyhow!("{name}: not a readable PNG image ({e})"))?;
     if (w, h) != (camera.width, camera.height) {
         bail!("{name} is {w}×{h} pixels, but camera '{view}' is {}×{}", camera.width, camera.height);
     }
-    bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
+    image::open(path).map_err(|e| anyhow::anyhow!("{name}: not a readable PNG image ({e})"))
 }
 
 /// Standard deviation (L) of the standard body's volume under β's covariance

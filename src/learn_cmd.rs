@@ -47,6 +47,10 @@ pub struct TrainArgs {
     /// Train on noise-free masks (default: ±1 px boundary noise and small holes).
     #[arg(long)]
     pub clean: bool,
+    /// Train on the default rig exactly (default: each sample's cameras jittered —
+    /// distance ±0.3 m, height ±0.15 m, tilt ±3° — so the regressor sees other rigs).
+    #[arg(long)]
+    pub fixed_cameras: bool,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
     /// SCAPE model file (default: the embedded one).
@@ -70,6 +74,9 @@ pub struct EvalArgs {
     /// Evaluate on noise-free masks (default: ±1 px boundary noise and small holes).
     #[arg(long)]
     pub clean: bool,
+    /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
+    #[arg(long)]
+    pub camera_jitter: bool,
     /// Also refine the best regressor's answer against the masks (`"refined": true` rows).
     #[arg(long)]
     pub refine: bool,
@@ -198,14 +205,24 @@ pub struct Example {
     pub params: SampleParams,
     /// Features of every view of the rig, view by view.
     pub features: Vec<f32>,
+    /// The first view's ground point, horizontal (m, y = 0): the root translation is
+    /// regressed relative to it ([`targets`]).
+    pub ground: Vector3<f64>,
     /// Seconds spent extracting the features.
     pub feature_seconds: f64,
 }
 
 /// Features of samples `0..n` of dataset `seed` in every view of `rig`, the masks
 /// perturbed by `noise` (seeded by the sample) when given.
-fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64, noise: Option<MaskNoise>) -> Result<Vec<Example>> {
-    let config = SamplerConfig { rig: rig.clone(), ..SamplerConfig::default() };
+fn dataset(
+    model: &ScapeModel,
+    rig: &Rig,
+    seed: u64,
+    n: u64,
+    noise: Option<MaskNoise>,
+    camera_jitter: bool,
+) -> Result<Vec<Example>> {
+    let config = SamplerConfig { rig: rig.clone(), camera_jitter, ..SamplerConfig::default() };
     let progress = indicatif::ProgressBar::new(n).with_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
@@ -218,10 +235,11 @@ fn dataset(model: &ScapeModel, rig: &Rig, seed: u64, n: u64, noise: Option<MaskN
             let started = std::time::Instant::now();
             let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
                 params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
-            let features = mask_features(&views).with_context(|| format!("sample {}", params.index))?;
+            let f = mask_features(&views).with_context(|| format!("sample {}", params.index))?;
             let feature_seconds = started.elapsed().as_secs_f64();
             progress.inc(1);
-            Ok(Example { params, features, feature_seconds })
+            let ground = ground_offset(&f);
+            Ok(Example { params, features: f.values, ground, feature_seconds })
         })
         .collect::<Result<Vec<_>>>();
     progress.finish_and_clear();
@@ -244,12 +262,28 @@ pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise:
 
 /// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
 /// rotations per joint (rad; joint 0's is the rotation about the vertical) and the
-/// root translation (m).
-pub fn targets(params: &SampleParams, components: usize) -> Vec<f64> {
+/// root translation (m) less `ground` (the first view's ground point, so the
+/// translation is relative to where the silhouette stands; zero for absolute targets).
+pub fn targets(params: &SampleParams, components: usize, ground: &Vector3<f64>) -> Vec<f64> {
     let mut t = params.beta.clone().unwrap_or_else(|| vec![0.0; components]);
     t.extend(params.pose.axis_angle.iter().flat_map(|a| [a.x, a.y, a.z]));
-    t.extend(params.pose.root_translation.iter());
+    t.extend((params.pose.root_translation - ground).iter());
     t
+}
+
+/// The horizontal ground point (m, y = 0) of the first view of `features`.
+pub fn ground_offset(features: &bodyshape_features::extract::MaskFeatures) -> Vector3<f64> {
+    features.ground.first().map_or(Vector3::zeros(), |g| Vector3::new(g.point.x, 0.0, g.point.z))
+}
+
+/// A prediction of [`targets`] relative to `ground` made absolute (in place).
+pub fn add_ground(t: &mut [f64], components: usize, joints: usize, ground: &Vector3<f64>) {
+    let r = components + 3 * joints;
+    if r + 2 < t.len() {
+        for c in 0..3 {
+            t[r + c] += ground[c];
+        }
+    }
 }
 
 /// β and pose out of a [`targets`] vector.
@@ -325,7 +359,9 @@ pub fn best_regressor<'a>(entries: &'a [SetEntry], setting: &Setting) -> Option<
 
 /// Magic tag and version of a regressor set file (regressors per view setting).
 pub const SET_MAGIC: &str = "BSREGSET";
-pub const SET_VERSION: u32 = 2;
+/// v3: features of contours rectified to a canonical camera, root translation from
+/// the first view's ground point (v2 files were learned on unrectified features).
+pub const SET_VERSION: u32 = 3;
 
 /// One regressor of a set: what it reads and the model.
 pub type SetEntry = (Setting, Regressor);
@@ -474,9 +510,9 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let data = dataset(&model, &all, args.seed, args.n, noise)?;
+    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras)?;
     let k = model.components();
-    let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k)).collect();
+    let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
     let heights: Vec<f64> = if settings.iter().any(|(s, _)| s.known_height) {
         eprintln!("[{:.1}s] measuring heights for the known-height settings", started.elapsed().as_secs_f64());
@@ -519,8 +555,9 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
             reg.info = serde_json::json!({
                 "method": method.name(), "views": setting.views, "known_height": setting.known_height,
                 "features": setting.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect::<Vec<_>>(),
-                "n": args.n, "seed": args.seed, "mask_noise": !args.clean,
-                "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation": 3 },
+                "n": args.n, "seed": args.seed, "mask_noise": !args.clean, "camera_jitter": !args.fixed_cameras,
+                "features_rectified": true,
+                "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation_from_ground_point": 3 },
                 "lambda_linear": reg.lambda_linear, "lambda_kernel": reg.lambda_kernel, "sigma": reg.map.sigma,
                 "fit_seconds": t0.elapsed().as_secs_f64(),
             })
@@ -676,7 +713,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         .par_iter()
         .map(|p| standard(p).map(|(_, m)| vec![m.height_m as f32, m.mass_kg as f32]))
         .collect::<Result<_>>()?;
-    let hm_y: Vec<Vec<f64>> = train_params.iter().map(|p| targets(p, k)).collect();
+    let hm_y: Vec<Vec<f64>> = train_params.iter().map(|p| targets(p, k, &Vector3::zeros())).collect();
     let hm = Regressor::least_squares(&hm_x, &hm_y)?;
     let mut mean_targets: Vec<f64> =
         (0..hm_y[0].len()).map(|c| hm_y.iter().map(|t| t[c]).sum::<f64>() / hm_y.len() as f64).collect();
@@ -687,7 +724,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let test = dataset(&model, &all, args.seed, args.n, (!args.clean).then(MaskNoise::default))?;
+    let test = dataset(&model, &all, args.seed, args.n, (!args.clean).then(MaskNoise::default), args.camera_jitter)?;
     let truths: Vec<(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements)> =
         test.par_iter().map(|e| standard(&e.params).map(|(b, m)| (e.params.clone(), b, m))).collect::<Result<_>>()?;
     let varied: Vec<usize> =
@@ -713,6 +750,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     Box::new(move |i: usize| {
                         let h = truths[i].2.height_m;
                         let mut t = reg.predict(&setting.features(&test[i].features, all, h));
+                        add_ground(&mut t, k, joints, &test[i].ground);
                         if let (true, Some(hm)) = (setting.known_height, height_model) {
                             let b = hm.condition(model, &truths[i].0, &t[..k], h);
                             t[..k].copy_from_slice(&b);
@@ -769,7 +807,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
                         let started = std::time::Instant::now();
-                        let prediction = reg.predict(&setting.features(&test[i].features, all, truths[i].2.height_m));
+                        let mut prediction =
+                            reg.predict(&setting.features(&test[i].features, all, truths[i].2.height_m));
+                        add_ground(&mut prediction, k, joints, &test[i].ground);
                         let (beta0, pose0) = split_targets(&prediction, k, joints);
                         let params = &test[i].params;
                         let masks = sample_masks(model, params, args.seed, noise.as_ref());
@@ -786,7 +826,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
                             let p =
                                 SampleParams { beta: Some(fit.beta.clone()), pose: fit.pose.clone(), ..params.clone() };
-                            let mut t = targets(&p, k);
+                            let mut t = targets(&p, k, &Vector3::zeros());
                             t[k + 1] += fit.turn;
                             t
                         };

@@ -65,22 +65,8 @@ pub struct ReshapeArgs {
 }
 
 /// An RGB photo `[H·W·3]` read from `path`, checked against the camera's size.
-fn read_photo(path: &Path, camera: &Camera) -> Result<Vec<u8>> {
-    let img = image::ImageReader::open(path)
-        .with_context(|| format!("cannot read {}", path.display()))?
-        .with_guessed_format()
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let (w, h) = img
-        .into_dimensions()
-        .map_err(|e| anyhow::anyhow!("{}: not a readable image ({e}); PNG is supported", path.display()))?;
-    if (w, h) != (camera.width, camera.height) {
-        bail!("{}: the photo is {w}×{h} but the camera is {}×{}", path.display(), camera.width, camera.height);
-    }
-    if u64::from(w) * u64::from(h) > 100_000_000 {
-        bail!("{}: {w}×{h} is larger than the 100-megapixel limit", path.display());
-    }
-    let img = image::open(path).map_err(|e| anyhow::anyhow!("{}: not a readable image ({e})", path.display()))?;
-    Ok(img.to_rgb8().into_raw())
+fn read_photo(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
+    Ok(crate::estimate_cmd::read_image(path, view, camera)?.to_rgb8().into_raw())
 }
 
 fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
@@ -167,7 +153,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         .find(|v| v.0 == args.view)
         .map(|v| v.1.clone())
         .with_context(|| format!("{} has no view named '{}'", args.cameras.display(), args.view))?;
-    let photo = read_photo(&args.photo, &camera)?;
+    let photo = read_photo(&args.photo, &args.view, &camera)?;
     let Some(mask_path) = &args.mask else {
         bail!(
             "--mask is required: automatic person segmentation of photos is not built yet (give the person's mask as a PNG)"

@@ -181,7 +181,9 @@ fn estimated_mass(
     let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
     let features = bodyshape_features::extract::mask_features(&pairs)?;
     let (k, joints) = (model.components(), model.body.skeleton.len());
-    let (beta, pose) = crate::learn_cmd::split_targets(&reg.predict(&features), k, joints);
+    let mut prediction = reg.predict(&features.values);
+    crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&features));
+    let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
     let fit = refine(model, &Images::new(views)?, &beta, &pose, &RefineOptions::default())?;
     let p = bodyshape_synth::sample::SampleParams { beta: Some(fit.beta), ..params.clone() };
     let mesh = bodyshape_synth::sample::standard_body(model, &p).mesh;

@@ -162,3 +162,68 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     assert!((2.0..20.0).contains(&true_change), "{ev}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Another studio: cameras farther (5 m), higher (1.3 m), tilted down 3° and with a
+/// longer lens than the default rig the regressor was trained around.
+fn other_rig(default: &serde_json::Value) -> serde_json::Value {
+    let mut rig = default.clone();
+    let tilt = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), 3f64.to_radians()).into_inner();
+    for (name, view) in rig["views"].as_object_mut().expect("views") {
+        let p = &view["position"];
+        let (x, z) = (p[0].as_f64().expect("x"), p[2].as_f64().expect("z"));
+        let scale = 5.0 / (x * x + z * z).sqrt();
+        view["position"] = serde_json::json!([x * scale, 1.3, z * scale]);
+        view["fx"] = serde_json::json!(1300.0);
+        view["fy"] = serde_json::json!(1300.0);
+        let r: Vec<Vec<f64>> = serde_json::from_value(view["rotation"].clone()).expect("rotation");
+        let r = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
+        let t = tilt * r; // pitch about the camera's own x axis (down: the image moves up)
+        view["rotation"] =
+            serde_json::json!((0..3).map(|i| (0..3).map(|j| t[(i, j)]).collect::<Vec<_>>()).collect::<Vec<_>>());
+        assert!(name == "front" || name == "side");
+    }
+    rig
+}
+
+#[test]
+fn estimate_generalises_to_another_camera_rig() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-rig-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    // The default rig as synth writes it, then moved.
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&dir.join("default"))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let default: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("default/000000/cameras.json")).expect("cameras"))
+            .expect("json");
+    let rig_path = dir.join("rig.json");
+    std::fs::write(&rig_path, serde_json::to_string_pretty(&other_rig(&default)).expect("json")).expect("write");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "3", "--seed", "11", "--cameras", s(&rig_path), "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for i in 0..3 {
+        let sample = data.join(format!("{i:06}"));
+        let out = dir.join(format!("estimate{i}"));
+        let o = bodyshape(&[
+            "estimate",
+            "--front",
+            s(&sample.join("mask_front.png")),
+            "--side",
+            s(&sample.join("mask_side.png")),
+            "--cameras",
+            s(&rig_path),
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let truth: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("truth")).expect("json");
+        let est: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("result")).expect("json");
+        let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
+        let dh = (q(&est, "height_m") - q(&truth["measurements"], "height_m")).abs();
+        let dv = (q(&est, "volume_l") / q(&truth["measurements"], "volume_l") - 1.0).abs();
+        assert!(dh < 0.01 && dv < 0.03, "sample {i}: height off by {:.1} mm, volume by {:.1}%", dh * 1e3, dv * 100.0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -72,7 +72,7 @@ fn reshape_writes_the_changed_photo_and_refuses_bad_requests() {
     let small = dir.join("small.png");
     image::RgbImage::new(60, 100).save(&small).expect("write");
     let wrong = ["reshape", "--photo", s(&small), "--mask", s(&mask), "--cameras", s(&cameras)];
-    refused(&run(&["--delta-mass-kg", "2"], &wrong), "the photo is 60×100", &bad);
+    refused(&run(&["--delta-mass-kg", "2"], &wrong), "is 60×100 pixels", &bad);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -20,6 +20,10 @@ pub enum MaskError {
     TwoBodies { largest: usize, second: usize },
     #[error("the body touches the image border: it is cut off; the whole person must be in the picture")]
     TouchesBorder,
+    #[error(
+        "the feet are not below the camera's horizon: the body cannot be placed on the ground (check the camera's height and rotation)"
+    )]
+    NoGround,
 }
 
 /// Limits of [`body_mask`]: the body covers at least `MIN` and at most `MAX` of the
