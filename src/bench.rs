@@ -40,8 +40,12 @@ pub fn run(
         let _ = crate::cli::load_model(body_model);
     });
     let model: BodyModel = crate::cli::load_model(body_model)?;
+    // The body model each load consumes is cloned before the clock starts.
+    let mut bodies: Vec<BodyModel> = (0..n.min(10) + 1).map(|_| model.clone()).collect();
     let scape_load = time(n.min(10), || {
-        let _ = crate::model_cmd::load_scape(scape_model, model.clone());
+        if let Some(body) = bodies.pop() {
+            let _ = crate::model_cmd::load_scape(scape_model, body);
+        }
     });
     let scape = crate::model_cmd::load_scape(scape_model, model.clone())?;
     let p = Phenotype { gender: 0.8, weight: 0.7, height: 0.6, ..Default::default() };

@@ -73,11 +73,13 @@ fn part_blends(
     part_count: usize,
     vertex_count: usize,
 ) -> Vec<PartBlend> {
+    use rayon::prelude::*;
     let edges = rebuilder.edges();
     let triangles = rebuilder.triangles();
-    let mut local = vec![u32::MAX; vertex_count];
     (0..part_count)
+        .into_par_iter()
         .map(|p| {
+            let mut local = vec![u32::MAX; vertex_count];
             let rigid: Vec<usize> =
                 (0..parts.len()).filter(|&t| parts[t] as usize == p && drivers[t].is_empty()).collect();
             let mut vertices: Vec<u32> = rigid.iter().flat_map(|&t| triangles[t]).collect();
@@ -109,9 +111,6 @@ fn part_blends(
                 .iter()
                 .map(|u| scatter(&|t| Matrix3::from_fn(|r, c| u[9 * t + 3 * r + c] as f64)))
                 .collect();
-            for &v in &vertices {
-                local[v as usize] = u32::MAX;
-            }
             PartBlend { base, vertices, components }
         })
         .collect()
@@ -190,14 +189,20 @@ impl ScapeModel {
                 rhs
             })
             .collect();
-        let per_component: Vec<Vec<f32>> = rebuilder
-            .solve_vertex_rhs_many(&rhs)
-            .iter()
-            .map(|v| v.iter().flat_map(|d| d.map(|x| x as f32).data.0[0]).collect())
-            .collect();
-        let rest_blend = (0..rest_base.len())
-            .flat_map(|v| per_component.iter().flat_map(move |b| b[3 * v..3 * v + 3].to_vec()))
-            .collect();
+        // Two halves of the back-substitutions on two threads.
+        let (first, second) = rhs.split_at(rhs.len() / 2);
+        let (mut responses, rest) =
+            rayon::join(|| rebuilder.solve_vertex_rhs_many(first), || rebuilder.solve_vertex_rhs_many(second));
+        responses.extend(rest);
+        let k = responses.len();
+        let mut rest_blend = vec![0.0f32; 3 * k * rest_base.len()];
+        for (c, response) in responses.iter().enumerate() {
+            for (v, d) in response.iter().enumerate() {
+                for a in 0..3 {
+                    rest_blend[(v * k + c) * 3 + a] = d[a] as f32;
+                }
+            }
+        }
 
         let part_blends =
             part_blends(&rebuilder, &parts, &pose.drivers, &shape, body.skeleton.len(), body.vertex_count());
