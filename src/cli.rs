@@ -383,9 +383,10 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
         }
     }
     println!(
-        "({:.1} s in all; the estimate and its overlays are in {})",
+        "({:.1} s in all; the estimate, its overlays and the report are in {}; open {})",
         started.elapsed().as_secs_f64(),
-        estimate_dir.display()
+        estimate_dir.display(),
+        estimate_dir.join("report.html").display()
     );
     Ok(())
 }

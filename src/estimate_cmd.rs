@@ -368,6 +368,18 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });
     result["warnings"] = serde_json::json!(warnings);
     files.push(("result.json".into(), serde_json::to_string_pretty(&result)?.into_bytes()));
+    let renders = crate::report::renders(&standard.mesh)?;
+    let find = |name: &str| files.iter().find(|(n, _)| n == name).map(|(_, b)| b.as_slice()).unwrap_or(&[]);
+    let report_views: Vec<crate::report::ReportView<'_>> = views
+        .iter()
+        .map(|v| crate::report::ReportView {
+            name: &v.name,
+            mask_png: find(&format!("mask_{}.png", v.name)),
+            overlay_png: find(&format!("overlay_{}.png", v.name)),
+        })
+        .collect();
+    let html = crate::report::report_html(&result, &report_views, &renders);
+    files.push(("report.html".into(), html.into_bytes()));
     write_folder(&args.out, &files)?;
     println!(
         "{}: height {:.3} m, volume {:.1} L, mass {:.1} kg (density {}), chest {}, waist {}, hip {}; IoU {}",

@@ -44,6 +44,14 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     assert!(table.contains("truth") && table.contains("estimate") && table.contains("waist girth"), "{table}");
     let result: serde_json::Value =
         serde_json::from_slice(&std::fs::read(demo.join("estimate/result.json")).expect("result.json")).expect("json");
+    // The report: one self-contained page with the masks, overlays, three renders and the table.
+    let html = std::fs::read_to_string(demo.join("estimate/report.html")).expect("report.html");
+    assert_eq!(html.matches("<img ").count(), 7, "2 masks + 2 overlays + 3 renders");
+    assert_eq!(html.matches("src=\"data:image/png;base64,").count(), 7);
+    assert!(!html.contains("http://") && !html.contains("https://"), "the report must not need the network");
+    for needle in ["waist girth", "waist_circ_m", "stature", "three-quarter"] {
+        assert!(html.contains(needle), "{needle} missing from report.html");
+    }
     for k in
         ["height_m", "volume_l", "mass_kg", "density_kg_per_l", "chest_circ_m", "waist_circ_m", "hip_circ_m", "shape"]
     {
