@@ -335,6 +335,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let mut files: Vec<(String, Vec<u8>)> = vec![
         ("mesh.obj".into(), bodyshape_geometry::obj::to_string(&mesh).into_bytes()),
+        ("mesh.ply".into(), bodyshape_geometry::ply::to_bytes(&mesh)),
+        ("mesh.glb".into(), bodyshape_geometry::glb::to_bytes(&mesh)),
         ("mesh_standard.obj".into(), bodyshape_geometry::obj::to_string(&standard.mesh).into_bytes()),
     ];
     for v in &views {

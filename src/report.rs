@@ -48,7 +48,7 @@ fn img(png: &[u8], alt: &str) -> String {
 
 /// A 300 × 500 camera 4 m from the vertical axis at `azimuth_deg` (0 = in front of
 /// the body, +90 = on its left), 1 m high, level.
-fn orbit_camera(azimuth_deg: f64) -> Camera {
+pub fn orbit_camera(azimuth_deg: f64) -> Camera {
     let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), azimuth_deg.to_radians()).into_inner();
     let front = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
     Camera {
@@ -86,6 +86,58 @@ pub fn renders(mesh: &Mesh) -> Result<Vec<(String, Vec<u8>)>> {
         out.push((label.to_string(), png));
     }
     Ok(out)
+}
+
+/// Renders (RGB PNG, front | side) of `after` coloured by the signed displacement
+/// along its normals from `before` (same topology, both standing in the measurement
+/// pose): red where the body grew, blue where it shrank, white below 1 mm, full
+/// colour at ±`scale_m`; Lambert-shaded. Returns the PNG and the largest |displacement| (m).
+pub fn displacement_render(before: &Mesh, after: &Mesh, scale_m: f64) -> Result<(Vec<u8>, f64)> {
+    use bodyshape_synth::raster::{NO_TRIANGLE, rasterise};
+    let normals = after.vertex_normals();
+    let (a, b) = (after.vertices_f64(), before.vertices_f64());
+    let d: Vec<f64> = a.iter().zip(&b).zip(&normals).map(|((p, q), n)| (p - q).dot(n)).collect();
+    let largest = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let colour = |x: f64| -> [f64; 3] {
+        let t = (x / scale_m).clamp(-1.0, 1.0);
+        if x.abs() < 1e-3 {
+            [1.0, 1.0, 1.0]
+        } else if t > 0.0 {
+            [1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t]
+        } else {
+            [1.0 + 0.8 * t, 1.0 + 0.8 * t, 1.0]
+        }
+    };
+    let cameras = [orbit_camera(0.0), orbit_camera(90.0)];
+    let (w, h) = (cameras[0].width as usize, cameras[0].height as usize);
+    let mut rgb = vec![255u8; 2 * w * h * 3];
+    for (k, camera) in cameras.iter().enumerate() {
+        let frame = rasterise(after, camera);
+        let light = (camera.position + Vector3::new(1.0, 3.0, 0.0)).normalize();
+        for (p, &t) in frame.triangle.iter().enumerate() {
+            if t == NO_TRIANGLE {
+                continue;
+            }
+            let tri = after.triangles[t as usize];
+            let x = tri.iter().map(|&v| d[v as usize]).sum::<f64>() / 3.0;
+            let n = (normals[tri[0] as usize] + normals[tri[1] as usize] + normals[tri[2] as usize]).normalize();
+            let shade = 0.35 + 0.65 * n.dot(&light).max(0.0);
+            let (i, j) = (p % w, p / w);
+            let at = (j * 2 * w + k * w + i) * 3;
+            for (c, v) in colour(x).iter().enumerate() {
+                rgb[at + c] = (v * shade * 255.0).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        &rgb,
+        2 * w as u32,
+        h as u32,
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok((png, largest))
 }
 
 /// One input view of the report: its name and the PNGs of the mask used and the
@@ -190,6 +242,21 @@ mod tests {
         for (input, want) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foobar", "Zm9vYmFy")] {
             assert_eq!(base64(input.as_bytes()), want);
         }
+    }
+
+    #[test]
+    fn displacement_render_is_red_where_the_body_grew() {
+        use bodyshape_geometry::primitives::uv_sphere;
+        let before = uv_sphere([0.0, 1.0, 0.0], 0.4, 24, 48);
+        let after = uv_sphere([0.0, 1.0, 0.0], 0.41, 24, 48);
+        let (png, largest) = displacement_render(&before, &after, 0.02).expect("render");
+        assert!((largest - 0.01).abs() < 1e-3, "{largest}");
+        let img = image::load_from_memory(&png).expect("png").to_rgb8();
+        let centre = img.get_pixel(150, 250);
+        assert!(centre[0] > centre[2] + 40, "grown surface should be red: {centre:?}");
+        let (shrunk, _) = displacement_render(&after, &before, 0.02).expect("render");
+        let c = image::load_from_memory(&shrunk).expect("png").to_rgb8().get_pixel(150, 250).to_owned();
+        assert!(c[2] > c[0] + 40, "shrunk surface should be blue: {c:?}");
     }
 
     #[test]

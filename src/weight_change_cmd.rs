@@ -22,6 +22,10 @@ pub struct WeightChangeArgs {
     /// Print JSON (CONVENTIONS.md keys).
     #[arg(long)]
     pub json: bool,
+    /// Also write a render (PNG, front | side) of the later body coloured by its
+    /// displacement from the earlier one (both mesh_standard.obj): red grew, blue shrank.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
 }
 
 /// Two estimates of one person disagree on height by more than this (m) only if
@@ -127,6 +131,21 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
     }
     if dh.abs() > HEIGHT_TOLERANCE_M {
         warnings.push(format!("heights differ by {:.1} cm (compared with --force)", dh * 100.0));
+    }
+    if let Some(path) = &args.render {
+        if path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
+            bail!("--render {}: must end in .png", path.display());
+        }
+        let (b, a) = (args.before.join("mesh_standard.obj"), args.after.join("mesh_standard.obj"));
+        let (mb, ma) = (crate::cli::read_mesh(&b)?, crate::cli::read_mesh(&a)?);
+        if mb.triangles != ma.triangles {
+            bail!("{} and {} are not in the same topology: no displacement to show", b.display(), a.display());
+        }
+        let (png, largest) = crate::report::displacement_render(&mb, &ma, 0.02)?;
+        bodyshape_geometry::atomic::write_atomic(path, &png)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        doc["displacement_render"] =
+            serde_json::json!({ "path": path.display().to_string(), "largest_m": largest, "full_colour_at_m": 0.02 });
     }
     doc["warnings"] = serde_json::json!(warnings);
     if args.json {

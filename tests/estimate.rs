@@ -44,6 +44,9 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     assert!(table.contains("truth") && table.contains("estimate") && table.contains("waist girth"), "{table}");
     let result: serde_json::Value =
         serde_json::from_slice(&std::fs::read(demo.join("estimate/result.json")).expect("result.json")).expect("json");
+    for mesh in ["mesh.obj", "mesh.ply", "mesh.glb", "mesh_standard.obj"] {
+        assert!(std::fs::metadata(demo.join("estimate").join(mesh)).is_ok_and(|m| m.len() > 100_000), "{mesh}");
+    }
     // The report: one self-contained page with the masks, overlays, three renders and the table.
     let html = std::fs::read_to_string(demo.join("estimate/report.html")).expect("report.html");
     assert_eq!(html.matches("<img ").count(), 7, "2 masks + 2 overlays + 3 renders");
@@ -136,9 +139,21 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
 
     // weight-change: the same pictures twice give no change, inside the interval.
-    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&demo.join("estimate")), "--json"]);
+    let render = dir.join("displacement.png");
+    let o = bodyshape(&[
+        "weight-change",
+        "--before",
+        s(&out),
+        "--after",
+        s(&demo.join("estimate")),
+        "--json",
+        "--render",
+        s(&render),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let wc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(image::image_dimensions(&render).expect("png"), (600, 500));
+    assert!(wc["displacement_render"]["largest_m"].as_f64().expect("largest") < 1e-6, "{wc}");
     let dm = wc["mass_change_kg"].as_f64().expect("mass change");
     let interval = wc["mass_change_interval_kg"].as_array().expect("interval");
     let (lo, hi) = (interval[0].as_f64().expect("lo"), interval[1].as_f64().expect("hi"));

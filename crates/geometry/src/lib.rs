@@ -11,6 +11,7 @@
 
 pub mod atomic;
 pub mod binio;
+pub mod glb;
 pub mod mesh;
 pub mod obj;
 pub mod ply;
