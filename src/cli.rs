@@ -333,23 +333,40 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
     let posed = sample::body(&scape, &params);
     let standard = sample::standard_body(&scape, &params);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let background = Background::Texture(seed);
     for (name, cam) in &params.rig.views {
-        let img =
-            render(&posed.mesh, cam, &[Layer::Mask, Layer::Photo], &Lighting::default(), Background::Texture(seed));
+        let img = render(&posed.mesh, cam, &[Layer::Mask, Layer::Photo], &Lighting::default(), background);
         crate::synth_cmd::write_images(out, name, &img)?;
+        // The background plate: the same camera with nobody in front of it.
+        let plate = bodyshape_synth::render::background_image(background, cam.width as usize, cam.height as usize);
+        let mut png = Vec::new();
+        image::ImageEncoder::write_image(
+            image::codecs::png::PngEncoder::new(&mut png),
+            &plate.concat(),
+            cam.width,
+            cam.height,
+            image::ExtendedColorType::Rgb8,
+        )?;
+        write_atomic(&out.join(format!("plate_{name}.png")), &png)?;
     }
     write_mesh(&out.join("mesh.obj"), &posed.mesh)?;
     write_mesh(&out.join("mesh_standard.obj"), &standard.mesh)?;
     write_atomic(&out.join("cameras.json"), serde_json::to_string_pretty(&params.rig.to_json())?.as_bytes())?;
     let m = measure_body(&standard.mesh, &scape.body, DEFAULT_DENSITY_KG_PER_L)?;
     println!("A person sampled from the SCAPE shape prior (seed {seed}), photographed by the default rig:");
-    println!("  {}/photo_*.png, mask_*.png, cameras.json, mesh.obj, mesh_standard.obj (the truth)", out.display());
-    // Estimate from the two masks, as a user would.
+    println!(
+        "  {}/photo_*.png, plate_*.png (the background alone), cameras.json; mask_*.png, mesh.obj, mesh_standard.obj (the truth)",
+        out.display()
+    );
+    // Estimate from the two photos and their background plates, as a user would.
     let estimate_dir = out.join("estimate");
     crate::estimate_cmd::run(
         crate::estimate_cmd::EstimateArgs {
-            front: out.join("mask_front.png"),
-            side: Some(out.join("mask_side.png")),
+            front: out.join("photo_front.png"),
+            side: Some(out.join("photo_side.png")),
+            front_bg: Some(out.join("plate_front.png")),
+            focal_px: None,
+            side_bg: Some(out.join("plate_side.png")),
             cameras: Some(out.join("cameras.json")),
             height_m: None,
             density: DEFAULT_DENSITY_KG_PER_L,

@@ -16,16 +16,29 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 pub struct EstimateArgs {
-    /// Mask of the front view (PNG; > 127 is body).
+    /// Mask of the front view (PNG; > 127 is body), or its photo with --front-bg.
     #[arg(long)]
     pub front: PathBuf,
-    /// Mask of the side view (the body's left side, camera at +x).
+    /// Mask of the side view (the body's left side, camera at +x), or its photo with
+    /// --side-bg.
     #[arg(long)]
     pub side: Option<PathBuf>,
+    /// Background plate of the front view (the same camera with nobody in front of
+    /// it): --front is then a photo and the mask comes from background subtraction.
+    #[arg(long)]
+    pub front_bg: Option<PathBuf>,
+    /// Background plate of the side view (as --front-bg).
+    #[arg(long)]
+    pub side_bg: Option<PathBuf>,
     /// Camera file (CONVENTIONS.md) naming the views "front" and "side"; default:
     /// the default rig (said in the result's warnings).
     #[arg(long)]
     pub cameras: Option<PathBuf>,
+    /// Focal length (px) of uncalibrated phone pictures (instead of --cameras): the
+    /// cameras are then taken as level, with the principal point at the image centre,
+    /// and placed from the silhouette and --height-m (required).
+    #[arg(long)]
+    pub focal_px: Option<f64>,
     /// The person's height (m), if known: a regressor input, and β is conditioned on it.
     #[arg(long)]
     pub height_m: Option<f64>,
@@ -145,6 +158,70 @@ pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
     let img = read_image(path, view, camera)?.to_luma8();
     let (w, h) = img.dimensions();
     bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
+}
+
+/// How much nearer the camera the lowest point of a standing person's silhouette (the
+/// toes seen from the front, the nearer foot from the side) is than the crown (m).
+const NEARER_FOOT_M: f64 = 0.1;
+
+/// Cameras for uncalibrated pictures of a person `height_m` tall: focal length
+/// `focal_px`, principal point at the image centre, level, looking as the default
+/// rig's view of the same name looks; the distance d and camera height h_c follow
+/// from the silhouette's top and bottom rows (v_t, v_b), the bottom being
+/// [`NEARER_FOOT_M`] nearer than the crown.
+fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&Path>)]) -> Result<Rig> {
+    let default = Rig::default_rig();
+    let mut views = Vec::new();
+    for (name, path, plate) in inputs {
+        let (w, h) = image::image_dimensions(path)
+            .map_err(|e| anyhow::anyhow!("{}: not a readable PNG image ({e})", path.display()))?;
+        let base = default.views.iter().find(|v| v.0 == *name).map(|v| v.1.clone()).context("default view")?;
+        let mut camera =
+            Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
+        let mask = match plate {
+            Some(plate) => mask_from_photo(path, plate, name, &camera)?,
+            None => read_mask(path, name, &camera)?,
+        };
+        let rows: Vec<usize> =
+            (0..h as usize).filter(|&j| mask[j * w as usize..(j + 1) * w as usize].iter().any(|&m| m > 127)).collect();
+        let (Some(&top), Some(&bottom)) = (rows.first(), rows.last()) else { bail!("{}: empty mask", path.display()) };
+        let (v_t, v_b) = (top as f64, bottom as f64 + 1.0);
+        // The silhouette's bottom is the nearer foot, about NEARER_FOOT_M in front of
+        // the plane of the crown: v_b − c_y = f h_c / (d − δ), c_y − v_t = f (H − h_c) / d.
+        let delta = NEARER_FOOT_M;
+        let d = (focal_px * height_m + (v_b - camera.cy) * delta) / (v_b - v_t);
+        let h_c = (d - delta) * (v_b - camera.cy) / focal_px;
+        if !(h_c > 0.05) {
+            bail!(
+                "{}: the feet are above the image centre; with a level camera that puts the camera below the floor (tilted pictures need --cameras)",
+                path.display()
+            );
+        }
+        // Along the default view's optical axis, backwards from the origin.
+        let back = -camera.rotation.row(2).transpose();
+        camera.position = back * d + nalgebra::Vector3::y() * h_c;
+        camera.validate().map_err(|e| anyhow::anyhow!("estimated camera for {}: {e}", path.display()))?;
+        views.push((name.to_string(), camera));
+    }
+    Ok(Rig { views })
+}
+
+/// The person's mask in the photo at `photo` by background subtraction against the
+/// plate at `plate` ([`bodyshape_features::segment`]), then the mask checks.
+pub fn mask_from_photo(photo: &Path, plate: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
+    let p = read_image(photo, view, camera)?.to_rgb8();
+    let q = read_image(plate, view, camera)?.to_rgb8();
+    let (w, h) = p.dimensions();
+    let raw = bodyshape_features::segment::subtract_background(
+        p.as_raw(),
+        q.as_raw(),
+        w,
+        h,
+        bodyshape_features::segment::DEFAULT_THRESHOLD,
+    )
+    .with_context(|| format!("{} against {}", photo.display(), plate.display()))?;
+    bodyshape_features::contour::body_mask(&raw, w, h)
+        .with_context(|| format!("{} against the plate {} ({view} view)", photo.display(), plate.display()))
 }
 
 /// Decodes the image at `path` after checking, from its header alone, that it is
@@ -280,30 +357,50 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     check_out(&args.out, args.overwrite)?;
     let mut warnings: Vec<String> = Vec::new();
-    let rig = match &args.cameras {
-        Some(p) => {
+    let mut inputs: Vec<(&str, &Path, Option<&Path>)> = vec![("front", args.front.as_path(), args.front_bg.as_deref())];
+    if let Some(s) = &args.side {
+        inputs.push(("side", s.as_path(), args.side_bg.as_deref()));
+    } else if args.side_bg.is_some() {
+        bail!("--side-bg needs --side (the side photo)");
+    }
+    let rig = match (&args.cameras, args.focal_px) {
+        (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
+        (Some(p), None) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
             Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
         }
-        None => {
+        (None, Some(f)) => {
+            let Some(h) = args.height_m else {
+                bail!(
+                    "--focal-px needs --height-m: without calibrated cameras one picture cannot tell a small person near the camera from a tall one far away"
+                );
+            };
+            if !(f.is_finite() && f > 0.0) {
+                bail!("--focal-px {f}: must be a positive focal length in pixels");
+            }
+            warnings.push(format!(
+                "cameras estimated from --focal-px {f} and --height-m {h}: level cameras with the principal point at the image centre, placed so the person spans their height"
+            ));
+            estimated_rig(f, h, &inputs)?
+        }
+        (None, None) => {
             warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
             Rig::default_rig()
         }
     };
-    let mut inputs: Vec<(&str, &Path)> = vec![("front", args.front.as_path())];
-    if let Some(s) = &args.side {
-        inputs.push(("side", s.as_path()));
-    }
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
     let mut views: Vec<View> = Vec::new();
-    for (name, path) in &inputs {
+    for (name, path, plate) in &inputs {
         let camera = rig
             .views
             .iter()
             .find(|v| v.0 == *name)
             .map(|v| v.1.clone())
             .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
-        let mask = read_mask(path, name, &camera)?;
+        let mask = match plate {
+            Some(plate) => mask_from_photo(path, plate, name, &camera)?,
+            None => read_mask(path, name, &camera)?,
+        };
         views.push(View { name: name.to_string(), camera, mask });
     }
     let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
@@ -359,6 +456,9 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "joints": model.body.skeleton.names,
     });
     result["mesh"] = "mesh.obj".into();
+    if args.focal_px.is_some() {
+        result["cameras"] = rig.to_json();
+    }
     result["mesh_standard"] = "mesh_standard.obj".into();
     result["fit"] = serde_json::json!({
         "silhouette_iou": iou.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),

@@ -25,7 +25,8 @@ pub struct SynthArgs {
     /// Views to render, comma separated (default: every view of the rig).
     #[arg(long)]
     pub views: Option<String>,
-    /// Layers: mask, depth, normals, shading, photo, edges (comma separated).
+    /// Layers: mask, depth, normals, shading, photo, edges (comma separated); with
+    /// photo, each view's background plate (plate_<view>.png, nobody in it) too.
     #[arg(long, default_value = "mask")]
     pub render: String,
     /// Render only indices i with i % K == I ("I/K"): K machines make disjoint parts.
@@ -234,6 +235,17 @@ fn write_sample(
         for (name, cam) in &params.rig.views {
             let img = render(&body.mesh, cam, layers, &Lighting::default(), bg);
             write_images(&tmp, name, &img)?;
+            if layers.contains(&Layer::Photo) {
+                // The background plate: the same camera with nobody in front of it.
+                let plate = bodyshape_synth::render::background_image(bg, cam.width as usize, cam.height as usize);
+                write_png(
+                    &tmp.join(format!("plate_{name}.png")),
+                    &plate.concat(),
+                    cam.width,
+                    cam.height,
+                    image::ExtendedColorType::Rgb8,
+                )?;
+            }
         }
         let standard = sample::standard_body(model, params);
         let measurements = measure_body(&standard.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;

@@ -250,3 +250,87 @@ fn estimate_generalises_to_another_camera_rig() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-plates-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "12", "--render", "mask,photo", "--out", s(&dir.join("d"))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = dir.join("d/000000");
+    let (photo, plate, cams) = (d.join("photo_front.png"), d.join("plate_front.png"), d.join("cameras.json"));
+    let out = dir.join("est");
+    let ok = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&photo),
+        "--front-bg",
+        s(&plate),
+        "--cameras",
+        s(&cams),
+        "--out",
+        s(&out),
+    ]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    // The mask background subtraction made is the one used, and it matches the render's.
+    let used = image::open(out.join("mask_front.png")).expect("mask").to_luma8();
+    let truth = image::open(d.join("mask_front.png")).expect("mask").to_luma8();
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (a, b) in used.as_raw().iter().zip(truth.as_raw()) {
+        inter += usize::from(*a > 127 && *b > 127);
+        union += usize::from(*a > 127 || *b > 127);
+    }
+    assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+    // A plate of another size; a photo as its own plate (nobody in it); --side-bg alone.
+    let small = dir.join("small.png");
+    image::RgbImage::new(60, 100).save(&small).expect("write");
+    let bad = dir.join("bad");
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&photo),
+        "--front-bg",
+        s(&small),
+        "--cameras",
+        s(&cams),
+        "--out",
+        s(&bad),
+    ]);
+    assert_bad_input(&o, &["small.png", "60×100"], &bad);
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&plate),
+        "--front-bg",
+        s(&plate),
+        "--cameras",
+        s(&cams),
+        "--out",
+        s(&bad),
+    ]);
+    assert_bad_input(&o, &["plate_front.png", "empty"], &bad);
+    let o =
+        bodyshape(&["estimate", "--front", s(&photo), "--side-bg", s(&plate), "--cameras", s(&cams), "--out", s(&bad)]);
+    assert_bad_input(&o, &["--side-bg needs --side"], &bad);
+
+    // Uncalibrated: a focal length and the person's height place a level camera.
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let height = truth["measurements"]["height_m"].as_f64().expect("height");
+    let o =
+        bodyshape(&["estimate", "--front", s(&photo), "--front-bg", s(&plate), "--focal-px", "1100", "--out", s(&bad)]);
+    assert_bad_input(&o, &["--focal-px needs --height-m"], &bad);
+    let h = format!("{height}");
+    let args = ["estimate", "--front", s(&photo), "--front-bg", s(&plate), "--focal-px", "1100", "--height-m", &h];
+    let o = bodyshape(&[&args[..], &["--out", s(&dir.join("uncalibrated"))]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("uncalibrated/result.json")).expect("result")).expect("json");
+    let volume = truth["measurements"]["volume_l"].as_f64().expect("volume");
+    let dv = (r["volume_l"].as_f64().expect("volume") / volume - 1.0).abs();
+    assert!(dv < 0.03, "volume off by {:.1}% with an estimated camera", dv * 100.0);
+    let z = r["cameras"]["views"]["front"]["position"][2].as_f64().expect("camera z");
+    assert!((z - 4.0).abs() < 0.15, "camera distance estimated as {z} m (4 m)");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -215,7 +215,9 @@ fn edges(frame: &Frame, w: usize, h: usize) -> Vec<u8> {
     e
 }
 
-fn background_image(bg: Background, w: usize, h: usize) -> Vec<[u8; 3]> {
+/// The background alone, `[w·h]` RGB: what a camera sees with nobody in front of it
+/// (a background plate).
+pub fn background_image(bg: Background, w: usize, h: usize) -> Vec<[u8; 3]> {
     match bg {
         Background::Flat(c) => vec![c; w * h],
         Background::Gradient(a, b) => (0..w * h)

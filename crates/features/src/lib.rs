@@ -17,4 +17,5 @@ pub mod contour;
 pub mod descriptors;
 pub mod extract;
 pub mod rectify;
+pub mod segment;
 pub mod shape_context;
