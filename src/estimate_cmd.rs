@@ -191,7 +191,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
         let delta = NEARER_FOOT_M;
         let d = (focal_px * height_m + (v_b - camera.cy) * delta) / (v_b - v_t);
         let h_c = (d - delta) * (v_b - camera.cy) / focal_px;
-        if !(h_c > 0.05) {
+        if h_c.is_nan() || h_c <= 0.05 {
             bail!(
                 "{}: the feet are above the image centre; with a level camera that puts the camera below the floor (tilted pictures need --cameras)",
                 path.display()
