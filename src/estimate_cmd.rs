@@ -1,9 +1,10 @@
 //! `bodyshape estimate`: masks seen by calibrated cameras → regression → refinement →
 //! a body, its measurements and mass, written into one folder atomically.
 //!
-//! Inputs are masks (CONVENTIONS.md: 8-bit grey or RGB, > 127 is body). Photo
-//! segmentation (background plates, GrabCut) is the rest of issue 7; a photo given
-//! as a mask is refused with that explanation.
+//! Inputs are masks (CONVENTIONS.md: 8-bit grey or RGB, > 127 is body) or photos:
+//! with a background plate the mask comes from background subtraction, without one
+//! the person is segmented automatically (`features::segment`); the mask used is
+//! saved beside the result.
 
 use crate::learn_cmd::{Setting, best_regressor, load_set, split_targets};
 use anyhow::{Context, Result, bail};
@@ -206,6 +207,51 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
     Ok(Rig { views })
 }
 
+/// Where a standing person can appear in `camera`'s image: the projection of the
+/// box x, z ∈ ±0.8 m, y ∈ 0–2.3 m around the world origin (px, clamped; exclusive ends).
+pub fn person_box(camera: &Camera) -> (usize, usize, usize, usize) {
+    let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+    for x in [-0.8, 0.8] {
+        for y in [-0.05, 2.3] {
+            for z in [-0.8, 0.8] {
+                let p = camera.project(&nalgebra::Vector3::new(x, y, z));
+                if p.z > 0.0 {
+                    lo = (lo.0.min(p.u), lo.1.min(p.v));
+                    hi = (hi.0.max(p.u), hi.1.max(p.v));
+                }
+            }
+        }
+    }
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let clamp = |x: f64, top: f64| if x.is_finite() { x.clamp(0.0, top) as usize } else { 0 };
+    let (i0, j0) = (clamp(lo.0, w), clamp(lo.1, h));
+    let (i1, j1) = (
+        if hi.0.is_finite() { clamp(hi.0, w) } else { w as usize },
+        if hi.1.is_finite() { clamp(hi.1, h) } else { h as usize },
+    );
+    (i0, j0, i1.max(i0 + 1), j1.max(j0 + 1))
+}
+
+/// The mask at `path`, or, when the file is a photo, the person segmented from it
+/// ([`bodyshape_features::segment::segment_person`]); the flag says which.
+pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, bool)> {
+    let img = read_image(path, view, camera)?;
+    let grey = img.to_luma8();
+    let (w, h) = grey.dimensions();
+    match bodyshape_features::contour::body_mask(grey.as_raw(), w, h) {
+        Err(bodyshape_features::contour::MaskError::NotAMask { .. }) => {
+            let rgb = img.to_rgb8();
+            let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, Some(person_box(camera)))
+                .with_context(|| format!("{} ({view} photo): automatic segmentation", path.display()))?;
+            let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
+                format!("{} ({view} photo, segmented automatically; a background plate may help)", path.display())
+            })?;
+            Ok((mask, true))
+        }
+        other => Ok((other.with_context(|| format!("{} ({view} mask)", path.display()))?, false)),
+    }
+}
+
 /// The person's mask in the photo at `photo` by background subtraction against the
 /// plate at `plate` ([`bodyshape_features::segment`]), then the mask checks.
 pub fn mask_from_photo(photo: &Path, plate: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
@@ -399,13 +445,29 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
         let mask = match plate {
             Some(plate) => mask_from_photo(path, plate, name, &camera)?,
-            None => read_mask(path, name, &camera)?,
+            None => {
+                let (mask, segmented) = read_mask_or_segment(path, name, &camera)?;
+                if segmented {
+                    warnings.push(format!(
+                        "{} is a photo: the person was segmented automatically (colour models from the image border); check mask_{name}.png, or give a background plate with --{name}-bg",
+                        path.display()
+                    ));
+                }
+                mask
+            }
         };
         views.push(View { name: name.to_string(), camera, mask });
     }
     let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
     let set = load_set(args.regressor.as_deref())?;
-    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
+    let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
+    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine).map_err(|e| {
+        if any_segmented {
+            e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
+        } else {
+            e
+        }
+    })?;
     let Fitted { mut beta, mut pose, turn, mesh, iou, beta_covariance, regressor, setting, regress_s, refine_s } =
         fitted;
     pose.axis_angle[0].y += turn;

@@ -19,8 +19,8 @@ pub struct ReshapeArgs {
     /// The photo (PNG, RGB or grey).
     #[arg(long)]
     pub photo: PathBuf,
-    /// The person's mask in the photo (PNG, > 127 is body). Required: automatic
-    /// segmentation of photos is not built yet.
+    /// The person's mask in the photo (PNG, > 127 is body); default: the person is
+    /// segmented automatically (plain or moderately cluttered backgrounds).
     #[arg(long)]
     pub mask: Option<PathBuf>,
     /// Camera file (CONVENTIONS.md) with the photo's view.
@@ -154,12 +154,23 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         .map(|v| v.1.clone())
         .with_context(|| format!("{} has no view named '{}'", args.cameras.display(), args.view))?;
     let photo = read_photo(&args.photo, &args.view, &camera)?;
-    let Some(mask_path) = &args.mask else {
-        bail!(
-            "--mask is required: automatic person segmentation of photos is not built yet (give the person's mask as a PNG)"
-        );
+    let mask = match &args.mask {
+        Some(mask_path) => read_mask(mask_path, &args.view, &camera)?,
+        None => {
+            let (w, h) = (camera.width, camera.height);
+            let raw = bodyshape_features::segment::segment_person(
+                &photo,
+                w,
+                h,
+                Some(crate::estimate_cmd::person_box(&camera)),
+            )
+            .with_context(|| format!("{}: automatic segmentation", args.photo.display()))?;
+            eprintln!("note: no --mask: the person was segmented from the photo automatically");
+            bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
+                format!("{} (segmented automatically; give the person's mask with --mask)", args.photo.display())
+            })?
+        }
     };
-    let mask = read_mask(mask_path, &args.view, &camera)?;
     let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
     let set = load_set(args.regressor.as_deref())?;
     let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone() }];

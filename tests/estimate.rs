@@ -138,18 +138,15 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 
-    // weight-change: the same pictures twice give no change, inside the interval.
+    // weight-change: the same pictures twice give no change, inside the interval (the
+    // demo estimated from photos and plates, this one from the rendered masks: the two
+    // estimates agree to 0.2 kg; the same estimate twice gives exactly none).
     let render = dir.join("displacement.png");
-    let o = bodyshape(&[
-        "weight-change",
-        "--before",
-        s(&out),
-        "--after",
-        s(&demo.join("estimate")),
-        "--json",
-        "--render",
-        s(&render),
-    ]);
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&demo.join("estimate")), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let wc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!(wc["mass_change_kg"].as_f64().expect("mass change").abs() < 0.2, "{wc}");
+    let o = bodyshape(&["weight-change", "--before", s(&out), "--after", s(&out), "--json", "--render", s(&render)]);
     assert!(o.status.success(), "{}", stderr(&o));
     let wc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert_eq!(image::image_dimensions(&render).expect("png"), (600, 500));
@@ -282,6 +279,20 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
         union += usize::from(*a > 127 || *b > 127);
     }
     assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+    // No plate: the person is segmented from the photo, and the result says so.
+    let auto = dir.join("auto");
+    let o = bodyshape(&["estimate", "--front", s(&photo), "--cameras", s(&cams), "--out", s(&auto), "--no-refine"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(auto.join("result.json")).expect("result")).expect("json");
+    assert!(r["warnings"].to_string().contains("segmented automatically"), "{r}");
+    let seg = image::open(auto.join("mask_front.png")).expect("mask").to_luma8();
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (a, b) in seg.as_raw().iter().zip(truth.as_raw()) {
+        inter += usize::from(*a > 127 && *b > 127);
+        union += usize::from(*a > 127 || *b > 127);
+    }
+    assert!(inter as f64 / union as f64 > 0.97, "segmented IoU {}", inter as f64 / union as f64);
     // A plate of another size; a photo as its own plate (nobody in it); --side-bg alone.
     let small = dir.join("small.png");
     image::RgbImage::new(60, 100).save(&small).expect("write");

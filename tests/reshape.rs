@@ -67,8 +67,18 @@ fn reshape_writes_the_changed_photo_and_refuses_bad_requests() {
     refused(&run(&["--delta-mass-kg", "200"], &base), "must lie in", &bad);
     refused(&run(&["--delta-mass-kg", "2", "--delta-waist-m", "0.02"], &base), "not both", &bad);
     refused(&run(&[], &base), "nothing to change", &bad);
+    // Without --mask the person is segmented from the photo: the same change results.
     let no_mask = ["reshape", "--photo", s(&photo), "--cameras", s(&cameras)];
-    refused(&run(&["--delta-mass-kg", "2"], &no_mask), "--mask is required", &bad);
+    let auto = dir.join("auto.png");
+    let o = bodyshape(&[&no_mask[..], &["--delta-mass-kg", "10", "--json", "--out", s(&auto)]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r2: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert!((r2["after"]["mass_kg"].as_f64().expect("mass") - mass("after")).abs() < 1.0, "{r2}");
+    // A photo with nobody in it has no person to segment.
+    let empty = dir.join("empty.png");
+    image::RgbImage::from_pixel(600, 1000, image::Rgb([120, 130, 140])).save(&empty).expect("write");
+    let nobody = ["reshape", "--photo", s(&empty), "--cameras", s(&cameras)];
+    refused(&run(&["--delta-mass-kg", "2"], &nobody), "empty.png", &bad);
     let small = dir.join("small.png");
     image::RgbImage::new(60, 100).save(&small).expect("write");
     let wrong = ["reshape", "--photo", s(&small), "--mask", s(&mask), "--cameras", s(&cameras)];

@@ -76,6 +76,121 @@ pub fn subtract_background(
     Ok(outside.iter().map(|&o| if o { 0 } else { 255 }).collect())
 }
 
+/// Width (px) of the image border that seeds the background in [`segment_person`].
+pub const BORDER_PX: usize = 12;
+
+/// Largest colour step (grey levels, per channel) between neighbouring pixels that the
+/// background flood of [`segment_person`] crosses (raised to three noise deviations
+/// on noisy pictures).
+pub const SMOOTH_STEP: f64 = 4.0;
+
+/// The person's mask (255 person, `[H·W]`) in a photo `[H·W·3]` RGB with no
+/// background plate. The background is flooded from seeds — the image border and,
+/// when known, everything outside `person_box` `(i0, j0, i1, j1)` (px, exclusive
+/// ends; e.g. the projection of where a person can stand for a calibrated camera) —
+/// across neighbouring pixels whose colours differ by at most [`SMOOTH_STEP`] (or
+/// three deviations of the background's noise): walls, floors, backdrops and smooth clutter change gradually,
+/// while a person's outline is a step. The person is the largest region the flood
+/// does not reach, its holes filled. For plain or moderately cluttered backgrounds;
+/// a cluttered room with sharp-edged objects near the person needs a background
+/// plate ([`subtract_background`]).
+pub fn segment_person(
+    photo: &[u8],
+    width: u32,
+    height: u32,
+    person_box: Option<(usize, usize, usize, usize)>,
+) -> Result<Vec<u8>, MaskError> {
+    let (w, h) = (width as usize, height as usize);
+    if photo.len() != 3 * w * h {
+        return Err(MaskError::Size { got: photo.len() / 3, width, height });
+    }
+    if w <= 4 * BORDER_PX || h <= 4 * BORDER_PX {
+        return Err(MaskError::TooSmall { percent: 0.0 });
+    }
+    let px: Vec<[f64; 3]> = photo.chunks_exact(3).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+    let (b0, c0, b1, c1) = person_box.unwrap_or((0, 0, w, h));
+    let seed = |k: usize| {
+        let (i, j) = (k % w, k / w);
+        i < BORDER_PX.max(b0) || j < BORDER_PX.max(c0) || i >= (w - BORDER_PX).min(b1) || j >= (h - BORDER_PX).min(c1)
+    };
+    // The step the flood may take: SMOOTH_STEP, or three noise deviations where the
+    // background is noisier (σ from the median neighbour difference over the seeds).
+    let mut diffs: Vec<f64> = (0..w * h)
+        .filter(|&k| seed(k) && k % w + 1 < w)
+        .map(|k| (0..3).map(|c| (px[k][c] - px[k + 1][c]).abs()).fold(0.0, f64::max))
+        .collect();
+    diffs.sort_by(f64::total_cmp);
+    let sigma = diffs.get(diffs.len() / 2).copied().unwrap_or(0.0) / 0.6745 / std::f64::consts::SQRT_2;
+    let limit = SMOOTH_STEP.max(3.0 * sigma);
+    let mut reached: Vec<bool> = (0..w * h).map(seed).collect();
+    let mut stack: Vec<usize> = (0..w * h).filter(|&k| reached[k]).collect();
+    let smooth = |a: usize, b: usize| (0..3).all(|c| (px[a][c] - px[b][c]).abs() <= limit);
+    while let Some(k) = stack.pop() {
+        let (i, j) = (k % w, k / w);
+        for (ok, n) in [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
+        {
+            if ok && !reached[n] && smooth(k, n) {
+                reached[n] = true;
+                stack.push(n);
+            }
+        }
+    }
+    let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
+    let person = largest_region_filled(&unreached, w, h);
+    Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
+}
+
+/// The largest 4-connected region of `set` with its holes filled.
+fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut id = vec![usize::MAX; w * h];
+    let (mut best, mut best_size) = (usize::MAX, 0usize);
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if !set[start] || id[start] != usize::MAX {
+            continue;
+        }
+        let mut size = 0;
+        id[start] = start;
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            size += 1;
+            let (i, j) = (k % w, k / w);
+            for (ok, n) in
+                [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
+            {
+                if ok && set[n] && id[n] == usize::MAX {
+                    id[n] = start;
+                    stack.push(n);
+                }
+            }
+        }
+        if size > best_size {
+            (best, best_size) = (start, size);
+        }
+    }
+    let region: Vec<bool> = id.iter().map(|&r| r == best && best != usize::MAX).collect();
+    // Fill holes: what the outside cannot reach.
+    let mut outside = vec![false; w * h];
+    for k in 0..w * h {
+        let (i, j) = (k % w, k / w);
+        if (i == 0 || j == 0 || i + 1 == w || j + 1 == h) && !region[k] {
+            outside[k] = true;
+            stack.push(k);
+        }
+    }
+    while let Some(k) = stack.pop() {
+        let (i, j) = (k % w, k / w);
+        for (ok, n) in [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
+        {
+            if ok && !region[n] && !outside[n] {
+                outside[n] = true;
+                stack.push(n);
+            }
+        }
+    }
+    outside.iter().map(|&o| !o).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -114,5 +229,40 @@ mod tests {
         let wrong = (0..w * h).filter(|&k| (mask[k as usize] > 0) != person(k % w, k / w)).count();
         assert!(wrong < 40, "{wrong} pixels wrong");
         assert!(subtract_background(&photo[3..], &plate, w, h, DEFAULT_THRESHOLD).is_err());
+    }
+
+    #[test]
+    fn segments_a_person_over_a_smooth_cluttered_background_without_a_plate() {
+        let (w, h) = (160u32, 240u32);
+        // Background: a vertical gradient plus a large soft blob (colours the border
+        // never shows); person: an ellipse with a sharp outline and shading inside;
+        // sensor noise ±6 everywhere; the outline differs by ≥ 40 grey levels in green.
+        let person = |i: u32, j: u32| {
+            let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
+            x * x + y * y < 1.0
+        };
+        let mut seed = 7u32;
+        let mut noise = || {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            ((seed >> 16) % 13) as f64 - 6.0
+        };
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = ((k % w) as f64, (k / w) as f64);
+                let blob = 90.0 * (-((i - 110.0).powi(2) + (j - 90.0).powi(2)) / (2.0 * 35f64.powi(2))).exp();
+                let bg = [60.0 + 0.4 * j + blob, 140.0 - blob * 0.5, 90.0 + 0.2 * j];
+                let c = if person(k % w, k / w) { [200.0 - 0.3 * (j - 40.0), 180.0, 120.0] } else { bg };
+                c.map(|x| (x + noise()).clamp(0.0, 255.0) as u8)
+            })
+            .collect();
+        let mask = segment_person(&photo, w, h, None).expect("sizes");
+        let (mut inter, mut union) = (0usize, 0usize);
+        for k in 0..w * h {
+            let (a, b) = (mask[k as usize] > 0, person(k % w, k / w));
+            inter += usize::from(a && b);
+            union += usize::from(a || b);
+        }
+        assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+        assert!(segment_person(&photo[3..], w, h, None).is_err());
     }
 }
