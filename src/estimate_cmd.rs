@@ -181,7 +181,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
             Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
         let mask = match plate {
             Some(plate) => mask_from_photo(path, plate, name, &camera)?,
-            None => read_mask(path, name, &camera)?,
+            None => read_mask_or_segment(path, name, &camera)?.0,
         };
         let rows: Vec<usize> =
             (0..h as usize).filter(|&j| mask[j * w as usize..(j + 1) * w as usize].iter().any(|&m| m > 127)).collect();
@@ -430,8 +430,27 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             estimated_rig(f, h, &inputs)?
         }
         (None, None) => {
-            warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
-            Rig::default_rig()
+            let exif = std::fs::read(&args.front)
+                .ok()
+                .and_then(|b| bodyshape_synth::exif::focal_tags(&b))
+                .and_then(|t| image::image_dimensions(&args.front).ok().and_then(|(w, h)| t.focal_px(w, h)));
+            match (exif, args.height_m) {
+                (Some(f), Some(h)) => {
+                    warnings.push(format!(
+                        "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: level cameras with the principal point at the image centre",
+                        args.front.display()
+                    ));
+                    estimated_rig(f, h, &inputs)?
+                }
+                (Some(f), None) => bail!(
+                    "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
+                    args.front.display()
+                ),
+                (None, _) => {
+                    warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
+                    Rig::default_rig()
+                }
+            }
         }
     };
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
@@ -449,7 +468,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
                 let (mask, segmented) = read_mask_or_segment(path, name, &camera)?;
                 if segmented {
                     warnings.push(format!(
-                        "{} is a photo: the person was segmented automatically (colour models from the image border); check mask_{name}.png, or give a background plate with --{name}-bg",
+                        "{} is a photo: the person was segmented automatically (the background flooded from the image border); check mask_{name}.png, or give a background plate with --{name}-bg",
                         path.display()
                     ));
                 }
@@ -518,7 +537,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "joints": model.body.skeleton.names,
     });
     result["mesh"] = "mesh.obj".into();
-    if args.focal_px.is_some() {
+    if args.cameras.is_none() && warnings.iter().any(|w| w.starts_with("cameras estimated")) {
         result["cameras"] = rig.to_json();
     }
     result["mesh_standard"] = "mesh_standard.obj".into();

@@ -345,3 +345,81 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
     assert!((z - 4.0).abs() < 0.15, "camera distance estimated as {z} m (4 m)");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `jpeg` with an EXIF APP1 segment (little-endian TIFF) saying FocalLengthIn35mmFilm
+/// = `f35` mm, spliced in after the start-of-image marker.
+fn with_exif_focal_35mm(jpeg: &[u8], f35: u16) -> Vec<u8> {
+    let mut t: Vec<u8> = b"II".to_vec();
+    t.extend_from_slice(&42u16.to_le_bytes());
+    t.extend_from_slice(&8u32.to_le_bytes());
+    // IFD0: the Exif IFD pointer (→ 26).
+    t.extend_from_slice(&1u16.to_le_bytes());
+    t.extend_from_slice(&0x8769u16.to_le_bytes());
+    t.extend_from_slice(&4u16.to_le_bytes());
+    t.extend_from_slice(&1u32.to_le_bytes());
+    t.extend_from_slice(&26u32.to_le_bytes());
+    t.extend_from_slice(&0u32.to_le_bytes());
+    // Exif IFD: FocalLengthIn35mmFilm, SHORT.
+    t.extend_from_slice(&1u16.to_le_bytes());
+    t.extend_from_slice(&0xA405u16.to_le_bytes());
+    t.extend_from_slice(&3u16.to_le_bytes());
+    t.extend_from_slice(&1u32.to_le_bytes());
+    t.extend_from_slice(&f35.to_le_bytes());
+    t.extend_from_slice(&[0, 0, 0, 0, 0, 0]);
+    let mut out = jpeg[..2].to_vec();
+    out.extend_from_slice(&[0xFF, 0xE1]);
+    out.extend_from_slice(&((t.len() + 8) as u16).to_be_bytes());
+    out.extend_from_slice(b"Exif\0\0");
+    out.extend_from_slice(&t);
+    out.extend_from_slice(&jpeg[2..]);
+    out
+}
+
+#[test]
+fn phone_picture_jpeg_with_exif_focal_length() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-exif-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        "13",
+        "--render",
+        "mask,photo",
+        "--views",
+        "front",
+        "--out",
+        s(&dir.join("d")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = dir.join("d/000000");
+    // The photo as a phone would store it: JPEG (quality 90) with the focal length in EXIF.
+    let photo = image::open(d.join("photo_front.png")).expect("photo").to_rgb8();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90).encode_image(&photo).expect("jpeg");
+    // The default rig's 1100 px over a 600 × 1000 picture: 40.8 mm equivalent.
+    let phone = dir.join("phone.jpg");
+    std::fs::write(&phone, with_exif_focal_35mm(&jpeg, 41)).expect("write");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let m = &truth["measurements"];
+    let bad = dir.join("bad");
+    let o = bodyshape(&["estimate", "--front", s(&phone), "--out", s(&bad)]);
+    assert_bad_input(&o, &["phone.jpg", "EXIF", "--height-m"], &bad);
+    let h = format!("{}", m["height_m"].as_f64().expect("height"));
+    let out = dir.join("est");
+    let o = bodyshape(&["estimate", "--front", s(&phone), "--height-m", &h, "--out", s(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    let fx = r["cameras"]["views"]["front"]["fx"].as_f64().expect("fx");
+    assert!((fx - 1100.0).abs() < 15.0, "focal {fx} px from EXIF");
+    // Front only from an automatically segmented JPEG: the outline comes out ~1 px wide
+    // (chroma subsampling blurs it), which a single view turns into ~6% of volume
+    // (measured 5.8% here; 1.1% from the exact mask with the true camera).
+    let dv = (r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0).abs();
+    assert!(dv < 0.08, "volume off by {:.1}% ({})", dv * 100.0, dir.display());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -6,6 +6,7 @@
 //! normals, shading, photo, edges).
 
 pub mod camera;
+pub mod exif;
 pub mod noise;
 pub mod raster;
 

@@ -135,10 +135,57 @@ pub fn segment_person(
             }
         }
     }
+    peel_blurred_rim(&mut reached, &px, w, h);
     let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
     let person = largest_region_filled(&unreached, w, h);
     Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
 }
+
+/// Compression and defocus blur an outline over a few pixels, where the flood
+/// stops early. Peel that rim: an unreached pixel beside the background whose colour
+/// is nearer the mean of its background neighbours (7 × 7) than the mean of its
+/// unreached ones joins the background; up to [`PEEL_PX`] layers.
+fn peel_blurred_rim(reached: &mut [bool], px: &[[f64; 3]], w: usize, h: usize) {
+    let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
+    for _ in 0..PEEL_PX {
+        let mut peel = Vec::new();
+        for k in 0..w * h {
+            let (i, j) = (k % w, k / w);
+            if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
+                continue;
+            }
+            if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
+                continue;
+            }
+            let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
+            for b in j - 3..=j + 3 {
+                for a in i - 3..=i + 3 {
+                    let n = b * w + a;
+                    let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
+                    for c in 0..3 {
+                        sum[c] += px[n][c];
+                    }
+                    *count += 1.0;
+                }
+            }
+            if nb > 0.0 && nf > 1.0 {
+                let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
+                if d2(&px[k], &bg) < d2(&px[k], &fg) {
+                    peel.push(k);
+                }
+            }
+        }
+        if peel.is_empty() {
+            break;
+        }
+        for k in peel {
+            reached[k] = true;
+        }
+    }
+}
+
+/// Layers [`peel_blurred_rim`] may remove (px).
+const PEEL_PX: usize = 8;
 
 /// The largest 4-connected region of `set` with its holes filled.
 fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
