@@ -43,37 +43,7 @@ pub fn subtract_background(
         }
     }
     // Fill holes: background not reachable from the image border is the person.
-    let mut outside = vec![false; w * h];
-    let mut stack: Vec<usize> = Vec::new();
-    for k in 0..w * h {
-        let (i, j) = (k % w, k / w);
-        if (i == 0 || j == 0 || i + 1 == w || j + 1 == h) && !voted[k] {
-            outside[k] = true;
-            stack.push(k);
-        }
-    }
-    while let Some(k) = stack.pop() {
-        let (i, j) = (k % w, k / w);
-        let mut visit = |n: usize| {
-            if !voted[n] && !outside[n] {
-                outside[n] = true;
-                stack.push(n);
-            }
-        };
-        if i > 0 {
-            visit(k - 1);
-        }
-        if i + 1 < w {
-            visit(k + 1);
-        }
-        if j > 0 {
-            visit(k - w);
-        }
-        if j + 1 < h {
-            visit(k + w);
-        }
-    }
-    Ok(outside.iter().map(|&o| if o { 0 } else { 255 }).collect())
+    Ok(filled(&voted, w, h).iter().map(|&p| if p { 255 } else { 0 }).collect())
 }
 
 /// Width (px) of the image border that seeds the background in [`segment_person`].
@@ -216,11 +186,17 @@ fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
         }
     }
     let region: Vec<bool> = id.iter().map(|&r| r == best && best != usize::MAX).collect();
-    // Fill holes: what the outside cannot reach.
+    filled(&region, w, h)
+}
+
+/// `set` with its holes filled: everything the image border cannot reach through
+/// the complement (4-connected).
+fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
     let mut outside = vec![false; w * h];
+    let mut stack: Vec<usize> = Vec::new();
     for k in 0..w * h {
         let (i, j) = (k % w, k / w);
-        if (i == 0 || j == 0 || i + 1 == w || j + 1 == h) && !region[k] {
+        if (i == 0 || j == 0 || i + 1 == w || j + 1 == h) && !set[k] {
             outside[k] = true;
             stack.push(k);
         }
@@ -229,7 +205,7 @@ fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
         let (i, j) = (k % w, k / w);
         for (ok, n) in [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
         {
-            if ok && !region[n] && !outside[n] {
+            if ok && !set[n] && !outside[n] {
                 outside[n] = true;
                 stack.push(n);
             }
