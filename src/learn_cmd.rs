@@ -77,6 +77,11 @@ pub struct EvalArgs {
     /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
     #[arg(long)]
     pub camera_jitter: bool,
+    /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
+    /// `photo` (shaded RGB over a random textured background, segmented automatically
+    /// as `estimate` does without a plate; cases it cannot segment are counted).
+    #[arg(long, default_value = "mask", value_parser = ["mask", "photo"])]
+    pub input: String,
     /// Also refine the best regressor's answer against the masks (`"refined": true` rows).
     #[arg(long)]
     pub refine: bool,
@@ -221,17 +226,28 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: bool,
+    photo: bool,
 ) -> Result<Vec<Example>> {
     let config = SamplerConfig { rig: rig.clone(), camera_jitter, ..SamplerConfig::default() };
+    let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
     let progress = indicatif::ProgressBar::new(n).with_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     progress.set_message(format!("rendering seed {seed}"));
-    let out = sample::stream(model, &config, seed, 0..n, &[Layer::Mask])
-        .map(|(params, images)| {
-            let masks =
-                with_noise(&params, images.into_iter().map(|(_, img)| img.mask).collect(), seed, noise.as_ref());
+    let out = sample::stream(model, &config, seed, 0..n, layers)
+        .filter_map(|(params, images)| {
+            let masks = if photo {
+                match segmented_masks(&params, images) {
+                    Some(m) => m,
+                    None => return None,
+                }
+            } else {
+                with_noise(&params, images.into_iter().map(|(_, img)| img.mask).collect(), seed, noise.as_ref())
+            };
+            Some((params, masks))
+        })
+        .map(|(params, masks)| {
             let started = std::time::Instant::now();
             let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
                 params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
@@ -258,6 +274,46 @@ pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise:
     let mesh = sample::body(model, params).mesh;
     let clean = params.rig.views.iter().map(|(_, c)| bodyshape_synth::raster::rasterise_mask(&mesh, c)).collect();
     with_noise(params, clean, seed, noise)
+}
+
+/// The masks automatic segmentation makes of a sample's photos (None when a view
+/// cannot be segmented into one plausible person).
+fn segmented_masks(
+    params: &SampleParams,
+    images: Vec<(String, bodyshape_synth::render::Images)>,
+) -> Option<Vec<Vec<u8>>> {
+    params
+        .rig
+        .views
+        .iter()
+        .zip(images)
+        .map(|((_, camera), (_, img))| {
+            let rgb: Vec<u8> = img.photo?.concat();
+            let (w, h) = (camera.width, camera.height);
+            let raw =
+                bodyshape_features::segment::segment_person(&rgb, w, h, Some(crate::estimate_cmd::person_box(camera)))
+                    .ok()?;
+            bodyshape_features::contour::body_mask(&raw, w, h).ok()
+        })
+        .collect()
+}
+
+/// The photo-input masks of one sample, rendered again (for refinement): as
+/// [`dataset`] with photos made them.
+pub fn sample_photo_masks(model: &ScapeModel, params: &SampleParams, seed: u64) -> Option<Vec<Vec<u8>>> {
+    let mesh = sample::body(model, params).mesh;
+    let lighting = bodyshape_synth::render::Lighting::default();
+    let background = bodyshape_synth::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(params.index));
+    let images = params
+        .rig
+        .views
+        .iter()
+        .map(|(name, cam)| {
+            let layers = [Layer::Mask, Layer::Photo];
+            (name.clone(), bodyshape_synth::render::render(&mesh, cam, &layers, &lighting, background))
+        })
+        .collect();
+    segmented_masks(params, images)
 }
 
 /// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
@@ -510,7 +566,7 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras)?;
+    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, false)?;
     let k = model.components();
     let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
@@ -719,12 +775,24 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         (0..hm_y[0].len()).map(|c| hm_y.iter().map(|t| t[c]).sum::<f64>() / hm_y.len() as f64).collect();
     mean_targets[..k].copy_from_slice(&model.shape.prior_mean);
     eprintln!(
-        "evaluating on {} held-out samples (seed {}, {} masks)",
+        "evaluating on {} held-out samples (seed {}, {})",
         args.n,
         args.seed,
-        if args.clean { "clean" } else { "noisy" }
+        if args.input == "photo" {
+            "photos, segmented automatically"
+        } else if args.clean {
+            "clean masks"
+        } else {
+            "noisy masks"
+        }
     );
-    let test = dataset(&model, &all, args.seed, args.n, (!args.clean).then(MaskNoise::default), args.camera_jitter)?;
+    let photo = args.input == "photo";
+    let noise = (!args.clean && !photo).then(MaskNoise::default);
+    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, photo)?;
+    let segmentation_failures = args.n as usize - test.len();
+    if photo {
+        eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);
+    }
     let truths: Vec<(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements)> =
         test.par_iter().map(|e| standard(&e.params).map(|(b, m)| (e.params.clone(), b, m))).collect::<Result<_>>()?;
     let varied: Vec<usize> =
@@ -785,8 +853,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             secs.sort_by(f64::total_cmp);
             let inputs: Vec<&str> = if setting.known_height { vec!["height"] } else { vec![] };
             let mut row = serde_json::json!({
-                "method": method, "views": views, "known_inputs": inputs, "refined": false, "input": "mask",
-                "mask_noise": !args.clean,
+                "method": method, "views": views, "known_inputs": inputs, "refined": false, "input": args.input,
+                "mask_noise": !args.clean && !photo,
             });
             for (c, name) in COLUMNS.iter().enumerate() {
                 row[*name] = stats(col(c));
@@ -812,7 +880,11 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         add_ground(&mut prediction, k, joints, &test[i].ground);
                         let (beta0, pose0) = split_targets(&prediction, k, joints);
                         let params = &test[i].params;
-                        let masks = sample_masks(model, params, args.seed, noise.as_ref());
+                        let masks = if photo {
+                            sample_photo_masks(model, params, args.seed).context("photo segmentation")?
+                        } else {
+                            sample_masks(model, params, args.seed, noise.as_ref())
+                        };
                         let views: Vec<View> = params
                             .rig
                             .views
@@ -864,7 +936,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 secs.sort_by(f64::total_cmp);
                 let mut row = serde_json::json!({
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
-                    "input": "mask", "mask_noise": !args.clean,
+                    "input": args.input, "mask_noise": !args.clean && !photo,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));
@@ -889,7 +961,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             }
         }
     }
-    let doc = serde_json::json!({ "n": args.n, "seed": args.seed, "rows": table });
+    let doc = serde_json::json!({
+        "n": args.n, "seed": args.seed, "input": args.input, "camera_jitter": args.camera_jitter,
+        "segmentation_failures": segmentation_failures, "rows": table
+    });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
