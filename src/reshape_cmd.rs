@@ -165,10 +165,11 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
                 Some(crate::estimate_cmd::person_box(&camera)),
             )
             .with_context(|| format!("{}: automatic segmentation", args.photo.display()))?;
-            eprintln!("note: no --mask: the person was segmented from the photo automatically");
-            bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
+            let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
                 format!("{} (segmented automatically; give the person's mask with --mask)", args.photo.display())
-            })?
+            })?;
+            eprintln!("note: no --mask: the person was segmented from the photo automatically");
+            mask
         }
     };
     let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;

@@ -279,6 +279,26 @@ fn train_and_eval_produce_the_table() {
     assert_eq!(refined[0]["method"], "moe");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
+    // Photos instead of masks: segmented automatically, rows marked as photo input.
+    let o = bodyshape(&[
+        "eval",
+        "--n",
+        "2",
+        "--model",
+        out.to_str().expect("utf8"),
+        "--views",
+        "front,side",
+        "--input",
+        "photo",
+        "--refine",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let p: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(p["segmentation_failures"], 0, "{p}");
+    let rows_p = p["rows"].as_array().expect("rows");
+    assert!(rows_p.iter().all(|r| r["input"] == "photo" && r["mask_noise"] == false), "{p}");
+    assert!(rows_p.iter().any(|r| r["refined"] == true && r["iou"]["min"].as_f64().is_some_and(|x| x > 0.8)), "{p}");
     // The ridge regressor beats the mean body on vertex error even from 60 samples.
     let vertex =
         |m: &str| rows.iter().find(|r| r["method"] == m).and_then(|r| r["vertex_mm"]["mean"].as_f64()).expect("row");
