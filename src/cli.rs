@@ -373,8 +373,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             out: estimate_dir.clone(),
             overwrite: true,
             no_refine: false,
-            regressor: None,
-            scape: None,
+            models: Default::default(),
         },
         None,
     )?;

@@ -55,12 +55,31 @@ pub struct EstimateArgs {
     /// Regression only, no refinement.
     #[arg(long)]
     pub no_refine: bool,
+    #[command(flatten)]
+    pub models: ModelFiles,
+}
+
+/// The model files a fit reads (`estimate`, `reshape`, `reshape-eval`).
+#[derive(clap::Args, Debug, Default)]
+pub struct ModelFiles {
     /// Regressor file (default: the embedded one).
     #[arg(long)]
     pub regressor: Option<PathBuf>,
     /// SCAPE model file (default: the embedded one).
     #[arg(long)]
     pub scape: Option<PathBuf>,
+}
+
+impl ModelFiles {
+    /// The SCAPE model (over the body model at `body_model`, or the embedded one) and
+    /// the regressor set.
+    pub fn load(
+        &self,
+        body_model: Option<&Path>,
+    ) -> Result<(bodyshape_scape::ScapeModel, crate::learn_cmd::RegressorSet)> {
+        let model = crate::model_cmd::load_scape(self.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+        Ok((model, load_set(self.regressor.as_deref())?))
+    }
 }
 
 /// A body fitted to calibrated masks: regression, then (optionally) refinement.
@@ -477,8 +496,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         };
         views.push(View { name: name.to_string(), camera, mask });
     }
-    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
-    let set = load_set(args.regressor.as_deref())?;
+    let (model, set) = args.models.load(body_model)?;
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
     let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine).map_err(|e| {
         if any_segmented {

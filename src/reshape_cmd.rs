@@ -3,8 +3,8 @@
 //! follows the changed body (crates/reshape). `bodyshape reshape-eval`: the same on
 //! synthetic photos, against direct renders of the changed true body.
 
-use crate::estimate_cmd::{Fitted, fit_views, read_mask};
-use crate::learn_cmd::{RegressorSet, load_set};
+use crate::estimate_cmd::{Fitted, ModelFiles, fit_views, read_mask};
+use crate::learn_cmd::RegressorSet;
 use anyhow::{Context, Result, bail};
 use bodyshape_fit::View;
 use bodyshape_geometry::atomic::write_atomic;
@@ -53,12 +53,8 @@ pub struct ReshapeArgs {
     /// Regression only, no refinement of the fit.
     #[arg(long)]
     pub no_refine: bool,
-    /// Regressor file (default: the embedded one).
-    #[arg(long)]
-    pub regressor: Option<PathBuf>,
-    /// SCAPE model file (default: the embedded one).
-    #[arg(long)]
-    pub scape: Option<PathBuf>,
+    #[command(flatten)]
+    pub models: ModelFiles,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -172,8 +168,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             mask
         }
     };
-    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
-    let set = load_set(args.regressor.as_deref())?;
+    let (model, set) = args.models.load(body_model)?;
     let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone() }];
     let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
@@ -244,10 +239,8 @@ pub struct ReshapeEvalArgs {
     /// Jitter camera distance, height and tilt per photo.
     #[arg(long)]
     pub camera_jitter: bool,
-    #[arg(long)]
-    pub regressor: Option<PathBuf>,
-    #[arg(long)]
-    pub scape: Option<PathBuf>,
+    #[command(flatten)]
+    pub models: ModelFiles,
     #[arg(long)]
     pub json: bool,
 }
@@ -385,8 +378,7 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
     if args.n == 0 || args.n > 10_000 {
         bail!("--n must be in 1–10000, got {}", args.n);
     }
-    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
-    let set = load_set(args.regressor.as_deref())?;
+    let (model, set) = args.models.load(body_model)?;
     let progress = indicatif::ProgressBar::new(args.n);
     let (mut cases, mut skipped) = (Vec::new(), Vec::new());
     for i in 0..args.n {

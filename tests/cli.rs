@@ -236,9 +236,14 @@ fn train_and_eval_produce_the_table() {
     let out = dir.join("r.bsr.gz");
     let o = bodyshape(&["train", "--n", "60", "--seed", "4", "--out", out.to_str().expect("utf8")]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = bodyshape(&["eval", "--n", "4", "--model", out.to_str().expect("utf8"), "--json"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let model = out.to_str().expect("utf8");
+    // `bodyshape eval --model <out> --json <extra>`, parsed.
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let o = bodyshape(&[&["eval", "--model", model, "--json"], extra].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let v = eval(&["--n", "4"]);
     let rows = v["rows"].as_array().expect("rows");
     // Three regressors and two baselines for each of the two view settings; moe (and
     // the baselines) for the same two settings with the known height.
@@ -260,19 +265,7 @@ fn train_and_eval_produce_the_table() {
         assert_eq!(r["refined"], false);
     }
     // --refine adds a refined row for the setting's best regressor, with per-view IoU.
-    let o = bodyshape(&[
-        "eval",
-        "--n",
-        "2",
-        "--model",
-        out.to_str().expect("utf8"),
-        "--views",
-        "front,side",
-        "--refine",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let v = eval(&["--n", "2", "--views", "front,side", "--refine"]);
     let refined: Vec<&serde_json::Value> =
         v["rows"].as_array().expect("rows").iter().filter(|r| r["refined"] == true).collect();
     assert_eq!(refined.len(), 1, "{v}");
@@ -280,21 +273,7 @@ fn train_and_eval_produce_the_table() {
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
     // Photos instead of masks: segmented automatically, rows marked as photo input.
-    let o = bodyshape(&[
-        "eval",
-        "--n",
-        "2",
-        "--model",
-        out.to_str().expect("utf8"),
-        "--views",
-        "front,side",
-        "--input",
-        "photo",
-        "--refine",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let p: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let p = eval(&["--n", "2", "--views", "front,side", "--input", "photo", "--refine"]);
     assert_eq!(p["segmentation_failures"], 0, "{p}");
     let rows_p = p["rows"].as_array().expect("rows");
     assert!(rows_p.iter().all(|r| r["input"] == "photo" && r["mask_noise"] == false), "{p}");
