@@ -339,14 +339,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
         crate::synth_cmd::write_images(out, name, &img)?;
         // The background plate: the same camera with nobody in front of it.
         let plate = bodyshape_synth::render::background_image(background, cam.width as usize, cam.height as usize);
-        let mut png = Vec::new();
-        image::ImageEncoder::write_image(
-            image::codecs::png::PngEncoder::new(&mut png),
-            &plate.concat(),
-            cam.width,
-            cam.height,
-            image::ExtendedColorType::Rgb8,
-        )?;
+        let png = crate::estimate_cmd::png(&plate.concat(), cam.width, cam.height, image::ExtendedColorType::Rgb8)?;
         write_atomic(&out.join(format!("plate_{name}.png")), &png)?;
     }
     write_mesh(&out.join("mesh.obj"), &posed.mesh)?;

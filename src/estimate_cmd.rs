@@ -355,7 +355,8 @@ fn overlay(mask: &[u8], fitted: &[u8], width: u32, height: u32) -> Vec<u8> {
     rgb
 }
 
-fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
+/// PNG bytes of a `w × h` image of `color` pixels.
+pub fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
     let mut bytes = Vec::new();
     image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut bytes), data, w, h, color)?;
     Ok(bytes)
@@ -410,16 +411,22 @@ fn write_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     result
 }
 
-pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
-    let started = std::time::Instant::now();
-    if !(args.density.is_finite() && args.density > 0.0) {
-        bail!("--density {}: must be a positive number (kg per litre)", args.density);
+/// `--density` must be positive, `--height-m` (if given) an adult-to-child stature.
+pub fn check_density_and_height(density: f64, height_m: Option<f64>) -> Result<()> {
+    if !(density.is_finite() && density > 0.0) {
+        bail!("--density {density}: must be a positive number (kg per litre)");
     }
-    if let Some(h) = args.height_m
+    if let Some(h) = height_m
         && !(h.is_finite() && (0.8..=2.5).contains(&h))
     {
         bail!("--height-m {h}: expected a height in metres between 0.8 and 2.5");
     }
+    Ok(())
+}
+
+pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
+    let started = std::time::Instant::now();
+    check_density_and_height(args.density, args.height_m)?;
     check_out(&args.out, args.overwrite)?;
     let mut warnings: Vec<String> = Vec::new();
     let mut inputs: Vec<(&str, &Path, Option<&Path>)> = vec![("front", args.front.as_path(), args.front_bg.as_deref())];

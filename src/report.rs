@@ -75,14 +75,7 @@ pub fn renders(mesh: &Mesh) -> Result<Vec<(String, Vec<u8>)>> {
         let shading = images.shading.unwrap_or_default();
         let grey: Vec<u8> =
             images.mask.iter().zip(&shading).map(|(&m, &s)| if m > 127 { s.max(20) } else { 255 }).collect();
-        let mut png = Vec::new();
-        image::ImageEncoder::write_image(
-            image::codecs::png::PngEncoder::new(&mut png),
-            &grey,
-            camera.width,
-            camera.height,
-            image::ExtendedColorType::L8,
-        )?;
+        let png = crate::estimate_cmd::png(&grey, camera.width, camera.height, image::ExtendedColorType::L8)?;
         out.push((label.to_string(), png));
     }
     Ok(out)
@@ -129,14 +122,7 @@ pub fn displacement_render(before: &Mesh, after: &Mesh, scale_m: f64) -> Result<
             }
         }
     }
-    let mut png = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut png),
-        &rgb,
-        2 * w as u32,
-        h as u32,
-        image::ExtendedColorType::Rgb8,
-    )?;
+    let png = crate::estimate_cmd::png(&rgb, 2 * w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
     Ok((png, largest))
 }
 

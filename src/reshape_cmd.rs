@@ -65,16 +65,9 @@ fn read_photo(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
     Ok(crate::estimate_cmd::read_image(path, view, camera)?.to_rgb8().into_raw())
 }
 
+/// PNG bytes of an RGB image.
 fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut bytes),
-        data,
-        w,
-        h,
-        image::ExtendedColorType::Rgb8,
-    )?;
-    Ok(bytes)
+    crate::estimate_cmd::png(data, w, h, image::ExtendedColorType::Rgb8)
 }
 
 /// Two RGB images of one size side by side.
@@ -124,14 +117,7 @@ pub fn reshape_fitted(
 
 pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     let started = std::time::Instant::now();
-    if !(args.density.is_finite() && args.density > 0.0) {
-        bail!("--density {}: must be a positive number (kg per litre)", args.density);
-    }
-    if let Some(h) = args.height_m
-        && !(h.is_finite() && (0.8..=2.5).contains(&h))
-    {
-        bail!("--height-m {h}: expected a height in metres between 0.8 and 2.5");
-    }
+    crate::estimate_cmd::check_density_and_height(args.density, args.height_m)?;
     let change = Change { mass_kg: args.delta_mass_kg, height_m: args.delta_height_m, waist_m: args.delta_waist_m };
     if change == Change::default() {
         bail!("nothing to change: give --delta-mass-kg, --delta-height-m and/or --delta-waist-m");

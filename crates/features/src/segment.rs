@@ -96,10 +96,8 @@ pub fn segment_person(
     let mut stack: Vec<usize> = (0..w * h).filter(|&k| reached[k]).collect();
     let smooth = |a: usize, b: usize| (0..3).all(|c| (px[a][c] - px[b][c]).abs() <= limit);
     while let Some(k) = stack.pop() {
-        let (i, j) = (k % w, k / w);
-        for (ok, n) in [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
-        {
-            if ok && !reached[n] && smooth(k, n) {
+        for n in neighbours(k, w, h) {
+            if !reached[n] && smooth(k, n) {
                 reached[n] = true;
                 stack.push(n);
             }
@@ -171,11 +169,8 @@ fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
         stack.push(start);
         while let Some(k) = stack.pop() {
             size += 1;
-            let (i, j) = (k % w, k / w);
-            for (ok, n) in
-                [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
-            {
-                if ok && set[n] && id[n] == usize::MAX {
+            for n in neighbours(k, w, h) {
+                if set[n] && id[n] == usize::MAX {
                     id[n] = start;
                     stack.push(n);
                 }
@@ -187,6 +182,15 @@ fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
     }
     let region: Vec<bool> = id.iter().map(|&r| r == best && best != usize::MAX).collect();
     filled(&region, w, h)
+}
+
+/// The 4-neighbours of pixel `k` in a `w × h` image.
+#[inline]
+fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (i, j) = (k % w, k / w);
+    [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
+        .into_iter()
+        .filter_map(|(ok, n)| ok.then_some(n))
 }
 
 /// `set` with its holes filled: everything the image border cannot reach through
@@ -202,10 +206,8 @@ fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
         }
     }
     while let Some(k) = stack.pop() {
-        let (i, j) = (k % w, k / w);
-        for (ok, n) in [(i > 0, k.wrapping_sub(1)), (i + 1 < w, k + 1), (j > 0, k.wrapping_sub(w)), (j + 1 < h, k + w)]
-        {
-            if ok && !set[n] && !outside[n] {
+        for n in neighbours(k, w, h) {
+            if !set[n] && !outside[n] {
                 outside[n] = true;
                 stack.push(n);
             }
