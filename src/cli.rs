@@ -87,7 +87,12 @@ enum Command {
     ReshapeEval(crate::reshape_cmd::ReshapeEvalArgs),
     /// Evaluate a regressor on held-out renders against the baselines.
     Eval(crate::learn_cmd::EvalArgs),
-    /// Render a dataset of random SCAPE bodies seen by calibrated cameras.
+    /// Register a raw scan (PLY/OBJ points with holes) to the template, guided by markers.
+    Register(crate::register_cmd::RegisterArgs),
+    /// Register synthetic scans with known truth and report the error and time.
+    RegisterEval(crate::register_cmd::RegisterEvalArgs),
+    /// Render a dataset of random SCAPE bodies seen by calibrated cameras (or, with
+    /// `--render scan`, raw depth-camera scans with markers).
     Synth(crate::synth_cmd::SynthArgs),
     /// Sample a seeded person, photograph it with the default rig into ./demo-out/
     /// and print its measurements.
@@ -134,6 +139,8 @@ pub fn run() -> Result<()> {
         Command::WeightChangeEval(args) => crate::weight_change_cmd::run_eval(args, cli.body_model.as_deref()),
         Command::Reshape(args) => crate::reshape_cmd::run(args, cli.body_model.as_deref()),
         Command::ReshapeEval(args) => crate::reshape_cmd::run_eval(args, cli.body_model.as_deref()),
+        Command::Register(args) => crate::register_cmd::run(args, cli.body_model.as_deref()),
+        Command::RegisterEval(args) => crate::register_cmd::run_eval(args, cli.body_model.as_deref()),
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {

@@ -6,6 +6,7 @@ mod cli;
 mod estimate_cmd;
 mod learn_cmd;
 mod model_cmd;
+mod register_cmd;
 mod report;
 mod reshape_cmd;
 mod synth_cmd;

@@ -27,6 +27,7 @@ pub struct SynthArgs {
     pub views: Option<String>,
     /// Layers: mask, depth, normals, shading, photo, edges (comma separated); with
     /// photo, each view's background plate (plate_<view>.png, nobody in it) too.
+    /// `scan` instead: raw depth-camera scans (scan.ply, markers.json, mesh.obj).
     #[arg(long, default_value = "mask")]
     pub render: String,
     /// Render only indices i with i % K == I ("I/K"): K machines make disjoint parts.
@@ -41,6 +42,10 @@ pub struct SynthArgs {
     /// Wider everyday poses instead of the standing measurement-pose family.
     #[arg(long)]
     pub wide_poses: bool,
+    /// Scans only: bodies in the template's rest pose (a shape set) instead of random
+    /// measurement poses.
+    #[arg(long)]
+    pub rest_pose: bool,
     /// Jitter camera distance, height and tilt per sample.
     #[arg(long)]
     pub camera_jitter: bool,
@@ -73,6 +78,9 @@ fn parse_shard(s: &str) -> Result<(u64, u64)> {
 pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n == 0 || args.n > MAX_SAMPLES {
         bail!("--n must be in 1–{MAX_SAMPLES}, got {}", args.n);
+    }
+    if args.render.trim() == "scan" {
+        return run_scans(&args, body_model);
     }
     let layers: Vec<Layer> = args
         .render
@@ -157,6 +165,63 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         eprintln!("wrote {}", sheet.display());
     }
     eprintln!("wrote {} samples to {} ({} skipped as complete)", todo.len(), args.out.display(), skipped);
+    Ok(())
+}
+
+/// `--render scan`: per sample `scan.ply` (points + normals), `markers.json` and the
+/// true `mesh.obj`; `examples.json` lists them as `model build --from-scans` reads it.
+fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
+    if args.out.exists() && !args.out.is_dir() {
+        bail!("--out {} exists and is not a folder", args.out.display());
+    }
+    if args.shape != "phenotype" && args.shape != "pca" {
+        bail!("--shape: unknown shape source '{}' (scans are of MakeHuman phenotypes)", args.shape);
+    }
+    let body = crate::cli::load_model(body_model)?;
+    let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
+    let (shard, shards) = match &args.shard {
+        Some(s) => parse_shard(s)?,
+        None => (0, 1),
+    };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    remove_stale_temporaries(&args.out);
+    let indices: Vec<u64> = (0..args.n).filter(|i| i % shards == shard).collect();
+    let bar = indicatif::ProgressBar::new(indices.len() as u64);
+    let genders: Vec<f64> = indices
+        .par_iter()
+        .map(|&i| -> Result<f64> {
+            let s = crate::register_cmd::synthetic_scan(&model, args.seed, i, !args.wide_poses && args.rest_pose);
+            let final_dir = sample_dir(&args.out, i);
+            let tmp = args.out.join(format!(".{i:06}.{}.tmp", std::process::id()));
+            let _ = std::fs::remove_dir_all(&tmp);
+            std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+            let written = crate::register_cmd::write_synthetic_scan(&tmp, &s).and_then(|_| {
+                let truth = serde_json::json!({ "index": i, "seed": args.seed, "gender": s.gender, "mesh": "mesh.obj",
+                    "points": s.cloud.points.len(), "markers": s.markers.len() });
+                write_atomic(&tmp.join("truth.json"), serde_json::to_string_pretty(&truth)?.as_bytes())?;
+                let _ = std::fs::remove_dir_all(&final_dir);
+                std::fs::rename(&tmp, &final_dir).with_context(|| format!("moving {} into place", final_dir.display()))
+            });
+            if written.is_err() {
+                let _ = std::fs::remove_dir_all(&tmp);
+            }
+            written?;
+            bar.inc(1);
+            Ok(s.gender)
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let shapes: Vec<serde_json::Value> = indices
+        .iter()
+        .zip(&genders)
+        .map(|(i, g)| {
+            serde_json::json!({ "scan": format!("{i:06}/scan.ply"), "markers": format!("{i:06}/markers.json"),
+                "truth": format!("{i:06}/mesh.obj"), "gender": g })
+        })
+        .collect();
+    let doc = serde_json::json!({ "pose": [], "shape": shapes });
+    write_atomic(&args.out.join("examples.json"), serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    eprintln!("wrote {} scans to {} (and examples.json)", indices.len(), args.out.display());
     Ok(())
 }
 

@@ -13,3 +13,4 @@ pub mod raster;
 pub use camera::{Camera, Rig};
 pub mod render;
 pub mod sample;
+pub mod scan;

@@ -134,3 +134,34 @@ pub const LANDMARK_NAMES: [&str; 13] = [
     "wrist_r",
     "crown",
 ];
+
+/// `count` template vertices spread over the body to serve as registration markers:
+/// the named landmarks first, then farthest-point sampling over the template (each
+/// next vertex the one farthest from all chosen so far). Deterministic.
+pub fn marker_vertices(model: &BodyModel, count: usize) -> Vec<u32> {
+    let v = model.template.vertices_f64();
+    if v.is_empty() {
+        return Vec::new();
+    }
+    let mut chosen: Vec<u32> = model.landmarks.iter().filter_map(|l| l.vertices.first().copied()).collect();
+    chosen.truncate(count);
+    if chosen.is_empty() {
+        chosen.push(0);
+    }
+    let mut nearest = vec![f64::INFINITY; v.len()];
+    let relax = |c: u32, nearest: &mut Vec<f64>| {
+        let p = v[c as usize];
+        for (d, q) in nearest.iter_mut().zip(&v) {
+            *d = d.min((q - p).norm());
+        }
+    };
+    for &c in &chosen {
+        relax(c, &mut nearest);
+    }
+    while chosen.len() < count.min(v.len()) {
+        let Some(next) = argbest(0..v.len(), |i| nearest[i]) else { break };
+        chosen.push(next);
+        relax(next, &mut nearest);
+    }
+    chosen
+}

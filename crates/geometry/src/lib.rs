@@ -11,6 +11,7 @@
 
 pub mod atomic;
 pub mod binio;
+pub mod cloud;
 pub mod glb;
 pub mod mesh;
 pub mod obj;
@@ -19,5 +20,6 @@ pub mod primitives;
 pub mod rotation;
 pub mod topology;
 
+pub use cloud::PointCloud;
 pub use mesh::{Mesh, MeshError};
 pub use rotation::{DualQuat, axis_angle_to_quat, quat_to_axis_angle};

@@ -4,6 +4,7 @@
 //! ignores normals, texture coordinates, groups and materials. Faces with more
 //! than three corners are an error: bodyshape meshes are triangles.
 
+use crate::cloud::PointCloud;
 use crate::mesh::{Mesh, MeshError};
 use std::fmt::Write as _;
 
@@ -24,29 +25,52 @@ pub enum ObjError {
 
 /// Parses OBJ text into a validated triangle mesh.
 pub fn parse(text: &str) -> Result<Mesh, ObjError> {
+    let cloud = read(text)?;
+    Ok(Mesh::new(cloud.points, cloud.triangles)?)
+}
+
+/// Parses OBJ bytes as a scan: `v` points, `vn` normals (kept when there is one per
+/// point) and triangles when there are faces (a point cloud has none).
+pub fn parse_cloud(bytes: &[u8]) -> Result<PointCloud, ObjError> {
+    let text = std::str::from_utf8(bytes).map_err(|_| ObjError::NotText)?;
+    let mut cloud = read(text)?;
+    if cloud.points.is_empty() {
+        return Err(ObjError::Mesh(MeshError::NoVertices));
+    }
+    if cloud.normals.as_ref().is_some_and(|n| n.len() != cloud.points.len()) {
+        cloud.normals = None;
+    }
+    Ok(cloud)
+}
+
+/// Three finite coordinates from the rest of a `v` or `vn` line.
+fn coordinates<'a>(words: &mut impl Iterator<Item = &'a str>, line: usize) -> Result<[f32; 3], ObjError> {
+    let mut p = [0f32; 3];
+    for c in &mut p {
+        let word =
+            words.next().ok_or_else(|| ObjError::Syntax { line, problem: "needs three coordinates".into() })?;
+        let value: f64 =
+            word.parse().map_err(|_| ObjError::Syntax { line, problem: format!("'{word}' is not a number") })?;
+        if !value.is_finite() || value.abs() > f32::MAX as f64 {
+            return Err(ObjError::NonFinite { line });
+        }
+        *c = value as f32;
+    }
+    Ok(p)
+}
+
+/// The `v`, `vn` and `f` lines of OBJ text.
+fn read(text: &str) -> Result<PointCloud, ObjError> {
     let mut vertices: Vec<[f32; 3]> = Vec::new();
+    let mut normals: Vec<[f32; 3]> = Vec::new();
     let mut triangles: Vec<[u32; 3]> = Vec::new();
     for (n, raw) in text.lines().enumerate() {
         let line = n + 1;
         let content = raw.split('#').next().unwrap_or("").trim();
         let mut words = content.split_whitespace();
         match words.next() {
-            Some("v") => {
-                let mut p = [0f32; 3];
-                for c in &mut p {
-                    let word = words
-                        .next()
-                        .ok_or_else(|| ObjError::Syntax { line, problem: "vertex needs three coordinates".into() })?;
-                    let value: f64 = word
-                        .parse()
-                        .map_err(|_| ObjError::Syntax { line, problem: format!("'{word}' is not a number") })?;
-                    if !value.is_finite() || value.abs() > f32::MAX as f64 {
-                        return Err(ObjError::NonFinite { line });
-                    }
-                    *c = value as f32;
-                }
-                vertices.push(p);
-            }
+            Some("v") => vertices.push(coordinates(&mut words, line)?),
+            Some("vn") => normals.push(coordinates(&mut words, line)?),
             Some("f") => {
                 let corners: Vec<&str> = words.collect();
                 if corners.len() != 3 {
@@ -87,7 +111,8 @@ pub fn parse(text: &str) -> Result<Mesh, ObjError> {
             _ => {}
         }
     }
-    Ok(Mesh::new(vertices, triangles)?)
+    let normals = (!normals.is_empty()).then_some(normals);
+    Ok(PointCloud { points: vertices, normals, triangles })
 }
 
 /// Parses OBJ bytes (must be UTF-8).
@@ -128,5 +153,9 @@ mod tests {
         assert!(matches!(parse("v 0 0\n"), Err(ObjError::Syntax { line: 1, .. })));
         assert!(matches!(parse("v 0 0 0\nf 1 2 3\n"), Err(ObjError::Syntax { line: 2, .. })));
         assert!(matches!(parse(""), Err(ObjError::Mesh(MeshError::NoVertices))));
+        let cloud = parse_cloud(b"v 0 0 0\nv 1 0 0\nvn 0 0 1\nvn 0 1 0\n").expect("cloud");
+        assert_eq!(cloud.points.len(), 2);
+        assert_eq!(cloud.normals.as_deref(), Some(&[[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]][..]));
+        assert!(cloud.triangles.is_empty());
     }
 }
