@@ -3,8 +3,8 @@
 //! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
 //! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
 //! (`reshape_photo_front`: fit + edit + warp of a 600×1000 photo; `reshape_warp_front`:
-//! the edited body, the displacement field and resampling, given the fit) run on
-//! every core.
+//! the edited body, the displacement field and resampling, given the fit) and
+//! `register_scan` (one synthetic scan, scan preparation excluded) run on every core.
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -217,6 +217,24 @@ pub fn run(
         rates.sort_by(f64::total_cmp);
         rates[2]
     };
+    // Registration of one synthetic scan (seed 9090, index 0; about 90k points) on every
+    // core, three runs.
+    let register_scan = {
+        faer::set_global_parallelism(faer::Par::rayon(0));
+        let s = crate::register_cmd::synthetic_scan(&scape, 9090, 0, false);
+        let scan = bodyshape_register::Scan::new(&s.cloud)?;
+        let mut points = 0;
+        let times = time(2, || {
+            if let Ok(r) = crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, true) {
+                sink += r.vertices[0].x;
+            }
+            points = scan.points.len();
+        });
+        faer::set_global_parallelism(faer::Par::Seq);
+        let mut v = summary(times);
+        v["points"] = points.into();
+        v
+    };
     let two_masks_per_s = throughput(&[Layer::Mask], 200);
     let rich_per_s = throughput(&[Layer::Mask, Layer::Edges, Layer::Shading], 200);
     let peak_mb = std::fs::read_to_string("/proc/self/status")
@@ -240,6 +258,7 @@ pub fn run(
             "threads": threads,
             "peak_memory_mb": peak_mb,
         },
+        "register_scan": register_scan,
         "mesh_from_params": summary(scape_mesh),
         "dqs_skinning": summary(dqs),
         "phenotype_to_mesh": summary(phenotype_to_mesh),

@@ -11,12 +11,18 @@ use std::path::{Path, PathBuf};
 
 #[derive(Subcommand, Debug)]
 pub enum ModelCommand {
-    /// Learn a SCAPE model from synthetic MakeHuman examples (or registered scans).
+    /// Learn a SCAPE model from synthetic MakeHuman examples (or scans).
     Build {
-        /// Learn from a folder of OBJ meshes in the template's topology, listed in its
-        /// examples.json: {"pose": ["a.obj", …], "shape": [{"mesh": "b.obj", "gender": 0.0}, …]}.
+        /// Learn from a folder listed in its examples.json: {"pose": ["a.obj", …],
+        /// "shape": [{"mesh": "b.obj", "gender": 0.0}, …]} — meshes in the template's
+        /// topology — or shape entries {"scan": "s.ply", "markers": "m.json", "gender": g}
+        /// of raw scans, registered first (`bodyshape register`). An empty "pose" list
+        /// takes the built-in synthetic pose set.
         #[arg(long)]
         from_scans: Option<PathBuf>,
+        /// The list file inside --from-scans.
+        #[arg(long, default_value = "examples.json")]
+        examples: String,
         /// Output model file.
         #[arg(long, default_value = "assets/scape.bsm.gz")]
         out: PathBuf,
@@ -85,11 +91,12 @@ pub fn load_scape(path: Option<&Path>, body: BodyModel) -> Result<ScapeModel> {
 pub fn run(command: ModelCommand, body_model: Option<&Path>) -> Result<()> {
     let body = load_model(body_model)?;
     match command {
-        ModelCommand::Build { from_scans, out, pose_examples, shape_examples, variance, dump } => {
+        ModelCommand::Build { from_scans, examples, out, pose_examples, shape_examples, variance, dump } => {
             if !(0.5..1.0).contains(&variance) {
                 bail!("--variance must be in [0.5, 1), got {variance}");
             }
-            build(body, from_scans.as_deref(), &out, pose_examples, shape_examples, variance, dump.as_deref())
+            let scans = from_scans.as_deref().map(|d| (d, examples.as_str()));
+            build(body, scans, &out, pose_examples, shape_examples, variance, dump.as_deref())
         }
         ModelCommand::Eval { model, poses, bodies, json } => {
             if poses == 0 || bodies == 0 {
@@ -201,7 +208,7 @@ pub fn sample(
 
 fn build(
     body: BodyModel,
-    from_scans: Option<&Path>,
+    from_scans: Option<(&Path, &str)>,
     out: &Path,
     n_pose: usize,
     n_shape: usize,
@@ -211,7 +218,20 @@ fn build(
     let started = std::time::Instant::now();
     let mut log = |s: &str| eprintln!("[{:6.1}s] {s}", started.elapsed().as_secs_f64());
     let (pose_set, shape_set, genders) = match from_scans {
-        Some(dir) => read_scans(dir, &body)?,
+        Some((dir, list)) => {
+            let (mut poses, shapes, genders) = read_scans(dir, list, &body)?;
+            if poses.is_empty() {
+                if n_pose < 70 {
+                    bail!("need at least 70 pose examples (got {n_pose})");
+                }
+                log(&format!(
+                    "no pose scans listed: {n_pose} synthetic pose examples (seed {})",
+                    train::POSE_TRAIN_SEED
+                ));
+                poses = train::pose_examples(&body, n_pose, train::POSE_TRAIN_SEED);
+            }
+            (poses, shapes, genders)
+        }
         None => {
             if n_pose < 70 || n_shape < 100 {
                 bail!("need at least 70 pose and 100 shape examples (got {n_pose} and {n_shape})");
@@ -256,9 +276,10 @@ fn build(
     Ok(())
 }
 
-/// Reads `DIR/examples.json` and its meshes.
-fn read_scans(dir: &Path, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example>, Vec<f64>)> {
-    let list = dir.join("examples.json");
+/// Reads `DIR/<list>` and its meshes; raw scans listed there are registered (in
+/// parallel, with a progress bar).
+fn read_scans(dir: &Path, list_name: &str, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example>, Vec<f64>)> {
+    let list = dir.join(list_name);
     let text = std::fs::read_to_string(&list).with_context(|| format!("cannot read {}", list.display()))?;
     let json: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", list.display()))?;
@@ -279,19 +300,49 @@ fn read_scans(dir: &Path, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example
     for p in json["pose"].as_array().with_context(|| format!("{}: needs a \"pose\" list", list.display()))? {
         poses.push(load(p.as_str().with_context(|| format!("{}: pose entries are file names", list.display()))?)?);
     }
-    let mut shapes = Vec::new();
+    let entries = json["shape"].as_array().with_context(|| format!("{}: needs a \"shape\" list", list.display()))?;
     let mut genders = Vec::new();
-    for s in json["shape"].as_array().with_context(|| format!("{}: needs a \"shape\" list", list.display()))? {
-        let name = s["mesh"].as_str().with_context(|| format!("{}: shape entries need \"mesh\"", list.display()))?;
+    for s in entries {
         let g = s["gender"]
             .as_f64()
             .filter(|g| (0.0..=1.0).contains(g))
-            .with_context(|| format!("{}: shape entry {name} needs \"gender\" in [0, 1]", list.display()))?;
-        shapes.push(load(name)?);
+            .with_context(|| format!("{}: every shape entry needs \"gender\" in [0, 1]", list.display()))?;
         genders.push(g);
     }
-    if poses.is_empty() || shapes.len() < 2 {
-        bail!("{}: needs at least one pose and two shape examples", list.display());
+    let scans = entries.iter().filter(|s| s.get("scan").is_some()).count();
+    let bar = indicatif::ProgressBar::new(scans as u64);
+    if scans > 0 {
+        eprintln!("registering {scans} scans");
+    }
+    use rayon::prelude::*;
+    let shapes: Vec<Example> = entries
+        .par_iter()
+        .map(|s| -> Result<Example> {
+            if let Some(scan) = s.get("scan") {
+                let scan_path = dir.join(scan.as_str().context("\"scan\" is a file name")?);
+                let markers_path = dir.join(
+                    s["markers"]
+                        .as_str()
+                        .with_context(|| format!("{}: scan entries need \"markers\"", list.display()))?,
+                );
+                let scan = crate::register_cmd::read_scan(&scan_path)?;
+                let markers = crate::register_cmd::read_markers(&markers_path, body)?;
+                let reg = crate::register_cmd::register_logged(body, &scan, &markers, true)
+                    .with_context(|| format!("registering {}", scan_path.display()))?;
+                bar.inc(1);
+                Ok(Example { vertices: reg.vertices, pose: None })
+            } else {
+                load(
+                    s["mesh"]
+                        .as_str()
+                        .with_context(|| format!("{}: shape entries need \"mesh\" or \"scan\"", list.display()))?,
+                )
+            }
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    if shapes.len() < 2 {
+        bail!("{}: needs at least two shape examples", list.display());
     }
     Ok((poses, shapes, genders))
 }

@@ -79,27 +79,7 @@ pub fn register_logged(body: &BodyModel, scan: &Scan, markers: &[Marker], quiet:
             eprintln!("[{:6.1}s] {s}", started.elapsed().as_secs_f64());
         }
     };
-    let mut options = Options::default();
-    if let Ok(v) = std::env::var("BS_STAGES") {
-        options.stages = v
-            .split(',')
-            .map(|st| {
-                let w: Vec<f64> = st.split(':').map(|x| x.parse().unwrap_or(0.0)).collect();
-                bodyshape_register::nicp::Stage { stiffness: w[0], marker_weight: w[1], data: w.get(2).is_none_or(|d| *d > 0.0) }
-            })
-            .collect();
-    }
-    options.tangent_targets = std::env::var("BS_POINT").is_err();
-    if let Ok(v) = std::env::var("BS_K") {
-        options.target_neighbours = v.parse().unwrap_or(1);
-    }
-    if let Ok(v) = std::env::var("BS_EDGEP") {
-        options.short_edge_stiffening = v.parse().unwrap_or(2.0);
-    }
-    if let Ok(v) = std::env::var("BS_ITER") {
-        options.iterations = v.parse().unwrap_or(6);
-    }
-    bodyshape_register::register(body, &template(body), scan, markers, &options, &mut log)
+    bodyshape_register::register(body, &template(body), scan, markers, &Options::default(), &mut log)
         .context("registration failed")
 }
 
@@ -110,7 +90,12 @@ pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
         Some(p) => {
             let m = crate::cli::read_mesh(p)?;
             if m.vertices.len() != body.vertex_count() {
-                bail!("--truth {}: {} vertices; the template has {}", p.display(), m.vertices.len(), body.vertex_count());
+                bail!(
+                    "--truth {}: {} vertices; the template has {}",
+                    p.display(),
+                    m.vertices.len(),
+                    body.vertex_count()
+                );
             }
             Some(m)
         }
@@ -201,14 +186,10 @@ pub fn synthetic_scan(model: &ScapeModel, seed: u64, index: u64, rest_pose: bool
 
 /// Writes a synthetic scan's files into `dir`: scan.ply, markers.json, mesh.obj (truth).
 pub fn write_synthetic_scan(dir: &Path, s: &SyntheticScan) -> Result<()> {
-    let points: Vec<Vector3<f64>> = s.cloud.points.iter().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
-    let normals: Vec<Vector3<f64>> = s
-        .cloud
-        .normals
-        .iter()
-        .flatten()
-        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-        .collect();
+    let points: Vec<Vector3<f64>> =
+        s.cloud.points.iter().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
+    let normals: Vec<Vector3<f64>> =
+        s.cloud.normals.iter().flatten().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
     write_atomic(&dir.join("scan.ply"), &point_cloud_ply(&points, &normals))
         .with_context(|| format!("writing {}/scan.ply", dir.display()))?;
     write_atomic(&dir.join("markers.json"), serde_json::to_string_pretty(&markers::to_json(&s.markers))?.as_bytes())

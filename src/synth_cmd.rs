@@ -190,7 +190,7 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
     let genders: Vec<f64> = indices
         .par_iter()
         .map(|&i| -> Result<f64> {
-            let s = crate::register_cmd::synthetic_scan(&model, args.seed, i, !args.wide_poses && args.rest_pose);
+            let s = crate::register_cmd::synthetic_scan(&model, args.seed, i, args.rest_pose);
             let final_dir = sample_dir(&args.out, i);
             let tmp = args.out.join(format!(".{i:06}.{}.tmp", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
@@ -221,7 +221,19 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
         .collect();
     let doc = serde_json::json!({ "pose": [], "shape": shapes });
     write_atomic(&args.out.join("examples.json"), serde_json::to_string_pretty(&doc)?.as_bytes())?;
-    eprintln!("wrote {} scans to {} (and examples.json)", indices.len(), args.out.display());
+    // The same bodies as exact meshes, to learn the reference model from.
+    let exact: Vec<serde_json::Value> = indices
+        .iter()
+        .zip(&genders)
+        .map(|(i, g)| serde_json::json!({ "mesh": format!("{i:06}/mesh.obj"), "gender": g }))
+        .collect();
+    let doc = serde_json::json!({ "pose": [], "shape": exact });
+    write_atomic(&args.out.join("examples_exact.json"), serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    eprintln!(
+        "wrote {} scans to {} (examples.json lists the scans, examples_exact.json their true meshes)",
+        indices.len(),
+        args.out.display()
+    );
     Ok(())
 }
 

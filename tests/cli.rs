@@ -1,22 +1,10 @@
 //! End-to-end: the `bodyshape` binary's body / measure commands and their errors.
 
+mod common;
+
+use common::{assert_bad_input, bodyshape, scratch, stderr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bodyshape(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bodyshape-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 /// Runs `bodyshape` and asserts success.
 fn run_ok(args: &[&str]) -> Output {
@@ -29,19 +17,6 @@ fn run_ok(args: &[&str]) -> Output {
 fn measure_json(mesh: &Path) -> serde_json::Value {
     let o = run_ok(&["measure", mesh.to_str().expect("utf8"), "--json"]);
     serde_json::from_slice(&o.stdout).expect("json")
-}
-
-/// Asserts exit code 2, a one-line error containing every `needle`, and no file at `out`.
-fn assert_bad_input(o: &Output, needles: &[&str], out: Option<&Path>) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "exit code for: {err}");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
-    for n in needles {
-        assert!(err.contains(n), "'{n}' missing from: {err}");
-    }
-    if let Some(out) = out {
-        assert!(!out.exists(), "partial output {} left behind", out.display());
-    }
 }
 
 #[test]

@@ -150,9 +150,7 @@ pub fn scan(mesh: &Mesh, marker_vertices: &[u32], config: &ScanConfig, rng: &mut
     let markers = marker_vertices
         .iter()
         .filter(|&&v| (v as usize) < mesh.vertices.len())
-        .map(|&v| {
-            (v, mesh.vertex(v as usize) + gaussian(config.marker_noise_m, rng))
-        })
+        .map(|&v| (v, mesh.vertex(v as usize) + gaussian(config.marker_noise_m, rng)))
         .collect();
     Scan { points, normals, markers, cameras }
 }

@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 
 use bodyshape_body::BodyModel;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 /// The committed default body model (loaded once per test binary).
@@ -19,4 +21,35 @@ pub fn scape() -> &'static bodyshape_scape::ScapeModel {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scape.bsm.gz");
         bodyshape_scape::ScapeModel::load(&path, model().clone()).expect("assets/scape.bsm.gz loads")
     })
+}
+
+/// Runs the `bodyshape` binary.
+pub fn bodyshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
+}
+
+/// A fresh scratch folder for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bodyshape-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// The standard error of a run, as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Asserts exit code 2, a one-line error containing every `needle`, and no file at `out`.
+pub fn assert_bad_input(o: &Output, needles: &[&str], out: Option<&Path>) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "exit code for: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "'{n}' missing from: {err}");
+    }
+    if let Some(out) = out {
+        assert!(!out.exists(), "partial output {} left behind", out.display());
+    }
 }

@@ -47,8 +47,7 @@ pub fn parse_cloud(bytes: &[u8]) -> Result<PointCloud, ObjError> {
 fn coordinates<'a>(words: &mut impl Iterator<Item = &'a str>, line: usize) -> Result<[f32; 3], ObjError> {
     let mut p = [0f32; 3];
     for c in &mut p {
-        let word =
-            words.next().ok_or_else(|| ObjError::Syntax { line, problem: "needs three coordinates".into() })?;
+        let word = words.next().ok_or_else(|| ObjError::Syntax { line, problem: "needs three coordinates".into() })?;
         let value: f64 =
             word.parse().map_err(|_| ObjError::Syntax { line, problem: format!("'{word}' is not a number") })?;
         if !value.is_finite() || value.abs() > f32::MAX as f64 {

@@ -207,7 +207,10 @@ fn parse_header(bytes: &[u8]) -> Result<(Vec<Element>, Format, usize), PlyError>
                     let (Some(t), Some(name)) = (words.get(1), words.get(2)) else {
                         return Err(bad("property needs a type and a name"));
                     };
-                    Property::Scalar(name.to_string(), Scalar::parse(t).ok_or_else(|| bad(&format!("unknown type '{t}'")))?)
+                    Property::Scalar(
+                        name.to_string(),
+                        Scalar::parse(t).ok_or_else(|| bad(&format!("unknown type '{t}'")))?,
+                    )
                 };
                 element.properties.push(property);
             }
@@ -224,13 +227,9 @@ fn parse_header(bytes: &[u8]) -> Result<(Vec<Element>, Format, usize), PlyError>
 /// file's size before anything is allocated.
 pub fn parse_bytes(bytes: &[u8]) -> Result<PointCloud, PlyError> {
     let (elements, format, data_start) = parse_header(bytes)?;
-    let vertex = elements
-        .iter()
-        .find(|e| e.name == "vertex")
-        .ok_or_else(|| PlyError::Header("no vertex element".into()))?;
-    let index_of = |name: &str| {
-        vertex.properties.iter().position(|p| matches!(p, Property::Scalar(n, _) if n == name))
-    };
+    let vertex =
+        elements.iter().find(|e| e.name == "vertex").ok_or_else(|| PlyError::Header("no vertex element".into()))?;
+    let index_of = |name: &str| vertex.properties.iter().position(|p| matches!(p, Property::Scalar(n, _) if n == name));
     let (Some(ix), Some(iy), Some(iz)) = (index_of("x"), index_of("y"), index_of("z")) else {
         return Err(PlyError::Header("the vertex element needs x, y and z properties".into()));
     };
@@ -242,8 +241,10 @@ pub fn parse_bytes(bytes: &[u8]) -> Result<PointCloud, PlyError> {
     // a separator) per property: a header promising more than the file holds is refused.
     let remaining = bytes.len().saturating_sub(data_start);
     let per_value = if format == Format::Ascii { 2 } else { 1 };
-    let declared: usize =
-        elements.iter().map(|e| e.count.saturating_mul(e.properties.len().max(1) * per_value)).fold(0, usize::saturating_add);
+    let declared: usize = elements
+        .iter()
+        .map(|e| e.count.saturating_mul(e.properties.len().max(1) * per_value))
+        .fold(0, usize::saturating_add);
     if declared > remaining {
         return Err(PlyError::Data(format!(
             "the header declares more data than the file holds ({remaining} bytes after the header)"

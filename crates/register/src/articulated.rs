@@ -164,22 +164,26 @@ impl Problem<'_> {
             out.fixed_rows_mut::<3>(3 * k).copy_from(&(x[k] - mk.point));
         }
         for (k, (_, u, n)) in self.data.iter().enumerate() {
-            out[3 * m + k] = envf("BS_DW", DATA_WEIGHT) * n.dot(&(x[m + k] - u));
+            out[3 * m + k] = DATA_WEIGHT * n.dot(&(x[m + k] - u));
         }
         let base = 3 * m + d;
         for k in 7..7 + 3 * (jn - 1) {
-            out[base + k - 7] = envf("BS_PR", POSE_RIDGE_M_PER_RAD) * p[k];
+            out[base + k - 7] = POSE_RIDGE_M_PER_RAD * p[k];
         }
         let s0 = 7 + 3 * (jn - 1);
         for j in 0..2 * jn {
-            out[base + 3 * (jn - 1) + j] = envf("BS_SR", SCALE_RIDGE_M) * p[s0 + j];
+            out[base + 3 * (jn - 1) + j] = SCALE_RIDGE_M * p[s0 + j];
         }
         out
     }
 }
 
 /// Levenberg–Marquardt from `p` on `f`, forward-difference Jacobian.
-fn levenberg_marquardt(f: &dyn Fn(&DVector<f64>) -> DVector<f64>, mut p: DVector<f64>, iterations: usize) -> DVector<f64> {
+fn levenberg_marquardt(
+    f: &dyn Fn(&DVector<f64>) -> DVector<f64>,
+    mut p: DVector<f64>,
+    iterations: usize,
+) -> DVector<f64> {
     let mut r = f(&p);
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
@@ -280,13 +284,10 @@ pub fn pose_to_scan(
     let scaled_rest: Vec<Vector3<f64>> = (0..rest.len()).map(|i| problem.scaled_vertex(i, &joints, &scales)).collect();
     let transforms = body.skeleton.skinning_transforms(&joints, &params.pose.rotations(), Vector3::zeros());
     let posed = bodyshape_body::skinning::skin(&scaled_rest, &body.skin, &transforms, Skinning::Dqs);
-    let vertices: Vec<Vector3<f64>> = posed.iter().map(|x| params.scale * params.rotation * x + params.translation).collect();
+    let vertices: Vec<Vector3<f64>> =
+        posed.iter().map(|x| params.scale * params.rotation * x + params.translation).collect();
     let marker_rms_m = (markers.iter().map(|m| (vertices[m.vertex as usize] - m.point).norm_squared()).sum::<f64>()
         / markers.len().max(1) as f64)
         .sqrt();
     PosedTemplate { vertices, pose: params.pose, scale: params.scale, part_scales, marker_rms_m }
-}
-
-fn envf(name: &str, default: f64) -> f64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }

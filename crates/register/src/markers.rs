@@ -48,16 +48,12 @@ pub fn parse(text: &str, body: &BodyModel) -> Result<Vec<Marker>, MarkerError> {
         let vertex = match (m.get("landmark"), m.get("vertex")) {
             (Some(Value::String(name)), None) => {
                 let known: Vec<&str> = body.landmarks.iter().map(|l| l.name.as_str()).collect();
-                let v = body
-                    .landmark(name)
+                body.landmark(name)
                     .and_then(|v| v.first().copied())
-                    .ok_or_else(|| bad(format!("unknown landmark '{name}' (known: {})", known.join(", "))))?;
-                v
+                    .ok_or_else(|| bad(format!("unknown landmark '{name}' (known: {})", known.join(", "))))?
             }
             (None, Some(v)) => {
-                let i = v
-                    .as_u64()
-                    .ok_or_else(|| bad(format!("\"vertex\" must be a vertex index, got {v}")))?;
+                let i = v.as_u64().ok_or_else(|| bad(format!("\"vertex\" must be a vertex index, got {v}")))?;
                 if i as usize >= body.vertex_count() {
                     return Err(bad(format!("vertex {i} is out of range (the template has {})", body.vertex_count())));
                 }

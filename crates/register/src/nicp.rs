@@ -88,7 +88,7 @@ impl Default for Options {
             tangent_targets: true,
             target_neighbours: 1,
             short_edge_stiffening: 2.0,
-            fold_repairs: std::env::var("BS_REPAIR").ok().and_then(|v| v.parse().ok()).unwrap_or(4),
+            fold_repairs: 4,
         }
     }
 }
@@ -466,7 +466,8 @@ pub fn register(
     };
     let scale = alignment.0;
     let centre = aligned.iter().sum::<Vector3<f64>>() / vcount as f64;
-    let homogeneous: Vec<[f64; 4]> = aligned.iter().map(|v| [v.x - centre.x, v.y - centre.y, v.z - centre.z, 1.0]).collect();
+    let homogeneous: Vec<[f64; 4]> =
+        aligned.iter().map(|v| [v.x - centre.x, v.y - centre.y, v.z - centre.z, 1.0]).collect();
     let marker_points: Vec<Vector3<f64>> = to.iter().map(|p| p - centre).collect();
 
     let upper = edges(vcount, &template.triangles);
@@ -498,7 +499,6 @@ pub fn register(
     let mut positions: Vec<Vector3<f64>> = aligned.iter().map(|v| v - centre).collect();
     let mut data = vec![(0.0, Vector3::zeros()); vcount];
     let mut rounds = 0;
-    let edge_weights = edge_weights;
     let mut released = vec![false; vcount];
     for (s, stage) in options.stages.iter().enumerate() {
         let (n, kept, motion) = solver.run(stage, &edge_weights, &released, &mut positions, &mut data)?;
@@ -545,12 +545,8 @@ pub fn register(
     let marker_rms_m = (markers.iter().map(|m| (vertices[m.vertex as usize] - m.point).norm_squared()).sum::<f64>()
         / markers.len().max(1) as f64)
         .sqrt();
-    let reached: Vec<f64> = data
-        .iter()
-        .zip(&positions)
-        .filter(|(d, _)| d.0 > 0.0)
-        .map(|(d, p)| (d.1 - p).norm_squared())
-        .collect();
+    let reached: Vec<f64> =
+        data.iter().zip(&positions).filter(|(d, _)| d.0 > 0.0).map(|(d, p)| (d.1 - p).norm_squared()).collect();
     let data_rms_m = (reached.iter().sum::<f64>() / reached.len().max(1) as f64).sqrt();
     let filled = data.iter().map(|d| d.0 == 0.0).collect();
     let folded_triangles = folded_triangles(&initial, &positions, &template.triangles).len();

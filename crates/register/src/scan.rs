@@ -64,10 +64,13 @@ impl Scan {
         let neighbours: Vec<Vec<usize>> = points
             .par_iter()
             .map(|p| {
-                tree.nearest_n::<SquaredEuclidean>(&[p.x, p.y, p.z], NonZero::<usize>::new(NEIGHBOURS).unwrap_or(NonZero::<usize>::MIN))
-                    .into_iter()
-                    .map(|n| n.item as usize)
-                    .collect()
+                tree.nearest_n::<SquaredEuclidean>(
+                    &[p.x, p.y, p.z],
+                    NonZero::<usize>::new(NEIGHBOURS).unwrap_or(NonZero::<usize>::MIN),
+                )
+                .into_iter()
+                .map(|n| n.item as usize)
+                .collect()
             })
             .collect();
         let file_normals = cloud.normals.as_ref().filter(|n| n.len() == points.len());
@@ -143,8 +146,8 @@ fn check_size(points: &[Vector3<f64>]) -> Result<(), ScanError> {
         return Err(ScanError::TooSmall { extent });
     }
     let centroid = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
-    let cov = points.iter().map(|p| (p - centroid) * (p - centroid).transpose()).sum::<Matrix3<f64>>()
-        / points.len() as f64;
+    let cov =
+        points.iter().map(|p| (p - centroid) * (p - centroid).transpose()).sum::<Matrix3<f64>>() / points.len() as f64;
     let mut ev: Vec<f64> = SymmetricEigen::new(cov).eigenvalues.iter().map(|e| e.max(0.0).sqrt()).collect();
     ev.sort_by(f64::total_cmp);
     if ev[1] < 0.01 {
@@ -159,11 +162,16 @@ fn check_size(points: &[Vector3<f64>]) -> Result<(), ScanError> {
 /// Unit normal of the plane through a point's neighbours (smallest principal axis).
 fn pca_normal(p: &Vector3<f64>, neighbours: &[usize], points: &[Vector3<f64>]) -> Vector3<f64> {
     let centroid = neighbours.iter().map(|&j| points[j]).sum::<Vector3<f64>>() / neighbours.len().max(1) as f64;
-    let cov = neighbours.iter().map(|&j| (points[j] - centroid) * (points[j] - centroid).transpose()).sum::<Matrix3<f64>>();
+    let cov =
+        neighbours.iter().map(|&j| (points[j] - centroid) * (points[j] - centroid).transpose()).sum::<Matrix3<f64>>();
     let e = SymmetricEigen::new(cov);
     let k = e.eigenvalues.imin();
     let n = e.eigenvectors.column(k).into_owned();
-    if n.iter().all(|c| c.is_finite()) && n.norm() > 0.5 { n.normalize() } else { (p - centroid).try_normalize(1e-12).unwrap_or(Vector3::y()) }
+    if n.iter().all(|c| c.is_finite()) && n.norm() > 0.5 {
+        n.normalize()
+    } else {
+        (p - centroid).try_normalize(1e-12).unwrap_or(Vector3::y())
+    }
 }
 
 /// Whether point `i`'s neighbours leave an empty sector wider than [`BOUNDARY_GAP`]
@@ -236,15 +244,24 @@ mod tests {
         assert!(rim_flagged * 3 > rim, "{rim_flagged} of {rim} rim points flagged");
         // Flat patch: degenerate; millimetres; too few; NaN.
         let flat = grid(40, 0.01, |_, _| 0.0);
-        assert!(matches!(Scan::new(&PointCloud { points: flat, ..PointCloud::default() }), Err(ScanError::Degenerate("plane", _))));
+        assert!(matches!(
+            Scan::new(&PointCloud { points: flat, ..PointCloud::default() }),
+            Err(ScanError::Degenerate("plane", _))
+        ));
         let mm: Vec<[f32; 3]> = pts.iter().map(|p| p.map(|c| c * 1000.0)).collect();
-        assert!(matches!(Scan::new(&PointCloud { points: mm, ..PointCloud::default() }), Err(ScanError::Millimetres { .. })));
+        assert!(matches!(
+            Scan::new(&PointCloud { points: mm, ..PointCloud::default() }),
+            Err(ScanError::Millimetres { .. })
+        ));
         assert_eq!(
             Scan::new(&PointCloud { points: pts[..10].to_vec(), ..PointCloud::default() }).err(),
             Some(ScanError::TooFewPoints(10))
         );
         let mut nan = pts.clone();
         nan[5][1] = f32::NAN;
-        assert_eq!(Scan::new(&PointCloud { points: nan, ..PointCloud::default() }).err(), Some(ScanError::NonFinite(5)));
+        assert_eq!(
+            Scan::new(&PointCloud { points: nan, ..PointCloud::default() }).err(),
+            Some(ScanError::NonFinite(5))
+        );
     }
 }
