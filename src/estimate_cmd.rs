@@ -390,11 +390,13 @@ fn write_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     let tmp = parent.join(format!(".{stem}.tmp-{}", std::process::id()));
     let old = parent.join(format!(".{stem}.old-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
+    let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
     std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let result = (|| -> Result<()> {
         for (name, bytes) in files {
             std::fs::write(tmp.join(name), bytes).with_context(|| format!("writing {name}"))?;
         }
+        let _restore = bodyshape_geometry::atomic::pending_restore(&old, out);
         if out.exists() {
             std::fs::rename(out, &old).with_context(|| format!("moving the old {} aside", out.display()))?;
         }

@@ -15,6 +15,13 @@ mod weight_change_cmd;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // SIGINT / SIGTERM: undo the temporaries in flight (outputs are written to a
+    // temporary sibling and renamed), say so, and exit with 130.
+    let _ = ctrlc::set_handler(|| {
+        let n = bodyshape_geometry::atomic::clean_up_pending();
+        eprintln!("error: interrupted; removed {n} unfinished temporary outputs, no partial output is left");
+        std::process::exit(130);
+    });
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -194,6 +194,7 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
             let final_dir = sample_dir(&args.out, i);
             let tmp = args.out.join(format!(".{i:06}.{}.tmp", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
+            let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
             std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
             let written = crate::register_cmd::write_synthetic_scan(&tmp, &s).and_then(|_| {
                 let truth = serde_json::json!({ "index": i, "seed": args.seed, "gender": s.gender, "mesh": "mesh.obj",
@@ -301,6 +302,7 @@ fn write_sample(
     let final_dir = sample_dir(&args.out, params.index);
     let tmp = args.out.join(format!(".{:06}.{}.tmp", params.index, std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
+    let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let result = (|| -> Result<()> {
         let body = sample::body(model, params);
