@@ -290,8 +290,29 @@ fn cmd_body(
 }
 
 /// Reads an OBJ mesh with errors that name the file.
+/// Largest mesh or scan file read (bytes); documented in the README's "Bad input".
+pub const MAX_MESH_FILE_BYTES: u64 = 1 << 30;
+/// Largest JSON file read (cameras, markers, example lists, results).
+pub const MAX_JSON_FILE_BYTES: u64 = 64 << 20;
+
+/// The bytes of `path`, refused (naming the file) when it is larger than `max`,
+/// before anything is read.
+pub fn read_bounded(path: &Path, max: u64) -> Result<Vec<u8>> {
+    let size = std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?.len();
+    if size > max {
+        bail!("{}: {size} bytes, over the limit of {max} for this kind of file", path.display());
+    }
+    std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+/// The text of a JSON file at `path` (at most [`MAX_JSON_FILE_BYTES`]).
+pub fn read_json_text(path: &Path) -> Result<String> {
+    let bytes = read_bounded(path, MAX_JSON_FILE_BYTES)?;
+    String::from_utf8(bytes).map_err(|_| anyhow::anyhow!("{}: not UTF-8 text", path.display()))
+}
+
 pub fn read_mesh(path: &Path) -> Result<bodyshape_geometry::Mesh> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = read_bounded(path, MAX_MESH_FILE_BYTES)?;
     obj::parse_bytes(&bytes).with_context(|| format!("{} is not a usable triangle mesh", path.display()))
 }
 

@@ -297,12 +297,24 @@ pub fn read_image(path: &Path, view: &str, camera: &Camera) -> Result<image::Dyn
     if !path.is_file() {
         bail!("{name}: no such file");
     }
-    let (w, h) =
-        image::image_dimensions(path).map_err(|e| anyhow::anyhow!("{name}: not a readable PNG image ({e})"))?;
-    if (w, h) != (camera.width, camera.height) {
-        bail!("{name} is {w}×{h} pixels, but camera '{view}' is {}×{}", camera.width, camera.height);
+    let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    if size > bodyshape_features::image_input::MAX_FILE_BYTES as u64 {
+        bail!(
+            "{name}: {size} bytes, over the limit of {} for a picture",
+            bodyshape_features::image_input::MAX_FILE_BYTES
+        );
     }
-    image::open(path).map_err(|e| anyhow::anyhow!("{name}: not a readable PNG image ({e})"))
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {name}"))?;
+    bodyshape_features::image_input::decode_checked(&bytes, camera.width, camera.height).map_err(|e| match e {
+        bodyshape_features::image_input::ImageInputError::WrongSize { got_w, got_h, .. } => {
+            anyhow::anyhow!(
+                "{name} is {got_w}×{got_h} pixels, but camera '{view}' is {}×{}",
+                camera.width,
+                camera.height
+            )
+        }
+        other => anyhow::anyhow!("{name}: {other}"),
+    })
 }
 
 /// Standard deviation (L) of the standard body's volume under β's covariance
@@ -440,7 +452,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let rig = match (&args.cameras, args.focal_px) {
         (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
         (Some(p), None) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let text = crate::cli::read_json_text(p)?;
             Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
         }
         (None, Some(f)) => {

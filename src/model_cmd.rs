@@ -280,7 +280,7 @@ fn build(
 /// parallel, with a progress bar).
 fn read_scans(dir: &Path, list_name: &str, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example>, Vec<f64>)> {
     let list = dir.join(list_name);
-    let text = std::fs::read_to_string(&list).with_context(|| format!("cannot read {}", list.display()))?;
+    let text = crate::cli::read_json_text(&list)?;
     let json: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", list.display()))?;
     let load = |name: &str| -> Result<Example> {

@@ -49,7 +49,7 @@ pub struct RegisterEvalArgs {
 
 /// Reads a scan file by its extension (.ply or .obj).
 pub fn read_scan(path: &Path) -> Result<Scan> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = crate::cli::read_bounded(path, crate::cli::MAX_MESH_FILE_BYTES)?;
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let cloud = match ext.as_deref() {
         Some("ply") => bodyshape_geometry::ply::parse_bytes(&bytes).map_err(anyhow::Error::from),
@@ -62,7 +62,7 @@ pub fn read_scan(path: &Path) -> Result<Scan> {
 
 /// Reads a marker file against the body model's landmarks.
 pub fn read_markers(path: &Path, body: &BodyModel) -> Result<Vec<Marker>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = crate::cli::read_json_text(path)?;
     markers::parse(&text, body).with_context(|| format!("markers {}", path.display()))
 }
 

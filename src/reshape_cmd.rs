@@ -126,8 +126,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some(p) = &args.side_by_side {
         check_png_path(p, "--side-by-side")?;
     }
-    let text =
-        std::fs::read_to_string(&args.cameras).with_context(|| format!("cannot read {}", args.cameras.display()))?;
+    let text = crate::cli::read_json_text(&args.cameras)?;
     let rig = Rig::from_json_str(&text).with_context(|| format!("{}", args.cameras.display()))?;
     let camera = rig
         .views

@@ -91,7 +91,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         .context("--render")?;
     let mut rig = match &args.cameras {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let text = crate::cli::read_json_text(p)?;
             Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
         }
         None => Rig::default_rig(),

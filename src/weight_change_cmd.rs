@@ -35,50 +35,17 @@ const HEIGHT_TOLERANCE_M: f64 = 0.03;
 const INTERVAL_PROBABILITY: f64 = 0.9;
 const INTERVAL_Z: f64 = 1.644_853_626_951_472_2;
 
-/// The girths compared, as result.json names them.
-const GIRTHS: [(&str, &str); 6] = [
-    ("chest", "chest_circ_m"),
-    ("waist", "waist_circ_m"),
-    ("hip", "hip_circ_m"),
-    ("neck", "neck_circ_m"),
-    ("upper_arm", "upper_arm_circ_m"),
-    ("thigh", "thigh_circ_m"),
-];
+use bodyshape_measure::result::{EstimateSummary, GIRTHS};
 
-/// One estimate's numbers.
-struct Estimate {
-    height_m: f64,
-    volume_l: f64,
-    volume_sd_l: Option<f64>,
-    density: f64,
-    girths: Vec<Option<f64>>,
-}
-
-fn read_estimate(dir: &Path) -> Result<Estimate> {
+/// Reads `DIR/result.json`; errors name the file.
+fn read_estimate(dir: &Path) -> Result<EstimateSummary> {
     let path = dir.join("result.json");
     let name = path.display();
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!("cannot read {name} (is {} a folder written by `bodyshape estimate`?)", dir.display())
-    })?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{name}: malformed JSON"))?;
-    let number = |key: &str| -> Result<f64> {
-        let x =
-            v.get(key).and_then(serde_json::Value::as_f64).with_context(|| format!("{name}: no number \"{key}\""))?;
-        if !x.is_finite() || x <= 0.0 {
-            bail!("{name}: \"{key}\" is {x}, expected a positive number");
-        }
-        Ok(x)
-    };
-    Ok(Estimate {
-        height_m: number("height_m")?,
-        volume_l: number("volume_l")?,
-        density: number("density_kg_per_l")?,
-        volume_sd_l: v.get("volume_sd_l").and_then(serde_json::Value::as_f64).filter(|x| x.is_finite() && *x >= 0.0),
-        girths: GIRTHS
-            .iter()
-            .map(|(_, k)| v.get(*k).and_then(serde_json::Value::as_f64).filter(|x| x.is_finite()))
-            .collect(),
-    })
+    if !path.is_file() {
+        bail!("cannot read {name} (is {} a folder written by `bodyshape estimate`?)", dir.display());
+    }
+    let text = crate::cli::read_json_text(&path)?;
+    bodyshape_measure::result::parse_result(&text).with_context(|| format!("{name}"))
 }
 
 pub fn run(args: WeightChangeArgs) -> Result<()> {
@@ -87,11 +54,11 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
     let density = match args.density {
         Some(d) if d.is_finite() && d > 0.0 => d,
         Some(d) => bail!("--density {d}: must be a positive number (kg per litre)"),
-        None if (before.density - after.density).abs() < 1e-9 => before.density,
+        None if (before.density_kg_per_l - after.density_kg_per_l).abs() < 1e-9 => before.density_kg_per_l,
         None => bail!(
             "the estimates used different densities ({} and {} kg/L); pass --density to compare both at one",
-            before.density,
-            after.density
+            before.density_kg_per_l,
+            after.density_kg_per_l
         ),
     };
     let dh = after.height_m - before.height_m;
@@ -113,7 +80,7 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
     };
     let girths: serde_json::Map<String, serde_json::Value> = GIRTHS
         .iter()
-        .zip(before.girths.iter().zip(&after.girths))
+        .zip(before.girths_m.iter().zip(&after.girths_m))
         .filter_map(|((n, _), (a, b))| Some((n.to_string(), serde_json::json!((*b)? - (*a)?))))
         .collect();
     let mut doc = serde_json::json!({

@@ -114,9 +114,11 @@ mod tests {
         // A folder that does not exist fails and leaves nothing behind.
         assert!(write_atomic(&dir.join("missing/b.txt"), b"x").is_err());
         std::fs::remove_dir_all(&dir).expect("cleanup");
+        // One test: the registry is process-wide, and a parallel test's clean-up would
+        // take the other's temporaries too.
+        clean_up_removes_what_is_pending_and_restores_what_was_moved();
     }
 
-    #[test]
     fn clean_up_removes_what_is_pending_and_restores_what_was_moved() {
         let dir = std::env::temp_dir().join(format!("bodyshape-pending-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);

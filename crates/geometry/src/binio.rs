@@ -14,10 +14,19 @@ pub fn gzip(bytes: &[u8]) -> Vec<u8> {
 /// Decompresses gzip bytes; an error when they are not gzip data.
 pub fn gunzip(compressed: &[u8]) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
-    let mut out = Vec::with_capacity(compressed.len() * 2);
-    flate2::read::GzDecoder::new(compressed).read_to_end(&mut out)?;
+    let mut out = Vec::with_capacity(compressed.len().min(MAX_UNCOMPRESSED_BYTES) * 2);
+    flate2::read::GzDecoder::new(compressed).take(MAX_UNCOMPRESSED_BYTES as u64 + 1).read_to_end(&mut out)?;
+    if out.len() > MAX_UNCOMPRESSED_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("decompresses to more than {MAX_UNCOMPRESSED_BYTES} bytes: not a bodyshape model file"),
+        ));
+    }
     Ok(out)
 }
+
+/// Largest decompressed model file (bytes); the shipped ones are well under 100 MB.
+pub const MAX_UNCOMPRESSED_BYTES: usize = 1 << 30;
 
 /// Why a binary model file cannot be read.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -189,6 +189,9 @@ fn parse_header(bytes: &[u8]) -> Result<(Vec<Element>, Format, usize), PlyError>
                     return Err(bad("element needs a name and a count"));
                 };
                 let count: usize = count.parse().map_err(|_| bad("element count is not a number"))?;
+                if elements.iter().any(|e| e.name == *name) {
+                    return Err(bad(&format!("a second '{name}' element")));
+                }
                 if count > MAX_ELEMENTS {
                     return Err(bad(&format!("{count} {name} elements is over the limit of {MAX_ELEMENTS}")));
                 }
@@ -197,14 +200,15 @@ fn parse_header(bytes: &[u8]) -> Result<(Vec<Element>, Format, usize), PlyError>
             Some("property") => {
                 let element = elements.last_mut().ok_or_else(|| bad("property before any element"))?;
                 let property = if words.get(1) == Some(&"list") {
-                    let (Some(c), Some(i), Some(name)) = (words.get(2), words.get(3), words.get(4)) else {
+                    let (Some(c), Some(i), Some(name), None) = (words.get(2), words.get(3), words.get(4), words.get(5))
+                    else {
                         return Err(bad("list property needs a count type, an item type and a name"));
                     };
                     let c = Scalar::parse(c).ok_or_else(|| bad(&format!("unknown type '{c}'")))?;
                     let i = Scalar::parse(i).ok_or_else(|| bad(&format!("unknown type '{i}'")))?;
                     Property::List(name.to_string(), c, i)
                 } else {
-                    let (Some(t), Some(name)) = (words.get(1), words.get(2)) else {
+                    let (Some(t), Some(name), None) = (words.get(1), words.get(2), words.get(3)) else {
                         return Err(bad("property needs a type and a name"));
                     };
                     Property::Scalar(
@@ -378,6 +382,10 @@ mod tests {
         let bad_face = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
                         element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n";
         assert!(matches!(parse_bytes(bad_face.as_bytes()), Err(PlyError::IndexOutOfRange { index: 9, .. })));
+        // Found by fuzzing (fuzz/ply_mesh): a second vertex element with other properties.
+        let twice = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n\
+                      element vertex 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0\n";
+        assert!(matches!(parse_bytes(twice), Err(PlyError::Header(_))));
         let no_y = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n";
         assert!(matches!(parse_bytes(no_y.as_bytes()), Err(PlyError::Header(_))));
     }

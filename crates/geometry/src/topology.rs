@@ -32,7 +32,8 @@ pub enum ClosedError {
 }
 
 /// Checks that every edge is shared by exactly two triangles that traverse it in
-/// opposite directions: a closed, consistently oriented surface.
+/// opposite directions: a closed, consistently oriented surface. The example edge
+/// an error names is the smallest offending one (the message is deterministic).
 pub fn check_closed(mesh: &Mesh) -> Result<(), ClosedError> {
     let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.triangles.len() * 3);
     for tri in &mesh.triangles {
@@ -47,12 +48,12 @@ pub fn check_closed(mesh: &Mesh) -> Result<(), ClosedError> {
         match tris.len() {
             1 => {
                 boundary.0 += 1;
-                boundary.1.get_or_insert(edge);
+                boundary.1 = Some(boundary.1.map_or(edge, |e: Edge| e.min(edge)));
             }
             2 => {}
             _ => {
                 non_manifold.0 += 1;
-                non_manifold.1.get_or_insert(edge);
+                non_manifold.1 = Some(non_manifold.1.map_or(edge, |e: Edge| e.min(edge)));
             }
         }
     }
@@ -66,7 +67,8 @@ pub fn check_closed(mesh: &Mesh) -> Result<(), ClosedError> {
     for (&(a, b), &n) in &directed {
         if n > 1 || !directed.contains_key(&(b, a)) {
             bad.0 += 1;
-            bad.1.get_or_insert((a.min(b), a.max(b)));
+            let e = (a.min(b), a.max(b));
+            bad.1 = Some(bad.1.map_or(e, |x: Edge| x.min(e)));
         }
     }
     if let (count @ 1.., Some(example)) = bad {

@@ -9,6 +9,7 @@
 
 pub mod girth;
 pub mod measurements;
+pub mod result;
 
 pub use girth::{Plane, convex_hull, hull_area, perimeter, section_points};
 pub use measurements::{DEFAULT_DENSITY_KG_PER_L, MeasureError, Measurements, measure_body, volume};

@@ -227,7 +227,7 @@ mod tests {
     #[test]
     fn finds_the_rim_of_a_hole_and_refuses_bad_scans() {
         // A bumpy 0.6 m patch with a hole of radius 5 cm in the middle.
-        let pts: Vec<[f32; 3]> = grid(60, 0.01, |x, y| 0.1 * (x * 3.0).sin() * (y * 2.0).cos() + 0.3 * x)
+        let pts: Vec<[f32; 3]> = grid(60, 0.01, |x, y| 0.06 * (x * 8.0).sin() * (y * 6.0).cos() + 0.3 * x)
             .into_iter()
             .filter(|p| ((p[0] - 0.3).powi(2) + (p[1] - 0.3).powi(2)).sqrt() > 0.05)
             .collect();

@@ -1,0 +1,37 @@
+//! The model files (body, SCAPE, regressor). The input is the *decompressed* file
+//! (gzip is applied here, so the fuzzer explores the format, not deflate), with its
+//! first byte choosing the reader; raw bytes also go to the body reader as they are.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+use std::io::Write;
+use std::sync::OnceLock;
+
+fn body() -> &'static bodyshape_body::BodyModel {
+    static BODY: OnceLock<bodyshape_body::BodyModel> = OnceLock::new();
+    BODY.get_or_init(|| {
+        bodyshape_body::BodyModel::load(&bodyshape_body::source_tree_model_path()).expect("assets/ body model")
+    })
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    let _ = e.write_all(bytes);
+    e.finish().unwrap_or_default()
+}
+
+fuzz_target!(|data: &[u8]| {
+    let Some((&which, rest)) = data.split_first() else { return };
+    let file = gzip(rest);
+    match which % 3 {
+        0 => {
+            let _ = bodyshape_body::BodyModel::from_bytes(&file);
+        }
+        1 => {
+            let _ = bodyshape_scape::ScapeModel::from_bytes(&file, body().clone());
+        }
+        _ => {
+            let _ = bodyshape_learn::regressor::Regressor::from_bytes(&file);
+        }
+    }
+    let _ = bodyshape_body::BodyModel::from_bytes(data);
+});

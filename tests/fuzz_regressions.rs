@@ -1,0 +1,34 @@
+//! Inputs the fuzzers once crashed on (fuzz/regressions/<target>/) run through the
+//! same library calls as their fuzz target: each must now be answered, not panic.
+
+use std::path::Path;
+
+fn inputs(target: &str) -> Vec<Vec<u8>> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/regressions").join(target);
+    let Ok(entries) = std::fs::read_dir(&dir) else { return Vec::new() };
+    entries.flatten().filter_map(|e| std::fs::read(e.path()).ok()).collect()
+}
+
+#[test]
+fn past_fuzz_crashes_are_refused_cleanly() {
+    let mut seen = 0;
+    for data in inputs("ply_mesh") {
+        seen += 1;
+        let _ = bodyshape_geometry::ply::parse_bytes(&data);
+        let _ = bodyshape_geometry::ply::parse_mesh(&data);
+    }
+    for data in inputs("obj_mesh") {
+        seen += 1;
+        let _ = bodyshape_geometry::obj::parse_bytes(&data);
+        let _ = bodyshape_geometry::obj::parse_cloud(&data);
+    }
+    for data in inputs("camera_json") {
+        seen += 1;
+        let _ = bodyshape_synth::Rig::from_json_str(&String::from_utf8_lossy(&data));
+    }
+    for data in inputs("image_mask") {
+        seen += 1;
+        let _ = bodyshape_features::image_input::mask_from_bytes(&data, 64, 96);
+    }
+    assert!(seen >= 1, "the committed regression inputs are missing");
+}
