@@ -1,6 +1,8 @@
 //! Inputs the fuzzers once crashed on (fuzz/regressions/<target>/) run through the
 //! same library calls as their fuzz target: each must now be answered, not panic.
 
+mod common;
+
 use std::path::Path;
 
 fn inputs(target: &str) -> Vec<Vec<u8>> {
@@ -30,5 +32,18 @@ fn past_fuzz_crashes_are_refused_cleanly() {
         seen += 1;
         let _ = bodyshape_features::image_input::mask_from_bytes(&data, 64, 96);
     }
-    assert!(seen >= 1, "the committed regression inputs are missing");
+    // model_files: the first byte picks the reader, the rest is the decompressed file.
+    for data in inputs("model_files") {
+        seen += 1;
+        let Some((&which, rest)) = data.split_first() else { continue };
+        let file = bodyshape_geometry::binio::gzip(rest);
+        let started = std::time::Instant::now();
+        match which % 3 {
+            0 => drop(bodyshape_body::BodyModel::from_bytes(&file)),
+            1 => drop(bodyshape_scape::ScapeModel::read_file(&file, common::model())),
+            _ => drop(bodyshape_learn::regressor::Regressor::from_bytes(&file)),
+        }
+        assert!(started.elapsed().as_secs_f64() < 1.0, "a model file took over 1 s to read");
+    }
+    assert!(seen >= 2, "the committed regression inputs are missing");
 }

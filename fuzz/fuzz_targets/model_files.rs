@@ -27,7 +27,9 @@ fuzz_target!(|data: &[u8]| {
             let _ = bodyshape_body::BodyModel::from_bytes(&file);
         }
         1 => {
-            let _ = bodyshape_scape::ScapeModel::from_bytes(&file, body().clone());
+            // The reader and its checks; building the solvers from a checked file is
+            // numeric work (about 0.2 s), not parsing.
+            let _ = bodyshape_scape::ScapeModel::read_file(&file, body());
         }
         _ => {
             let _ = bodyshape_learn::regressor::Regressor::from_bytes(&file);

@@ -437,6 +437,13 @@ impl ScapeModel {
 
     /// Reads [`ScapeModel::to_bytes`] for the given body model.
     pub fn from_bytes(compressed: &[u8], body: BodyModel) -> Result<Self, ScapeError> {
+        let f = Self::read_file(compressed, &body)?;
+        Self::new(body, f.parts, f.pose, f.shape, f.semantic, f.info)
+    }
+
+    /// The fields of a model file, read and checked against `body`, before anything is
+    /// precomputed from them (the reader on its own; [`ScapeModel::from_bytes`] builds).
+    pub fn read_file(compressed: &[u8], body: &BodyModel) -> Result<ScapeFile, ScapeError> {
         let bytes = bodyshape_geometry::binio::gunzip(compressed).map_err(ScapeError::Decompress)?;
         let mut r = Reader::new(&bytes, MAGIC, VERSION)?;
         let info = r.str("info")?;
@@ -453,7 +460,7 @@ impl ScapeModel {
         if parts.len() != t_count || parts.iter().any(|&p| p as usize >= body.skeleton.len()) {
             return Err(ScapeError::Mismatch("triangle parts".into()));
         }
-        let mut pose = PoseSpace::identity(&body, &parts);
+        let mut pose = PoseSpace::identity(body, &parts);
         let n_w = r.u32("pose weight count")? as usize;
         if n_w != t_count {
             return Err(ScapeError::Mismatch("pose weights".into()));
@@ -488,7 +495,7 @@ impl ScapeModel {
         let shape = ShapeSpace { components, eigenvalues, variance_curve, prior_mean, prior_covariance };
         let ranges = ranges_flat.chunks_exact(2).map(|c| (c[0] as f64, c[1] as f64)).collect();
         let semantic = SemanticMap { matrix, components: k, ranges };
-        Self::new(body, parts, pose, shape, semantic, info)
+        Ok(ScapeFile { info, parts, pose, shape, semantic })
     }
 
     /// Loads a model file.
@@ -506,6 +513,17 @@ pub fn scape_template(body: &BodyModel) -> Mesh {
     let mut m = body.template.clone();
     m.set_vertices_f64(&body.rest_vertices(&bodyshape_body::Phenotype::default()));
     m
+}
+
+/// The contents of a SCAPE model file ([`ScapeModel::read_file`]).
+#[derive(Debug)]
+pub struct ScapeFile {
+    pub info: String,
+    /// Body part of each triangle `[T]`.
+    pub parts: Vec<u16>,
+    pub pose: PoseSpace,
+    pub shape: ShapeSpace,
+    pub semantic: SemanticMap,
 }
 
 /// FNV-1a hash of the triangle list: a cheap check that a model matches its template.
