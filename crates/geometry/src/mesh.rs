@@ -85,23 +85,13 @@ impl Mesh {
         (lo, hi)
     }
 
-    /// Area-weighted unit vertex normals `[V]` (outward for CCW faces).
+    /// Area-weighted unit vertex normals `[V]` (outward for CCW faces; zero where
+    /// every incident face is degenerate).
     pub fn vertex_normals(&self) -> Vec<Vector3<f64>> {
-        let mut n = vec![Vector3::zeros(); self.vertices.len()];
-        for (t, tri) in self.triangles.iter().enumerate() {
-            let [a, b, c] = self.corners(t);
-            let face = (b - a).cross(&(c - a)); // length = 2 × area
-            for &i in tri {
-                n[i as usize] += face;
-            }
-        }
-        for v in &mut n {
-            let len = v.norm();
-            if len > 0.0 {
-                *v /= len;
-            }
-        }
-        n
+        normal_sums(&self.vertices_f64(), &self.triangles)
+            .into_iter()
+            .map(|m| m.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
+            .collect()
     }
 
     /// Translates every vertex by `d` (m).
@@ -156,6 +146,21 @@ pub fn ground_placement(mesh: &Mesh) -> Vector3<f64> {
     let (lo, _) = mesh.bounds();
     let c = volume_centroid(mesh);
     Vector3::new(-c.x, -lo.y, -c.z)
+}
+
+/// Per vertex, the sum `m_i = Σ_(t ∋ i) (b − a) × (c − a)` over its incident
+/// triangles `(a, b, c)` `[V]` (m²; each face counts twice its area along its
+/// normal): normalised, the area-weighted vertex normal.
+pub fn normal_sums(v: &[Vector3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
+    let mut n = vec![Vector3::zeros(); v.len()];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| v[i as usize]);
+        let face = (b - a).cross(&(c - a));
+        for &i in t {
+            n[i as usize] += face;
+        }
+    }
+    n
 }
 
 #[cfg(test)]

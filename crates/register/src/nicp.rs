@@ -149,15 +149,10 @@ pub fn similarity(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Option<(f64, Ma
 
 /// Unit vertex normals `[V]` of positions on the template's triangles (area weighted).
 pub fn vertex_normals(v: &[Vector3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
-    let mut n = vec![Vector3::zeros(); v.len()];
-    for t in triangles {
-        let [a, b, c] = t.map(|i| v[i as usize]);
-        let f = (b - a).cross(&(c - a));
-        for &i in t {
-            n[i as usize] += f;
-        }
-    }
-    n.into_iter().map(|x| x.try_normalize(1e-30).unwrap_or(Vector3::y())).collect()
+    bodyshape_geometry::mesh::normal_sums(v, triangles)
+        .into_iter()
+        .map(|x| x.try_normalize(1e-30).unwrap_or(Vector3::y()))
+        .collect()
 }
 
 /// The template's undirected edges `(i, j)`, `i < j`, sorted.

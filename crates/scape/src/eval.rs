@@ -12,8 +12,14 @@ use serde::Serialize;
 /// The figures of `bodyshape model eval --json` (key names of CONVENTIONS.md).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
+    /// Held-out bodies through the gradient projection (Eq. 3.9, then β by the PCA's
+    /// orthogonal projection, then the rebuild).
     pub shape_mean_mm: f64,
     pub shape_p99_mm: f64,
+    /// Held-out bodies by the closest body of the shape space (β by vertex least
+    /// squares, [`ScapeModel::fit_rest_shape`]): what the space can represent.
+    pub shape_fit_mean_mm: f64,
+    pub shape_fit_p99_mm: f64,
     pub pose_mean_mm: f64,
     pub pose_p99_mm: f64,
     pub pose_rigid_mean_mm: f64,
@@ -70,6 +76,13 @@ pub fn evaluate(
             aligned_errors_mm(&model.rest_vertices(&beta), &e.vertices)
         })
         .collect();
+    // The closest body the shape space can make (vertex least squares).
+    let shape_fit_err: Vec<f64> = bodies
+        .par_iter()
+        .flat_map_iter(|e| {
+            aligned_errors_mm(&model.rest_vertices(&model.fit_rest_shape(&e.vertices, None)), &e.vertices)
+        })
+        .collect();
     let k = model.components();
     let zero = vec![0.0; k];
     let pose_err = |poses: &[Example], non_rigid: bool| -> Vec<f64> {
@@ -86,11 +99,14 @@ pub fn evaluate(
     let (pose_rigid_mean_mm, pose_rigid_p99_mm) = mean_p99(pose_err(poses, false));
     let (named_pose_mean_mm, named_pose_p99_mm) = mean_p99(pose_err(named_poses, true));
     let (shape_mean_mm, shape_p99_mm) = mean_p99(shape_err);
+    let (shape_fit_mean_mm, shape_fit_p99_mm) = mean_p99(shape_fit_err);
     let template_max_mm =
         aligned_errors_mm(&model.rest_vertices(&zero), &template.vertices_f64()).into_iter().fold(0.0, f64::max);
     Ok(EvalReport {
         shape_mean_mm,
         shape_p99_mm,
+        shape_fit_mean_mm,
+        shape_fit_p99_mm,
         pose_mean_mm,
         pose_p99_mm,
         pose_rigid_mean_mm,

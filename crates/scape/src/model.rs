@@ -262,6 +262,53 @@ impl ScapeModel {
             .collect()
     }
 
+    /// The shape β `[K]` whose rest vertices are closest to `vertices` `[V]` (m, in the
+    /// template's topology, rest pose) up to a translation: linear least squares
+    /// `min_β,t Σ_i ‖V_0,i + Σ_k β_k B_k,i + t − y_i‖²` over the vertices `use_vertex`
+    /// marks (None: all), with a tiny ridge (10⁻⁹ of the mean diagonal) that only
+    /// matters for degenerate spaces.
+    pub fn fit_rest_shape(&self, vertices: &[Vector3<f64>], use_vertex: Option<&[bool]>) -> Vec<f64> {
+        let k = self.shape.len();
+        let used: Vec<usize> = (0..self.rest_base.len().min(vertices.len()))
+            .filter(|&i| use_vertex.is_none_or(|u| u.get(i).copied().unwrap_or(false)))
+            .collect();
+        if k == 0 || used.is_empty() {
+            return vec![0.0; k];
+        }
+        let n = used.len() as f64;
+        // Centre blends and residual over the used vertices: this eliminates t.
+        let blend = |i: usize, c: usize| {
+            let o = (i * k + c) * 3;
+            Vector3::new(self.rest_blend[o] as f64, self.rest_blend[o + 1] as f64, self.rest_blend[o + 2] as f64)
+        };
+        let mean_blend: Vec<Vector3<f64>> =
+            (0..k).map(|c| used.iter().map(|&i| blend(i, c)).sum::<Vector3<f64>>() / n).collect();
+        let mean_residual = used.iter().map(|&i| vertices[i] - self.rest_base[i]).sum::<Vector3<f64>>() / n;
+        let mut normal = nalgebra::DMatrix::<f64>::zeros(k, k);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(k);
+        let mut row = vec![Vector3::zeros(); k];
+        for &i in &used {
+            for (c, r) in row.iter_mut().enumerate() {
+                *r = blend(i, c) - mean_blend[c];
+            }
+            let d = vertices[i] - self.rest_base[i] - mean_residual;
+            for a in 0..k {
+                rhs[a] += row[a].dot(&d);
+                for b in a..k {
+                    normal[(a, b)] += row[a].dot(&row[b]);
+                }
+            }
+        }
+        let ridge = 1e-9 * (0..k).map(|a| normal[(a, a)]).sum::<f64>() / k as f64;
+        for a in 0..k {
+            normal[(a, a)] += ridge;
+            for b in 0..a {
+                normal[(a, b)] = normal[(b, a)];
+            }
+        }
+        normal.cholesky().map(|c| c.solve(&rhs).iter().copied().collect()).unwrap_or_else(|| vec![0.0; k])
+    }
+
     /// Deformation gradients `A_t = R_p[t] S_t Q_t` `[T]` (Eq. 3.11) for β and a pose;
     /// `non_rigid = false` drops Q (rigid parts only, the eval's baseline).
     ///

@@ -35,7 +35,33 @@ fn learned_model_rebuilds_the_template_and_beats_rigid_parts() {
     assert!(r.pose_mean_mm * 2.0 < r.pose_rigid_mean_mm, "{r:?}");
     assert!(r.named_pose_mean_mm < 10.0, "{r:?}");
     assert!(r.shape_mean_mm < 15.0, "{r:?}");
+    // The closest body of the space is at least as close as the gradient projection's.
+    assert!(r.shape_fit_mean_mm <= r.shape_mean_mm + 1e-6, "{r:?}");
     assert!(r.components >= 1 && r.variance_kept >= 0.995);
+}
+
+#[test]
+fn rest_shape_fit_recovers_beta_of_a_moved_body() {
+    let model = small_model();
+    let beta: Vec<f64> = (0..model.components()).map(|k| 0.3 * (k as f64 + 1.0).sin()).collect();
+    let shift = nalgebra::Vector3::new(0.4, -0.2, 1.5);
+    let moved: Vec<_> = model.rest_vertices(&beta).iter().map(|v| v + shift).collect();
+    let fitted = model.fit_rest_shape(&moved, None);
+    for (a, b) in fitted.iter().zip(&beta) {
+        assert!((a - b).abs() < 1e-3, "{fitted:?} vs {beta:?}");
+    }
+    // Vertices left out of the fit (a hole) do not change it.
+    let mut holed = moved.clone();
+    let used: Vec<bool> = (0..holed.len()).map(|i| i % 3 != 0).collect();
+    for (v, u) in holed.iter_mut().zip(&used) {
+        if !u {
+            *v += nalgebra::Vector3::new(0.05, 0.0, 0.0);
+        }
+    }
+    let fitted = model.fit_rest_shape(&holed, Some(&used));
+    for (a, b) in fitted.iter().zip(&beta) {
+        assert!((a - b).abs() < 1e-3, "{fitted:?} vs {beta:?}");
+    }
 }
 
 #[test]
