@@ -128,6 +128,7 @@ pub fn run(
                     name: name.clone(),
                     camera: c.clone(),
                     mask: m.clone(),
+                    photo: None,
                 })
                 .collect();
             let (k, joints) = (scape.components(), scape.body.skeleton.len());
@@ -144,11 +145,38 @@ pub fn run(
                 }
             });
             regression.insert("estimate_two_views".into(), summary(t));
+            // The same from photos (shaded RGB over a textured background) with the
+            // edge and shading terms.
+            let photo_views: Vec<bodyshape_fit::View> = fit_views
+                .iter()
+                .map(|v| {
+                    let r = render(&mesh0, &v.camera, &[Layer::Photo], &Lighting::default(), Background::Texture(5));
+                    let photo = r.photo.map(|p| bodyshape_fit::photo_terms::intensity_of_rgb(&p));
+                    bodyshape_fit::View { photo, ..v.clone() }
+                })
+                .collect();
+            let t = time(n.min(5), || {
+                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return };
+                let mut prediction = reg.predict(&f.values);
+                crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&f));
+                let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
+                let Ok(images) = bodyshape_fit::Images::new(photo_views.clone()) else { return };
+                if let Ok(fit) =
+                    bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
+                {
+                    sink += fit.beta[0];
+                }
+            });
+            regression.insert("estimate_two_views_photo_terms".into(), summary(t));
         }
         // Reshape one 600×1000 photo by +10 kg: fit (front regressor + refinement),
         // semantic edit, warp and resampling; and the warp alone given the fit.
-        let front_view =
-            vec![bodyshape_fit::View { name: "front".into(), camera: front.clone(), mask: masks[0].1.clone() }];
+        let front_view = vec![bodyshape_fit::View {
+            name: "front".into(),
+            camera: front.clone(),
+            mask: masks[0].1.clone(),
+            photo: None,
+        }];
         let photo_img = render(&mesh0, &front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
         let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };

@@ -394,6 +394,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             out: estimate_dir.clone(),
             overwrite: true,
             no_refine: false,
+            photo_terms: false,
             models: Default::default(),
         },
         None,

@@ -55,6 +55,12 @@ pub struct EstimateArgs {
     /// Regression only, no refinement.
     #[arg(long)]
     pub no_refine: bool,
+    /// Refine photos with the edge (Canny) and shading terms too, not through their
+    /// masks alone. Off by default: the shading term assumes one skin albedo under
+    /// one directional light, which clothes and real lighting break; it is measured
+    /// on synthetic photos only (README).
+    #[arg(long)]
+    pub photo_terms: bool,
     #[command(flatten)]
     pub models: ModelFiles,
 }
@@ -502,8 +508,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             .find(|v| v.0 == *name)
             .map(|v| v.1.clone())
             .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
-        let mask = match plate {
-            Some(plate) => mask_from_photo(path, plate, name, &camera)?,
+        let (mask, is_photo) = match plate {
+            Some(plate) => (mask_from_photo(path, plate, name, &camera)?, true),
             None => {
                 let (mask, segmented) = read_mask_or_segment(path, name, &camera)?;
                 if segmented {
@@ -512,11 +518,27 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
                         path.display()
                     ));
                 }
-                mask
+                (mask, segmented)
             }
         };
-        views.push(View { name: name.to_string(), camera, mask });
+        let photo = match (args.photo_terms, is_photo) {
+            (true, true) => {
+                let rgb = read_image(path, name, &camera)?.to_rgb8();
+                let pixels: Vec<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
+                Some(bodyshape_fit::photo_terms::intensity_of_rgb(&pixels))
+            }
+            (true, false) => {
+                warnings.push(format!(
+                    "--photo-terms: {} is a mask, not a photo; its view is fitted by its silhouette alone",
+                    path.display()
+                ));
+                None
+            }
+            _ => None,
+        };
+        views.push(View { name: name.to_string(), camera, mask, photo });
     }
+    let photo_views = views.iter().filter(|v| v.photo.is_some()).count();
     let (model, set) = args.models.load(body_model)?;
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
     let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine).map_err(|e| {
@@ -583,6 +605,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     result["fit"] = serde_json::json!({
         "silhouette_iou": iou.iter().map(|(n, v)| (n.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
         "refined": !args.no_refine,
+        "photo_terms": !args.no_refine && photo_views > 0,
         "regressor": regressor,
         "setting": setting,
     });

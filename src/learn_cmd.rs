@@ -89,6 +89,13 @@ pub struct EvalArgs {
     /// off the truth and report the fraction that ends within 5 mm vertex error.
     #[arg(long)]
     pub refine_perturbed: bool,
+    /// With --input photo and --refine: fit the photos through their masks only,
+    /// without the edge and shading terms.
+    #[arg(long)]
+    pub no_photo_terms: bool,
+    /// With --refine: levels of the image pyramid (1: full resolution only).
+    #[arg(long, default_value_t = 1)]
+    pub pyramid_levels: usize,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -282,25 +289,35 @@ fn segmented_masks(
     params: &SampleParams,
     images: Vec<(String, bodyshape_synth::render::Images)>,
 ) -> Option<Vec<Vec<u8>>> {
+    Some(segmented_photos(params, images)?.into_iter().map(|p| p.0).collect())
+}
+
+/// Per view, the automatically segmented mask of the photo and its intensity.
+fn segmented_photos(
+    params: &SampleParams,
+    images: Vec<(String, bodyshape_synth::render::Images)>,
+) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
     params
         .rig
         .views
         .iter()
         .zip(images)
         .map(|((_, camera), (_, img))| {
-            let rgb: Vec<u8> = img.photo?.concat();
+            let photo = img.photo?;
+            let rgb: Vec<u8> = photo.concat();
             let (w, h) = (camera.width, camera.height);
             let raw =
                 bodyshape_features::segment::segment_person(&rgb, w, h, Some(crate::estimate_cmd::person_box(camera)))
                     .ok()?;
-            bodyshape_features::contour::body_mask(&raw, w, h).ok()
+            let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
+            Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })
         .collect()
 }
 
-/// The photo-input masks of one sample, rendered again (for refinement): as
-/// [`dataset`] with photos made them.
-pub fn sample_photo_masks(model: &ScapeModel, params: &SampleParams, seed: u64) -> Option<Vec<Vec<u8>>> {
+/// The photo inputs of one sample, rendered again (for refinement) as [`dataset`]
+/// with photos made them: per view, the segmented mask and the photo's intensity.
+pub fn sample_photos(model: &ScapeModel, params: &SampleParams, seed: u64) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
     let mesh = sample::body(model, params).mesh;
     let lighting = bodyshape_synth::render::Lighting::default();
     let background = bodyshape_synth::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(params.index));
@@ -313,7 +330,7 @@ pub fn sample_photo_masks(model: &ScapeModel, params: &SampleParams, seed: u64) 
             (name.clone(), bodyshape_synth::render::render(&mesh, cam, &layers, &lighting, background))
         })
         .collect();
-    segmented_masks(params, images)
+    segmented_photos(params, images)
 }
 
 /// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
@@ -869,8 +886,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
                 let noise = (!args.clean).then(MaskNoise::default);
                 // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
-                // ceiling) and, with --refine-perturbed, whether a start 2σ off converged.
-                type Refined = ([f64; 11], Vec<f64>, Vec<f64>, Option<bool>);
+                // ceiling), with --refine-perturbed whether a start 2σ off converged, and the
+                // fitted IoU per view against the true body's noise-free silhouette.
+                type Refined = ([f64; 11], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>);
                 let refined: Vec<Refined> = (0..test.len())
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
@@ -880,21 +898,34 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         add_ground(&mut prediction, k, joints, &test[i].ground);
                         let (beta0, pose0) = split_targets(&prediction, k, joints);
                         let params = &test[i].params;
-                        let masks = if photo {
-                            sample_photo_masks(model, params, args.seed).context("photo segmentation")?
+                        let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
+                            sample_photos(model, params, args.seed)
+                                .context("photo segmentation")?
+                                .into_iter()
+                                .map(|(mask, gray)| (mask, (!args.no_photo_terms).then_some(gray)))
+                                .collect()
                         } else {
                             sample_masks(model, params, args.seed, noise.as_ref())
+                                .into_iter()
+                                .map(|m| (m, None))
+                                .collect()
                         };
                         let views: Vec<View> = params
                             .rig
                             .views
                             .iter()
-                            .zip(masks)
+                            .zip(inputs)
                             .filter(|((name, _), _)| setting.views.contains(name))
-                            .map(|((name, camera), mask)| View { name: name.clone(), camera: camera.clone(), mask })
+                            .map(|((name, camera), (mask, photo))| View {
+                                name: name.clone(),
+                                camera: camera.clone(),
+                                mask,
+                                photo,
+                            })
                             .collect();
                         let images = Images::new(views)?;
-                        let fit = refine(model, &images, &beta0, &pose0, &RefineOptions::default())?;
+                        let options = RefineOptions { pyramid_levels: args.pyramid_levels, ..RefineOptions::default() };
+                        let fit = refine(model, &images, &beta0, &pose0, &options)?;
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
                             let p =
                                 SampleParams { beta: Some(fit.beta.clone()), pose: fit.pose.clone(), ..params.clone() };
@@ -905,25 +936,38 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let seconds = started.elapsed().as_secs_f64() + test[i].feature_seconds;
                         let errors = case_errors(model, &truths[i], &refined_targets(&fit), &varied, seconds)?;
                         let truth_mesh = sample::body(model, params).mesh;
+                        let truth_masks: Vec<Vec<u8>> = images
+                            .views
+                            .iter()
+                            .map(|v| bodyshape_synth::raster::rasterise_mask(&truth_mesh, &v.camera))
+                            .collect();
                         let truth_iou = images
                             .views
                             .iter()
-                            .map(|v| {
+                            .zip(&truth_masks)
+                            .map(|(v, t)| bodyshape_fit::refine::iou(t, &v.mask))
+                            .collect();
+                        // Against the true body's noise-free silhouettes.
+                        let clean_iou = images
+                            .views
+                            .iter()
+                            .zip(&truth_masks)
+                            .map(|(v, t)| {
                                 bodyshape_fit::refine::iou(
-                                    &bodyshape_synth::raster::rasterise_mask(&truth_mesh, &v.camera),
-                                    &v.mask,
+                                    &bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera),
+                                    t,
                                 )
                             })
                             .collect();
                         let converged = if args.refine_perturbed {
                             let start = two_sigma_off(model, params.beta.as_deref().unwrap_or(&beta0), i as u64);
-                            let f = refine(model, &images, &start, &pose0, &RefineOptions::default())?;
+                            let f = refine(model, &images, &start, &pose0, &options)?;
                             let e = case_errors(model, &truths[i], &refined_targets(&f), &varied, 0.0)?;
                             Some(e[0] <= 5.0)
                         } else {
                             None
                         };
-                        Ok((errors, fit.iou.iter().map(|v| v.1).collect(), truth_iou, converged))
+                        Ok((errors, fit.iou.iter().map(|v| v.1).collect(), truth_iou, converged, clean_iou))
                     })
                     .collect::<Result<_>>()?;
                 let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
@@ -937,6 +981,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 let mut row = serde_json::json!({
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": !args.clean && !photo,
+                    "photo_terms": photo && !args.no_photo_terms,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));
@@ -945,6 +990,12 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
                     "min": ious.iter().copied().fold(f64::INFINITY, f64::min),
                     "fraction_at_least_0.98": ious.iter().filter(|&&x| x >= 0.98).count() as f64 / ious.len().max(1) as f64,
+                });
+                let clean: Vec<f64> = refined.iter().flat_map(|r| r.4.iter().copied()).collect();
+                row["iou_vs_true_silhouette"] = serde_json::json!({
+                    "mean": clean.iter().sum::<f64>() / clean.len().max(1) as f64,
+                    "min": clean.iter().copied().fold(f64::INFINITY, f64::min),
+                    "fraction_at_least_0.98": clean.iter().filter(|&&x| x >= 0.98).count() as f64 / clean.len().max(1) as f64,
                 });
                 row["improved_fraction"] = serde_json::json!(improved);
                 let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();

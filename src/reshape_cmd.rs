@@ -154,7 +154,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         }
     };
     let (model, set) = args.models.load(body_model)?;
-    let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone() }];
+    let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
@@ -311,7 +311,7 @@ pub fn evaluate_photo(
     } else {
         images.mask
     };
-    let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone() }];
+    let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let t = std::time::Instant::now();
     let fitted = fit_views(model, set, &views, None, how.refine)?;
     let fit_s = t.elapsed().as_secs_f64();

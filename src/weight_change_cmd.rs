@@ -162,7 +162,7 @@ fn estimated_mass(
         .views
         .iter()
         .zip(masks)
-        .map(|((name, camera), mask)| View { name: name.clone(), camera: camera.clone(), mask })
+        .map(|((name, camera), mask)| View { name: name.clone(), camera: camera.clone(), mask, photo: None })
         .collect();
     let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
     let features = bodyshape_features::extract::mask_features(&pairs)?;

@@ -279,6 +279,30 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
         union += usize::from(*a > 127 || *b > 127);
     }
     assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+    // With the edge and shading terms: the result says they were used, and the body
+    // keeps its measured height within 1 cm of the silhouette-only estimate's.
+    let with_terms = dir.join("terms");
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&photo),
+        "--front-bg",
+        s(&plate),
+        "--cameras",
+        s(&cams),
+        "--photo-terms",
+        "--out",
+        s(&with_terms),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p.join("result.json")).expect("result")).expect("json")
+    };
+    let (a, b) = (read(&out), read(&with_terms));
+    assert_eq!(a["fit"]["photo_terms"], false, "{a}");
+    assert_eq!(b["fit"]["photo_terms"], true, "{b}");
+    let height = |r: &serde_json::Value| r["height_m"].as_f64().expect("height");
+    assert!((height(&a) - height(&b)).abs() < 0.01, "{} vs {}", height(&a), height(&b));
     // No plate: the person is segmented from the photo, and the result says so.
     let auto = dir.join("auto");
     let o = bodyshape(&["estimate", "--front", s(&photo), "--cameras", s(&cams), "--out", s(&auto), "--no-refine"]);

@@ -3,8 +3,10 @@
 
 mod common;
 
+use bodyshape_fit::photo_terms::intensity_of_rgb;
 use bodyshape_fit::{Images, LinearBody, Problem, RefineOptions, View, refine};
 use bodyshape_synth::raster::rasterise_mask;
+use bodyshape_synth::render::{Background, Layer, Lighting, render};
 use bodyshape_synth::sample::{self, SamplerConfig};
 use nalgebra::Vector3;
 
@@ -18,7 +20,12 @@ fn setup(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec
         .rig
         .views
         .iter()
-        .map(|(name, camera)| View { name: name.clone(), camera: camera.clone(), mask: rasterise_mask(&mesh, camera) })
+        .map(|(name, camera)| View {
+            name: name.clone(),
+            camera: camera.clone(),
+            mask: rasterise_mask(&mesh, camera),
+            photo: None,
+        })
         .collect();
     let beta = params.beta.clone().expect("PCA sample");
     let body = LinearBody::new(model, &beta, &params.pose);
@@ -117,4 +124,113 @@ fn a_perturbed_truth_is_recovered() {
             assert!(*iou > 0.98, "sample {index} {view}: IoU {iou}");
         }
     }
+}
+
+/// Sample `index` of seed 77 as photos: shaded RGB under a light from the upper left
+/// over a textured background, with the rendered masks.
+fn setup_photo(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec<Vector3<f64>>, Lighting) {
+    let model = common::scape();
+    let params = sample::draw(model, &SamplerConfig::default(), 77, index);
+    let mesh = sample::body(model, &params).mesh;
+    let lighting =
+        Lighting { direction: Vector3::new(-0.4, 0.7, 0.6).normalize(), ambient: 0.25, albedo: [0.8, 0.6, 0.5] };
+    let views: Vec<View> = params
+        .rig
+        .views
+        .iter()
+        .map(|(name, camera)| {
+            let r = render(&mesh, camera, &[Layer::Mask, Layer::Photo], &lighting, Background::Texture(index));
+            let photo = intensity_of_rgb(&r.photo.expect("photo layer"));
+            View { name: name.clone(), camera: camera.clone(), mask: r.mask, photo: Some(photo) }
+        })
+        .collect();
+    let beta = params.beta.clone().expect("PCA sample");
+    let body = LinearBody::new(model, &beta, &params.pose);
+    let theta = body.initial_theta(&beta);
+    let world = mesh.vertices_f64();
+    (params, Images::new(views).expect("photos"), body, theta, world, lighting)
+}
+
+#[test]
+fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
+    let (_, images, body, truth, _, lighting) = setup_photo(0);
+    let p = problem(&body, &images);
+    let corr = p.correspondences(&truth);
+    let at_truth = p.terms(&truth, &corr);
+    let albedo = lighting.albedo.iter().sum::<f64>() / 3.0;
+    for c in &corr {
+        assert!(
+            c.edges.len() > 50 && c.shading.len() > 200,
+            "{} edge, {} shading vertices",
+            c.edges.len(),
+            c.shading.len()
+        );
+        // The light fitted from the model's normals is the photo's.
+        let light = c.light.expect("light");
+        assert!((light.ambient - albedo * lighting.ambient).abs() < 0.01, "{light:?}");
+        let g = lighting.direction * albedo * (1.0 - lighting.ambient);
+        assert!((light.direction - g).norm() < 0.02, "{light:?} vs {g}");
+    }
+    let (we, ws) = (
+        1.0 / (p.options.sigma_px.powi(2) * p.options.correlation) * p.options.edge_weight,
+        p.options.shading_weight / (p.options.shading_sigma.powi(2) * p.options.correlation),
+    );
+    let edges: usize = corr.iter().map(|c| c.edges.len()).sum();
+    let shading: usize = corr.iter().map(|c| c.shading.len()).sum();
+    let edge_rms = (2.0 * at_truth.edges / (we * edges as f64)).sqrt();
+    let shading_rms = (2.0 * at_truth.shading / (ws * shading as f64)).sqrt();
+    assert!(edge_rms < 0.1, "edge RMS at the truth {edge_rms} px");
+    assert!(shading_rms < 0.005, "shading RMS at the truth {shading_rms}");
+    // Moving the arm or the shape raises the photo terms.
+    let k = body.components();
+    let o = k + 4;
+    for (c, step) in [(0, 0.5), (o + 14, 0.1), (o + 20, 0.1)] {
+        let mut moved = truth.clone();
+        moved[c] += step;
+        let e = p.terms(&moved, &corr);
+        assert!(e.edges + e.shading > 2.0 * (at_truth.edges + at_truth.shading) + 1.0, "parameter {c}: {e:?}");
+    }
+    // Analytic gradient of the whole energy against central differences.
+    let mut theta = truth.clone();
+    theta[1] += 0.3;
+    theta[k] += 0.004;
+    theta[k + 3] += 0.01;
+    theta[o + 14] += 0.03;
+    let corr = p.correspondences(&theta);
+    let g = p.gradient(&theta, &corr);
+    for c in [0, 1, 5, k, k + 1, k + 3, o, o + 1, o + 14, o + 19, o + 26] {
+        let h = if c < k { 1e-5 } else { 1e-7 };
+        let (mut a, mut b) = (theta.clone(), theta.clone());
+        a[c] += h;
+        b[c] -= h;
+        let fd = (p.terms(&a, &corr).total() - p.terms(&b, &corr).total()) / (2.0 * h);
+        assert!(
+            (fd - g[c]).abs() <= 2e-3 * fd.abs().max(g[c].abs()) + 1e-2,
+            "∂E/∂θ[{c}]: analytic {} vs FD {fd}",
+            g[c]
+        );
+    }
+}
+
+#[test]
+fn a_perturbed_truth_is_recovered_from_photos() {
+    let model = common::scape();
+    let sk = &model.body.skeleton;
+    let (params, images, _, _, world, _) = setup_photo(1);
+    let k = model.components();
+    let mut beta = params.beta.clone().expect("PCA sample");
+    for c in 0..6 {
+        beta[c] += model.shape.prior_covariance[c * k + c].sqrt() * if c % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    let mut pose = params.pose.clone();
+    let rot = |axis: Vector3<f64>, deg: f64| nalgebra::UnitQuaternion::from_scaled_axis(axis * deg.to_radians());
+    pose.rotate(sk.index("shoulder_l").expect("joint"), rot(Vector3::z(), 6.0));
+    pose.rotate(sk.index("elbow_l").expect("joint"), rot(Vector3::x(), 8.0));
+    pose.root_translation += Vector3::new(0.02, 0.0, -0.02);
+    let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
+    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
+    eprintln!("photos: {before} m → {after} m after {} iterations, terms {:?}", fit.iterations, fit.terms);
+    assert!(fit.terms.edges > 0.0 || fit.terms.shading > 0.0, "the photo terms took part: {:?}", fit.terms);
+    assert!(after < 3e-3 && after < 0.1 * before, "{before} m → {after} m after {} iterations", fit.iterations);
 }

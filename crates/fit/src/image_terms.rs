@@ -5,18 +5,22 @@ use bodyshape_features::contour::{MaskError, outer_contour};
 use imageproc::distance_transform::euclidean_squared_distance_transform;
 use nalgebra::Vector2;
 
-/// Signed distance (px) to a mask's outline, positive inside, sampled at pixel
-/// centres: a body pixel holds (distance to the nearest background pixel) − ½, a
-/// background pixel −(distance to the nearest body pixel − ½), so the zero level runs
-/// along the pixel edges between them.
+/// A scalar image `[height × width]` (row-major), sampled bilinearly between pixel
+/// centres: signed distances, intensities, distances to edges.
 #[derive(Clone, Debug)]
-pub struct SignedDistance {
+pub struct Field {
     pub width: usize,
     pub height: usize,
     pub values: Vec<f32>,
 }
 
-impl SignedDistance {
+/// Signed distance (px) to a mask's outline, positive inside, sampled at pixel
+/// centres: a body pixel holds (distance to the nearest background pixel) − ½, a
+/// background pixel −(distance to the nearest body pixel − ½), so the zero level runs
+/// along the pixel edges between them.
+pub type SignedDistance = Field;
+
+impl Field {
     /// The field of `mask` (`width × height`, > 127 is body), by imageproc's exact
     /// Euclidean distance transform.
     pub fn of_mask(mask: &[u8], width: u32, height: u32) -> Result<Self, MaskError> {

@@ -1,14 +1,17 @@
 //! Refinement (Balan et al. 2007; Guan et al. 2009): from the regressor's answer,
-//! optimise SCAPE shape β and the body's placement until its silhouettes agree with
-//! calibrated masks.
+//! optimise SCAPE shape β, the pose and the body's placement until its silhouettes,
+//! and in photos its edges and shading, agree with the calibrated pictures.
 //!
 //! Data flows: [`linear_body`] (the posed body as an exact linear function of β,
 //! placed by a translation and a turn) + [`image_terms`] (signed distance fields and
-//! outlines of the masks) → [`refine`] (two-way silhouette energy with the PCA prior,
-//! Gauss–Newton / Levenberg–Marquardt alternating with rim correspondences).
+//! outlines of the masks) + [`photo_terms`] (Canny edge distances, intensities, the
+//! light fitted from the model's normals) → [`refine`] (two-way silhouette, edge and
+//! shading energy with the priors; Gauss–Newton / Levenberg–Marquardt alternating
+//! with correspondences, phases coarse to fine).
 
 pub mod image_terms;
 pub mod linear_body;
+pub mod photo_terms;
 pub mod refine;
 
 pub use linear_body::LinearBody;

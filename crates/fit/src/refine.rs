@@ -10,6 +10,17 @@
 //!   nearest rim projection `m(j)`, point to line;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
+//! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
+//!   - edges: each model edge vertex (on the rendered outline or an internal depth
+//!     edge, normal ⟂ ray, not occluded) reads the distance `D_E` to the photo's
+//!     Canny edges, `r = D_E(q_i(θ)) − b_i`, `b_i` its distance at θ_c to the Canny
+//!     edges of the photo the model would make (its shading under the fitted light,
+//!     over the photo's background); kept only where both lie within the
+//!     truncation when the correspondence is made (robust);
+//!   - shading: the light `(a, g)` is fitted to the photo over the body's pixels
+//!     from the model's rendered normals; each visible, lit vertex well inside both
+//!     silhouettes gives `r = I(q_i(θ)) − a − gᵀ n_i(θ) − b_i`, with `b_i` the
+//!     rendered model's own residual at θ_c (so it vanishes at the truth).
 //!
 //! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad)] of a [`LinearBody`].
 //! For fixed rim sets and correspondences the energy is smooth and its gradient
@@ -18,12 +29,17 @@
 
 use crate::image_terms::{OutlinePoint, SignedDistance, outline_points};
 use crate::linear_body::{LinearBody, PLACEMENT};
+use crate::photo_terms::{Light, PhotoFields, estimate_light, photo_fields, predicted_shading, well_inside};
 use bodyshape_body::Pose;
 use bodyshape_features::contour::{MaskError, outer_contour};
 use bodyshape_geometry::Mesh;
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Camera;
 use bodyshape_synth::raster::rasterise_mask;
+use bodyshape_synth::render::{Background, Images as RenderedImages, Layer, Lighting, render};
+
+/// The layers the photo terms read from the rendered body.
+const PHOTO_LAYERS: [Layer; 4] = [Layer::Mask, Layer::Depth, Layer::Normals, Layer::Edges];
 use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
 use rayon::prelude::*;
 
@@ -59,6 +75,25 @@ pub struct RefineOptions {
     /// standard deviation (m): a single view hardly sees depth (the feet's image
     /// position gives it to ~1.5 cm a pixel at 4 m). None: no placement prior.
     pub placement_sigma_m: Option<f64>,
+    /// Weight of the edge term, relative to the silhouette's (0: off). Acts only on
+    /// views with a photo.
+    pub edge_weight: f64,
+    /// Model edge vertices farther than this from any photo edge (px) are left out.
+    pub edge_truncate_px: f64,
+    /// Weight of the shading term (0: off); acts only on views with a photo.
+    pub shading_weight: f64,
+    /// Intensity noise of the shading term (fraction of full scale): residuals are
+    /// divided by it (and by the correlation, as the silhouette's are).
+    pub shading_sigma: f64,
+    /// Most shading vertices per view (an even subsample of the candidates).
+    pub shading_points: usize,
+    /// Most edge vertices per view (an even subsample).
+    pub edge_points: usize,
+    /// Levels of the image pyramid the silhouettes are fitted on, coarse to fine (1:
+    /// full resolution only; 2: half, then full). 1 by default: on validation seed 5
+    /// (40 two-view cases, noisy masks) two levels gave 2.53 mm vertex error against
+    /// 2.36 mm, in 1.08 s against 0.87 s, and the same convergence from 2σ (95%).
+    pub pyramid_levels: usize,
 }
 
 impl Default for RefineOptions {
@@ -75,6 +110,13 @@ impl Default for RefineOptions {
             refine_pose: true,
             ground_sigma_m: Some(0.002),
             placement_sigma_m: Some(0.01),
+            edge_weight: 1.0,
+            edge_truncate_px: 4.0,
+            shading_weight: 1.0,
+            shading_sigma: 0.05,
+            shading_points: 600,
+            edge_points: 800,
+            pyramid_levels: 1,
         }
     }
 }
@@ -90,12 +132,14 @@ pub enum FitError {
     Prior,
 }
 
-/// One picture: its name, calibrated camera and mask (> 127 is body).
+/// One picture: its name, calibrated camera and mask (> 127 is body), and, when it
+/// is a photo, its intensity (0–255, the mask's size) for the edge and shading terms.
 #[derive(Clone, Debug)]
 pub struct View {
     pub name: String,
     pub camera: Camera,
     pub mask: Vec<u8>,
+    pub photo: Option<Vec<u8>>,
 }
 
 /// What the image side of a view contributes, computed once.
@@ -103,6 +147,7 @@ pub struct View {
 struct ViewTerms {
     field: SignedDistance,
     outline: Vec<OutlinePoint>,
+    photo: Option<PhotoFields>,
 }
 
 /// The pictures as the energy reads them: each view's signed distance field and
@@ -114,6 +159,40 @@ pub struct Images {
 }
 
 impl Images {
+    /// The views at half the resolution: cameras with half the focal lengths and
+    /// principal point (pixel centres map onto pixel centres), masks by 2 × 2 blocks
+    /// (body where at least two of the four are), no photos.
+    pub fn halved(&self) -> Result<Self, FitError> {
+        let views = self
+            .views
+            .iter()
+            .map(|v| {
+                let c = &v.camera;
+                let (w, h) = ((c.width / 2).max(1), (c.height / 2).max(1));
+                let camera = Camera {
+                    width: w,
+                    height: h,
+                    fx: c.fx / 2.0,
+                    fy: c.fy / 2.0,
+                    cx: c.cx / 2.0,
+                    cy: c.cy / 2.0,
+                    ..c.clone()
+                };
+                let full = c.width as usize;
+                let at = |i: usize, j: usize| v.mask.get(j * full + i).is_some_and(|&m| m > 127) as u8;
+                let mask = (0..(w * h) as usize)
+                    .map(|k| {
+                        let (i, j) = (2 * (k % w as usize), 2 * (k / w as usize));
+                        let n = at(i, j) + at(i + 1, j) + at(i, j + 1) + at(i + 1, j + 1);
+                        if n >= 2 { 255 } else { 0 }
+                    })
+                    .collect();
+                View { name: v.name.clone(), camera, mask, photo: None }
+            })
+            .collect();
+        Self::new(views)
+    }
+
     /// Fields and outlines of `views` (clear errors for an empty or mis-sized mask).
     pub fn new(views: Vec<View>) -> Result<Self, FitError> {
         if views.is_empty() {
@@ -127,12 +206,21 @@ impl Images {
                     .map_err(|source| FitError::Mask { view: v.name.clone(), source })?;
                 let outline = outline_points(&v.mask, w, h, &field, 2)
                     .map_err(|source| FitError::Mask { view: v.name.clone(), source })?;
-                Ok(ViewTerms { field, outline })
+                let photo = v
+                    .photo
+                    .as_ref()
+                    .map(|gray| photo_fields(gray, w, h))
+                    .transpose()
+                    .map_err(|source| FitError::Mask { view: v.name.clone(), source })?;
+                Ok(ViewTerms { field, outline, photo })
             })
             .collect::<Result<Vec<_>, FitError>>()?;
         Ok(Self { views, terms })
     }
 }
+
+/// A vertex index and its residual's bias `b_i` (the rendered model's own value).
+pub type VertexBias = (usize, f64);
 
 /// The rim and correspondences of one view for the body at θ_c, where they were made.
 ///
@@ -148,6 +236,12 @@ pub struct Correspondences {
     pub rim: Vec<(usize, f64)>,
     /// (image outline point j, rim vertex, `S_M(c_j)` (px), `q(θ_c)` (px)).
     pub pairs: Vec<(usize, usize, f64, Vector2<f64>)>,
+    /// Model edge vertices near a photo edge, with `b_i`: the distance (px) from
+    /// their projection at θ_c to the edges of the photo the model would make.
+    pub edges: Vec<VertexBias>,
+    /// The light fitted to the photo, and the shading vertices with their bias `b_i`.
+    pub light: Option<Light>,
+    pub shading: Vec<VertexBias>,
 }
 
 /// The energy's parts at a parameter vector.
@@ -159,11 +253,20 @@ pub struct Terms {
     pub pose_prior: f64,
     pub ground: f64,
     pub placement: f64,
+    pub edges: f64,
+    pub shading: f64,
 }
 
 impl Terms {
     pub fn total(&self) -> f64 {
-        self.model_to_image + self.image_to_model + self.prior + self.pose_prior + self.ground + self.placement
+        self.model_to_image
+            + self.image_to_model
+            + self.prior
+            + self.pose_prior
+            + self.ground
+            + self.placement
+            + self.edges
+            + self.shading
     }
 }
 
@@ -309,12 +412,22 @@ impl<'a> Problem<'a> {
             .map(|(view, terms)| {
                 let cam = &view.camera;
                 let (w, h) = (cam.width as usize, cam.height as usize);
-                let rendered = rasterise_mask(&mesh, cam);
-                let Ok(model_field) = SignedDistance::of_mask(&rendered, cam.width, cam.height) else {
+                let photo = terms.photo.as_ref().filter(|_| self.uses_photo());
+                let layers = match photo {
+                    Some(_) => render(&mesh, cam, &PHOTO_LAYERS, &Lighting::default(), Background::Flat([0; 3])),
+                    None => RenderedImages {
+                        width: cam.width,
+                        height: cam.height,
+                        mask: rasterise_mask(&mesh, cam),
+                        ..Default::default()
+                    },
+                };
+                let rendered = &layers.mask;
+                let Ok(model_field) = SignedDistance::of_mask(rendered, cam.width, cam.height) else {
                     return Correspondences::default();
                 };
                 let mut on_outline = vec![false; w * h];
-                if let Ok(contour) = outer_contour(&rendered, cam.width, cam.height) {
+                if let Ok(contour) = outer_contour(rendered, cam.width, cam.height) {
                     for (u, v) in contour {
                         on_outline[(v as usize).min(h - 1) * w + (u as usize).min(w - 1)] = true;
                     }
@@ -352,9 +465,167 @@ impl<'a> Problem<'a> {
                         (j, ids[k], model_field.sample(terms.outline[j].at.x, terms.outline[j].at.y).0, projected[k])
                     })
                     .collect();
-                Correspondences { rim, pairs }
+                let (edges, light, shading) = match photo {
+                    Some(photo) => {
+                        self.photo_correspondences(cam, terms, photo, &layers, &model_field, &world, &normals)
+                    }
+                    None => (Vec::new(), None, Vec::new()),
+                };
+                Correspondences { rim, pairs, edges, light, shading }
             })
             .collect()
+    }
+
+    /// Whether the photo terms are on.
+    fn uses_photo(&self) -> bool {
+        self.options.edge_weight > 0.0 || self.options.shading_weight > 0.0
+    }
+
+    /// The edge and shading correspondences of one view with a photo, from the
+    /// rendered layers of the body at θ_c (see the module docs).
+    #[allow(clippy::too_many_arguments)]
+    fn photo_correspondences(
+        &self,
+        cam: &Camera,
+        terms: &ViewTerms,
+        photo: &PhotoFields,
+        layers: &RenderedImages,
+        model_field: &SignedDistance,
+        world: &[Vector3<f64>],
+        normals: &[Vector3<f64>],
+    ) -> (Vec<VertexBias>, Option<Light>, Vec<VertexBias>) {
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let (Some(depth), Some(pixel_normals), Some(edge_pixels)) =
+            (layers.depth.as_ref(), layers.normals.as_ref(), layers.edges.as_ref())
+        else {
+            return (Vec::new(), None, Vec::new());
+        };
+        let pixel = |u: f64, v: f64| {
+            (u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h).then(|| v as usize * w + u as usize)
+        };
+        let covered = |k: usize| depth[k].is_finite();
+        // The light, from the photo's body pixels and the model's normals.
+        let camera_to_world = cam.rotation.transpose();
+        let world_normal = |k: usize| {
+            let n = pixel_normals[k];
+            camera_to_world * Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64)
+        };
+        let samples: Vec<(f64, Vector3<f64>)> = (0..w * h)
+            .step_by(2)
+            .filter(|&k| {
+                covered(k) && well_inside(&terms.field, model_field, (k % w) as f64 + 0.5, (k / w) as f64 + 0.5, 2.0)
+            })
+            .map(|k| (photo.intensity.values[k] as f64, world_normal(k)))
+            .collect();
+        let Some(light) = estimate_light(&samples) else { return (Vec::new(), None, Vec::new()) };
+        let covered_mask: Vec<bool> = depth.iter().map(|d| d.is_finite()).collect();
+        let predicted = predicted_shading(pixel_normals, &covered_mask, &camera_to_world, &light, w, h);
+        let mut edges = Vec::new();
+        if self.options.edge_weight > 0.0 {
+            // What the photo would be if it showed the model: its shading inside its
+            // silhouette, the photo outside. Its Canny edges give each model edge
+            // vertex the distance `b_i` it has at the truth.
+            // Only the body's box (and a margin beyond the truncation) matters.
+            let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+            for k in (0..w * h).filter(|&k| covered(k)) {
+                let (x, y) = (k % w, k / w);
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            }
+            let margin = self.options.edge_truncate_px.ceil() as usize + 8;
+            let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+            let (x1, y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+            if x0 > x1 || y0 > y1 {
+                return (Vec::new(), None, Vec::new());
+            }
+            let (cw, ch) = (x1 - x0 + 1, y1 - y0 + 1);
+            let composite: Vec<u8> = (0..cw * ch)
+                .map(|c| {
+                    let k = (y0 + c / cw) * w + x0 + c % cw;
+                    let v = if covered(k) { predicted.values[k] } else { photo.intensity.values[k] };
+                    (v * 255.0).round().clamp(0.0, 255.0) as u8
+                })
+                .collect();
+            let Ok(model_photo) = photo_fields(&composite, cw as u32, ch as u32) else {
+                return (Vec::new(), None, Vec::new());
+            };
+            let near_edge = |u: f64, v: f64| {
+                (-1..=1).any(|dj| {
+                    (-1..=1).any(|di| pixel(u + di as f64, v + dj as f64).is_some_and(|k| edge_pixels[k] > 0))
+                })
+            };
+            for (i, x) in world.iter().enumerate() {
+                let ray = (x - cam.position).normalize();
+                if normals[i].dot(&ray).abs() > 0.3 {
+                    continue;
+                }
+                let p = cam.project(x);
+                if p.z <= 0.0 || !near_edge(p.u, p.v) {
+                    continue;
+                }
+                // Occluded: something nearer covers the vertex's pixel.
+                if pixel(p.u, p.v).is_some_and(|k| covered(k) && (depth[k] as f64) < p.z - 0.01) {
+                    continue;
+                }
+                let bias = model_photo.edge_distance.sample(p.u - x0 as f64, p.v - y0 as f64).0;
+                if photo.edge_distance.sample(p.u, p.v).0 < self.options.edge_truncate_px
+                    && bias < self.options.edge_truncate_px
+                {
+                    edges.push((i, bias));
+                }
+            }
+        }
+        let stride = edges.len().div_ceil(self.options.edge_points.max(1)).max(1);
+        let edges: Vec<VertexBias> = edges.into_iter().step_by(stride).collect();
+        if self.options.shading_weight <= 0.0 {
+            return (edges, None, Vec::new());
+        }
+        let candidates: Vec<usize> = (0..world.len())
+            .filter(|&i| {
+                let p = cam.project(&world[i]);
+                p.z > 0.0
+                    && light.direction.dot(&normals[i]) > 0.05
+                    && pixel(p.u, p.v).is_some_and(|k| covered(k) && (depth[k] as f64 - p.z).abs() < 0.01)
+                    && well_inside(&terms.field, model_field, p.u, p.v, 3.0)
+            })
+            .collect();
+        let stride = candidates.len().div_ceil(self.options.shading_points.max(1)).max(1);
+        let shading = candidates
+            .into_iter()
+            .step_by(stride)
+            .map(|i| {
+                let p = cam.project(&world[i]);
+                let model_residual = predicted.sample(p.u, p.v).0 - light.ambient - light.direction.dot(&normals[i]);
+                (i, model_residual)
+            })
+            .collect();
+        (edges, Some(light), shading)
+    }
+
+    /// Unit normals of the world body at θ, when a view has shading vertices.
+    fn normals_if_shading(&self, world: &[Vector3<f64>], corr: &[Correspondences]) -> Vec<Vector3<f64>> {
+        if corr.iter().all(|c| c.shading.is_empty()) {
+            return Vec::new();
+        }
+        bodyshape_geometry::mesh::normal_sums(world, &self.body.triangles)
+            .into_iter()
+            .map(|m| m.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
+            .collect()
+    }
+
+    /// The edge residual `d − b` of a distance `d` (px) to the photo's edges, `b` the
+    /// vertex's distance at the truth; constant beyond the truncation; and whether
+    /// it is live.
+    fn edge_residual(&self, d: f64, b: f64) -> (f64, bool) {
+        let limit = self.options.edge_truncate_px;
+        if d >= limit { (limit - b, false) } else { (d - b, true) }
+    }
+
+    /// Weights of the edge and shading residuals.
+    fn photo_weights(&self) -> (f64, f64) {
+        (
+            self.weight() * self.options.edge_weight,
+            self.options.shading_weight / (self.options.shading_sigma.powi(2) * self.options.correlation),
+        )
     }
 
     /// The energy's terms at θ for fixed correspondences.
@@ -363,7 +634,25 @@ impl<'a> Problem<'a> {
         let w = self.weight();
         let limit = self.options.truncate_px;
         let mut t = Terms::default();
+        let normals = self.normals_if_shading(&world, corr);
+        let (we, ws) = self.photo_weights();
         for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
+            if let Some(photo) = &terms.photo {
+                for &(i, b) in &c.edges {
+                    let p = view.camera.project(&world[i]);
+                    t.edges += 0.5 * we * self.edge_residual(photo.edge_distance.sample(p.u, p.v).0, b).0.powi(2);
+                }
+                if let Some(light) = &c.light {
+                    for &(i, bias) in &c.shading {
+                        let p = view.camera.project(&world[i]);
+                        let r = photo.intensity.sample(p.u, p.v).0
+                            - light.ambient
+                            - light.direction.dot(&normals[i])
+                            - bias;
+                        t.shading += 0.5 * ws * r * r;
+                    }
+                }
+            }
             for &(i, bias) in &c.rim {
                 let p = view.camera.project(&world[i]);
                 let (s, _) = terms.field.sample(p.u, p.v);
@@ -405,7 +694,66 @@ impl<'a> Problem<'a> {
         let limit = self.options.truncate_px;
         let live_params = if self.options.refine_pose { theta.len() } else { self.body.components() + PLACEMENT };
         let mut rows = Vec::new();
+        let normals = self.normals_if_shading(&world, corr);
+        let (we, ws) = self.photo_weights();
+        let vertex_triangles =
+            if normals.is_empty() { Vec::new() } else { vertex_triangles(&self.body.triangles, world.len()) };
+        // Jacobians of the photo terms' vertices and, for the shading normals, of their
+        // one-rings: computed once, in parallel.
+        let mut needed: Vec<usize> = corr.iter().flat_map(|c| c.edges.iter().map(|e| e.0)).collect();
+        for c in corr {
+            for &(i, _) in &c.shading {
+                needed.extend(
+                    vertex_triangles[i].iter().flat_map(|&t| self.body.triangles[t as usize].map(|v| v as usize)),
+                );
+            }
+        }
+        needed.sort_unstable();
+        needed.dedup();
+        let jacobians: std::collections::HashMap<usize, Vec<Vector3<f64>>> =
+            needed.par_iter().map(|&i| (i, self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]))).collect();
+        let jacobian = |i: usize| -> &[Vector3<f64>] { jacobians.get(&i).map_or(&[], |j| j.as_slice()) };
         for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
+            if let Some(photo) = &terms.photo {
+                let (swe, sws) = (we.sqrt(), ws.sqrt());
+                for &(i, b) in &c.edges {
+                    let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
+                    let (d, grad) = photo.edge_distance.sample(uv.x, uv.y);
+                    let (r, live) = self.edge_residual(d, b);
+                    let jac = if live {
+                        let g = dq.transpose() * grad;
+                        jacobian(i)
+                            .iter()
+                            .enumerate()
+                            .map(|(p, col)| if p < live_params { swe * g.dot(col) } else { 0.0 })
+                            .collect()
+                    } else {
+                        vec![0.0; theta.len()]
+                    };
+                    rows.push((swe * r, jac));
+                }
+                if let Some(light) = &c.light {
+                    for &(i, bias) in &c.shading {
+                        let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
+                        let (intensity, grad) = photo.intensity.sample(uv.x, uv.y);
+                        let r = intensity - light.ambient - light.direction.dot(&normals[i]) - bias;
+                        let g = dq.transpose() * grad;
+                        let cols = jacobian(i);
+                        let dn = normal_jacobian(i, &world, &self.body.triangles, &vertex_triangles, &jacobian);
+                        let jac = cols
+                            .iter()
+                            .zip(&dn)
+                            .enumerate()
+                            .map(
+                                |(p, (col, dn))| {
+                                    if p < live_params { sws * (g.dot(col) - light.direction.dot(dn)) } else { 0.0 }
+                                },
+                            )
+                            .collect();
+                        rows.push((sws * r, jac));
+                    }
+                }
+            }
             let row = |i: usize, direction: &Vector2<f64>| -> Vec<f64> {
                 let (_, dq) = project_with_jacobian(&view.camera, &world[i]);
                 let g = dq.transpose() * direction;
@@ -499,6 +847,49 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// The triangles around each of `vertex_count` vertices.
+fn vertex_triangles(triangles: &[[u32; 3]], vertex_count: usize) -> Vec<Vec<u32>> {
+    let mut around = vec![Vec::new(); vertex_count];
+    for (t, tri) in triangles.iter().enumerate() {
+        for &i in tri {
+            around[i as usize].push(t as u32);
+        }
+    }
+    around
+}
+
+/// `∂n_i/∂θ` `[P]` of vertex i's unit normal `n = m/‖m‖`, `m = Σ_t (b − a) × (c − a)`
+/// over its triangles: `∂m = Σ_t (∂b − ∂a) × (c − a) + (b − a) × (∂c − ∂a)` and
+/// `∂n = (I − n nᵀ) ∂m / ‖m‖`, from the corners' Jacobians `jacobian(v)` `[P]`.
+fn normal_jacobian<'j>(
+    i: usize,
+    world: &[Vector3<f64>],
+    triangles: &[[u32; 3]],
+    vertex_triangles: &[Vec<u32>],
+    jacobian: &dyn Fn(usize) -> &'j [Vector3<f64>],
+) -> Vec<Vector3<f64>> {
+    let mut m = Vector3::zeros();
+    let mut dm: Vec<Vector3<f64>> = Vec::new();
+    for &t in &vertex_triangles[i] {
+        let [a, b, c] = triangles[t as usize].map(|v| v as usize);
+        let (ab, ac) = (world[b] - world[a], world[c] - world[a]);
+        m += ab.cross(&ac);
+        let (ja, jb, jc) = (jacobian(a), jacobian(b), jacobian(c));
+        if dm.is_empty() {
+            dm = vec![Vector3::zeros(); ja.len()];
+        }
+        for (p, d) in dm.iter_mut().enumerate() {
+            *d += (jb[p] - ja[p]).cross(&ac) + ab.cross(&(jc[p] - ja[p]));
+        }
+    }
+    let len = m.norm();
+    if len <= 0.0 {
+        return dm.iter().map(|_| Vector3::zeros()).collect();
+    }
+    let n = m / len;
+    dm.iter().map(|d| (d - n * n.dot(d)) / len).collect()
+}
+
 /// For each image outline point, the index of the nearest rim projection within
 /// `limit` px (a uniform grid of `limit`-sized cells).
 fn nearest_pairs(outline: &[OutlinePoint], projected: &[Vector2<f64>], limit: f64) -> Vec<(usize, usize)> {
@@ -548,61 +939,111 @@ pub fn refine(
     let mut theta = body.initial_theta(beta);
     let root_reference = body.root_world(&theta).0;
     let mut pose_change = vec![0.0; 3 * body.joints.len()];
+    // Coarse to fine: the silhouettes on an image pyramid, halving the resolution per
+    // level, then at full resolution; the photo terms (non-convex far from the
+    // answer) join last. Each phase runs until it converges.
+    let photo =
+        images.views.iter().any(|v| v.photo.is_some()) && (options.edge_weight > 0.0 || options.shading_weight > 0.0);
+    let silhouettes = RefineOptions { edge_weight: 0.0, shading_weight: 0.0, ..options.clone() };
+    let mut pyramid: Vec<(Images, f64)> = Vec::new();
+    for level in 1..options.pyramid_levels.max(1) {
+        let coarser = pyramid.last().map_or(images, |l| &l.0).halved()?;
+        pyramid.push((coarser, 0.5f64.powi(level as i32)));
+    }
+    let mut phases: Vec<(&Images, RefineOptions)> = pyramid
+        .iter()
+        .rev()
+        .map(|(level, scale)| {
+            // A pixel is `1/scale` full pixels: the same outline noise is `scale` px,
+            // and neighbouring residuals are that much less correlated.
+            let o = RefineOptions {
+                sigma_px: options.sigma_px * scale,
+                correlation: (options.correlation * scale).max(1.0),
+                truncate_px: options.truncate_px * scale,
+                ..silhouettes.clone()
+            };
+            (level, o)
+        })
+        .collect();
+    if photo {
+        phases.push((images, silhouettes));
+    }
+    phases.push((images, options.clone()));
+    let mut phase = 0;
+    let (mut images, mut current) = (phases[0].0, phases[0].1.clone());
     let (mut corr, mut energy) = {
-        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), options.clone())?
+        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
             .with_root_reference(root_reference);
         let corr = problem.correspondences(&theta);
         let e = problem.terms(&theta, &corr).total();
         (corr, e)
     };
     let mut iterations = 0;
-    for _ in 0..options.iterations {
-        iterations += 1;
-        let step = Problem::new(&body, images, mean, cov, pose_change.clone(), options.clone())?
-            .with_root_reference(root_reference)
-            .step(&theta, &corr, energy);
-        let Some((next, _)) = step else { break };
-        let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
-        // Re-linearise at the new pose (a true rebuild), keeping the body's centroid
-        // where the step put it.
-        let rebuilt = next[o..].iter().any(|w| *w != 0.0).then(|| {
-            let predicted = body.world(&next);
-            let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
-            let mut t = b.initial_theta(&next[..k]);
-            t[k..o].copy_from_slice(&next[k..o]);
-            let now = b.world(&t);
-            let shift =
-                (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>()) / now.len().max(1) as f64;
-            for a in 0..3 {
-                t[k + a] += shift[a];
+    let mut phase_iterations = 0;
+    loop {
+        let converged = phase_iterations >= options.iterations || {
+            iterations += 1;
+            phase_iterations += 1;
+            match Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
+                .with_root_reference(root_reference)
+                .step(&theta, &corr, energy)
+            {
+                None => true,
+                Some((next, _)) => {
+                    let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
+                    // Re-linearise at the new pose (a true rebuild), keeping the body's
+                    // centroid where the step put it.
+                    let rebuilt = next[o..].iter().any(|w| *w != 0.0).then(|| {
+                        let predicted = body.world(&next);
+                        let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
+                        let mut t = b.initial_theta(&next[..k]);
+                        t[k..o].copy_from_slice(&next[k..o]);
+                        let now = b.world(&t);
+                        let shift = (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>())
+                            / now.len().max(1) as f64;
+                        for a in 0..3 {
+                            t[k + a] += shift[a];
+                        }
+                        (b, t)
+                    });
+                    let (next_corr, next_energy, next_theta) = {
+                        let (b, t) = match &rebuilt {
+                            Some((b, t)) => (b, t.clone()),
+                            None => (&body, next.clone()),
+                        };
+                        let problem = Problem::new(b, images, mean, cov, change.clone(), current.clone())?
+                            .with_root_reference(root_reference);
+                        let c = problem.correspondences(&t);
+                        let e = problem.terms(&t, &c).total();
+                        (c, e, t)
+                    };
+                    if next_energy >= energy {
+                        true
+                    } else {
+                        let relative = (energy - next_energy) / energy.max(1e-12);
+                        if let Some((b, _)) = rebuilt {
+                            body = b;
+                        }
+                        pose_change = change;
+                        theta = next_theta;
+                        corr = next_corr;
+                        energy = next_energy;
+                        relative < options.tolerance
+                    }
+                }
             }
-            (b, t)
-        });
-        let (next_corr, next_energy, next_theta) = {
-            let (b, t) = match &rebuilt {
-                Some((b, t)) => (b, t.clone()),
-                None => (&body, next.clone()),
-            };
-            let problem = Problem::new(b, images, mean, cov, change.clone(), options.clone())?
-                .with_root_reference(root_reference);
-            let c = problem.correspondences(&t);
-            let e = problem.terms(&t, &c).total();
-            (c, e, t)
         };
-        if next_energy >= energy {
-            break;
+        if !converged {
+            continue;
         }
-        let relative = (energy - next_energy) / energy.max(1e-12);
-        if let Some((b, _)) = rebuilt {
-            body = b;
-        }
-        pose_change = change;
-        theta = next_theta;
-        corr = next_corr;
-        energy = next_energy;
-        if relative < options.tolerance {
-            break;
-        }
+        phase += 1;
+        let Some(next) = phases.get(phase) else { break };
+        phase_iterations = 0;
+        (images, current) = (next.0, next.1.clone());
+        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
+            .with_root_reference(root_reference);
+        corr = problem.correspondences(&theta);
+        energy = problem.terms(&theta, &corr).total();
     }
     let problem =
         Problem::new(&body, images, mean, cov, pose_change, options.clone())?.with_root_reference(root_reference);
