@@ -991,12 +991,29 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "min": ious.iter().copied().fold(f64::INFINITY, f64::min),
                     "fraction_at_least_0.98": ious.iter().filter(|&&x| x >= 0.98).count() as f64 / ious.len().max(1) as f64,
                 });
+                let summary = |v: &[f64]| {
+                    serde_json::json!({
+                        "mean": v.iter().sum::<f64>() / v.len().max(1) as f64,
+                        "min": v.iter().copied().fold(f64::INFINITY, f64::min),
+                        "fraction_at_least_0.98": v.iter().filter(|&&x| x >= 0.98).count() as f64 / v.len().max(1) as f64,
+                    })
+                };
                 let clean: Vec<f64> = refined.iter().flat_map(|r| r.4.iter().copied()).collect();
-                row["iou_vs_true_silhouette"] = serde_json::json!({
-                    "mean": clean.iter().sum::<f64>() / clean.len().max(1) as f64,
-                    "min": clean.iter().copied().fold(f64::INFINITY, f64::min),
-                    "fraction_at_least_0.98": clean.iter().filter(|&&x| x >= 0.98).count() as f64 / clean.len().max(1) as f64,
-                });
+                row["iou_vs_true_silhouette"] = summary(&clean);
+                // In the rig's order, as the views were fitted.
+                let fitted_names: Vec<&String> = test
+                    .first()
+                    .map(|t| t.params.rig.views.iter().map(|v| &v.0).filter(|n| views.contains(n)).collect())
+                    .unwrap_or_default();
+                row["iou_vs_true_silhouette_by_view"] = fitted_names
+                    .iter()
+                    .enumerate()
+                    .map(|(v, name)| {
+                        let per: Vec<f64> = refined.iter().filter_map(|r| r.4.get(v).copied()).collect();
+                        (name.to_string(), summary(&per))
+                    })
+                    .collect::<serde_json::Map<_, _>>()
+                    .into();
                 row["improved_fraction"] = serde_json::json!(improved);
                 let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();
                 row["iou_of_truth"] = serde_json::json!({
