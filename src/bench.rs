@@ -132,18 +132,17 @@ pub fn run(
                 })
                 .collect();
             let (k, joints) = (scape.components(), scape.body.skeleton.len());
-            let t = time(n.min(5), || {
-                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return };
+            // Features, regression and refinement against `fit_views`; β[0] to the sink.
+            let estimate = |fit_views: &[bodyshape_fit::View]| -> f64 {
+                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return 0.0 };
                 let mut prediction = reg.predict(&f.values);
                 crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&f));
                 let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
-                let Ok(images) = bodyshape_fit::Images::new(fit_views.clone()) else { return };
-                if let Ok(fit) =
-                    bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
-                {
-                    sink += fit.beta[0];
-                }
-            });
+                let Ok(images) = bodyshape_fit::Images::new(fit_views.to_vec()) else { return 0.0 };
+                bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
+                    .map_or(0.0, |fit| fit.beta[0])
+            };
+            let t = time(n.min(5), || sink += estimate(&fit_views));
             regression.insert("estimate_two_views".into(), summary(t));
             // The same from photos (shaded RGB over a textured background) with the
             // edge and shading terms.
@@ -155,18 +154,7 @@ pub fn run(
                     bodyshape_fit::View { photo, ..v.clone() }
                 })
                 .collect();
-            let t = time(n.min(5), || {
-                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return };
-                let mut prediction = reg.predict(&f.values);
-                crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&f));
-                let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
-                let Ok(images) = bodyshape_fit::Images::new(photo_views.clone()) else { return };
-                if let Ok(fit) =
-                    bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
-                {
-                    sink += fit.beta[0];
-                }
-            });
+            let t = time(n.min(5), || sink += estimate(&photo_views));
             regression.insert("estimate_two_views_photo_terms".into(), summary(t));
         }
         // Reshape one 600×1000 photo by +10 kg: fit (front regressor + refinement),

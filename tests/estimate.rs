@@ -257,19 +257,16 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
     assert!(o.status.success(), "{}", stderr(&o));
     let d = dir.join("d/000000");
     let (photo, plate, cams) = (d.join("photo_front.png"), d.join("plate_front.png"), d.join("cameras.json"));
+    // Estimates from the photo and its plate into `out`, with `extra` arguments.
+    let estimate = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["estimate", "--front", s(&photo), "--front-bg", s(&plate), "--cameras", s(&cams)];
+        args.extend_from_slice(extra);
+        args.extend(["--out", s(out)]);
+        let o = bodyshape(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
     let out = dir.join("est");
-    let ok = bodyshape(&[
-        "estimate",
-        "--front",
-        s(&photo),
-        "--front-bg",
-        s(&plate),
-        "--cameras",
-        s(&cams),
-        "--out",
-        s(&out),
-    ]);
-    assert!(ok.status.success(), "{}", stderr(&ok));
+    estimate(&out, &[]);
     // The mask background subtraction made is the one used, and it matches the render's.
     let used = image::open(out.join("mask_front.png")).expect("mask").to_luma8();
     let truth = image::open(d.join("mask_front.png")).expect("mask").to_luma8();
@@ -282,19 +279,7 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
     // With the edge and shading terms: the result says they were used, and the body
     // keeps its measured height within 1 cm of the silhouette-only estimate's.
     let with_terms = dir.join("terms");
-    let o = bodyshape(&[
-        "estimate",
-        "--front",
-        s(&photo),
-        "--front-bg",
-        s(&plate),
-        "--cameras",
-        s(&cams),
-        "--photo-terms",
-        "--out",
-        s(&with_terms),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    estimate(&with_terms, &["--photo-terms"]);
     let read = |p: &std::path::Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(p.join("result.json")).expect("result")).expect("json")
     };

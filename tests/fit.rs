@@ -76,11 +76,22 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
     theta[k + 3] += 0.01;
     theta[o + 14] += 0.03;
     theta[o + 1] -= 0.02;
-    let corr = p.correspondences(&theta);
-    let g = p.gradient(&theta, &corr);
-    for c in [0, 1, 5, k, k + 1, k + 2, k + 3, o, o + 1, o + 14, o + 19, o + 26] {
+    assert_gradient_matches_differences(
+        &p,
+        &theta,
+        &[0, 1, 5, k, k + 1, k + 2, k + 3, o, o + 1, o + 14, o + 19, o + 26],
+    );
+}
+
+/// The analytic gradient at θ against central differences of the energy, for the
+/// parameters `which`, correspondences held fixed (steps 10⁻⁵ for β, 10⁻⁷ else).
+fn assert_gradient_matches_differences(p: &Problem, theta: &[f64], which: &[usize]) {
+    let k = p.body.components();
+    let corr = p.correspondences(theta);
+    let g = p.gradient(theta, &corr);
+    for &c in which {
         let h = if c < k { 1e-5 } else { 1e-7 };
-        let (mut a, mut b) = (theta.clone(), theta.clone());
+        let (mut a, mut b) = (theta.to_vec(), theta.to_vec());
         a[c] += h;
         b[c] -= h;
         let fd = (p.terms(&a, &corr).total() - p.terms(&b, &corr).total()) / (2.0 * h);
@@ -196,20 +207,7 @@ fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
     theta[k] += 0.004;
     theta[k + 3] += 0.01;
     theta[o + 14] += 0.03;
-    let corr = p.correspondences(&theta);
-    let g = p.gradient(&theta, &corr);
-    for c in [0, 1, 5, k, k + 1, k + 3, o, o + 1, o + 14, o + 19, o + 26] {
-        let h = if c < k { 1e-5 } else { 1e-7 };
-        let (mut a, mut b) = (theta.clone(), theta.clone());
-        a[c] += h;
-        b[c] -= h;
-        let fd = (p.terms(&a, &corr).total() - p.terms(&b, &corr).total()) / (2.0 * h);
-        assert!(
-            (fd - g[c]).abs() <= 2e-3 * fd.abs().max(g[c].abs()) + 1e-2,
-            "∂E/∂θ[{c}]: analytic {} vs FD {fd}",
-            g[c]
-        );
-    }
+    assert_gradient_matches_differences(&p, &theta, &[0, 1, 5, k, k + 1, k + 3, o, o + 1, o + 14, o + 19, o + 26]);
 }
 
 #[test]
