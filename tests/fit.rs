@@ -103,25 +103,31 @@ fn assert_gradient_matches_differences(p: &Problem, theta: &[f64], which: &[usiz
     }
 }
 
+/// A start off the truth of `params`: β one prior standard deviation off along the
+/// first components; the arms 6° and an elbow 8° off; 2 cm off in place.
+fn perturbed(params: &sample::SampleParams) -> (Vec<f64>, bodyshape_body::Pose) {
+    let model = common::scape();
+    let sk = &model.body.skeleton;
+    let k = model.components();
+    let mut beta = params.beta.clone().expect("PCA sample");
+    for c in 0..6 {
+        beta[c] += model.shape.prior_covariance[c * k + c].sqrt() * if c % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    let mut pose = params.pose.clone();
+    let rot = |axis: Vector3<f64>, deg: f64| nalgebra::UnitQuaternion::from_scaled_axis(axis * deg.to_radians());
+    pose.rotate(sk.index("shoulder_l").expect("joint"), rot(Vector3::z(), 6.0));
+    pose.rotate(sk.index("shoulder_r").expect("joint"), rot(Vector3::z(), 6.0));
+    pose.rotate(sk.index("elbow_l").expect("joint"), rot(Vector3::x(), 8.0));
+    pose.root_translation += Vector3::new(0.02, 0.0, -0.02);
+    (beta, pose)
+}
+
 #[test]
 fn a_perturbed_truth_is_recovered() {
     let model = common::scape();
-    let sk = &model.body.skeleton;
     for index in [1, 2] {
         let (params, images, _, _, world) = setup(index);
-        // β one prior standard deviation off along the first components; the arms
-        // 6° and an elbow 8° off; 2 cm off in place.
-        let k = model.components();
-        let mut beta = params.beta.clone().expect("PCA sample");
-        for c in 0..6 {
-            beta[c] += model.shape.prior_covariance[c * k + c].sqrt() * if c % 2 == 0 { 1.0 } else { -1.0 };
-        }
-        let mut pose = params.pose.clone();
-        let rot = |axis: Vector3<f64>, deg: f64| nalgebra::UnitQuaternion::from_scaled_axis(axis * deg.to_radians());
-        pose.rotate(sk.index("shoulder_l").expect("joint"), rot(Vector3::z(), 6.0));
-        pose.rotate(sk.index("shoulder_r").expect("joint"), rot(Vector3::z(), 6.0));
-        pose.rotate(sk.index("elbow_l").expect("joint"), rot(Vector3::x(), 8.0));
-        pose.root_translation += Vector3::new(0.02, 0.0, -0.02);
+        let (beta, pose) = perturbed(&params);
         let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
         let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
         let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
@@ -213,18 +219,8 @@ fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
 #[test]
 fn a_perturbed_truth_is_recovered_from_photos() {
     let model = common::scape();
-    let sk = &model.body.skeleton;
     let (params, images, _, _, world, _) = setup_photo(1);
-    let k = model.components();
-    let mut beta = params.beta.clone().expect("PCA sample");
-    for c in 0..6 {
-        beta[c] += model.shape.prior_covariance[c * k + c].sqrt() * if c % 2 == 0 { 1.0 } else { -1.0 };
-    }
-    let mut pose = params.pose.clone();
-    let rot = |axis: Vector3<f64>, deg: f64| nalgebra::UnitQuaternion::from_scaled_axis(axis * deg.to_radians());
-    pose.rotate(sk.index("shoulder_l").expect("joint"), rot(Vector3::z(), 6.0));
-    pose.rotate(sk.index("elbow_l").expect("joint"), rot(Vector3::x(), 8.0));
-    pose.root_translation += Vector3::new(0.02, 0.0, -0.02);
+    let (beta, pose) = perturbed(&params);
     let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
     let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
     let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
