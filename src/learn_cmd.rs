@@ -93,6 +93,10 @@ pub struct EvalArgs {
     /// without the edge and shading terms.
     #[arg(long)]
     pub no_photo_terms: bool,
+    /// With --input photo: light each sample by a random light and skin tone
+    /// (`synth::sample::lighting`) instead of the default light.
+    #[arg(long)]
+    pub random_lighting: bool,
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1)]
     pub pyramid_levels: usize,
@@ -224,6 +228,14 @@ pub struct Example {
     pub feature_seconds: f64,
 }
 
+/// What a dataset shows the estimate: rendered masks, or photos (segmented
+/// automatically) lit by the default or a random light ([`sample::lighting`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pictures {
+    Masks,
+    Photos { random_lighting: bool },
+}
+
 /// Features of samples `0..n` of dataset `seed` in every view of `rig`, the masks
 /// perturbed by `noise` (seeded by the sample) when given.
 fn dataset(
@@ -233,9 +245,11 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: bool,
-    photo: bool,
+    pictures: Pictures,
 ) -> Result<Vec<Example>> {
-    let config = SamplerConfig { rig: rig.clone(), camera_jitter, ..SamplerConfig::default() };
+    let photo = pictures != Pictures::Masks;
+    let random_lighting = pictures == Pictures::Photos { random_lighting: true };
+    let config = SamplerConfig { rig: rig.clone(), camera_jitter, random_lighting, ..SamplerConfig::default() };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
     let progress = indicatif::ProgressBar::new(n).with_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
@@ -317,9 +331,15 @@ fn segmented_photos(
 
 /// The photo inputs of one sample, rendered again (for refinement) as [`dataset`]
 /// with photos made them: per view, the segmented mask and the photo's intensity.
-pub fn sample_photos(model: &ScapeModel, params: &SampleParams, seed: u64) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
+pub fn sample_photos(
+    model: &ScapeModel,
+    params: &SampleParams,
+    seed: u64,
+    random_lighting: bool,
+) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
     let mesh = sample::body(model, params).mesh;
-    let lighting = bodyshape_synth::render::Lighting::default();
+    let config = SamplerConfig { random_lighting, ..SamplerConfig::default() };
+    let lighting = sample::lighting(&config, seed, params.index);
     let background = bodyshape_synth::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(params.index));
     let images = params
         .rig
@@ -583,7 +603,7 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, false)?;
+    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, Pictures::Masks)?;
     let k = model.components();
     let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
@@ -805,7 +825,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     );
     let photo = args.input == "photo";
     let noise = (!args.clean && !photo).then(MaskNoise::default);
-    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, photo)?;
+    let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
+    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, pictures)?;
     let segmentation_failures = args.n as usize - test.len();
     if photo {
         eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);
@@ -899,7 +920,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let (beta0, pose0) = split_targets(&prediction, k, joints);
                         let params = &test[i].params;
                         let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
-                            sample_photos(model, params, args.seed)
+                            sample_photos(model, params, args.seed, args.random_lighting)
                                 .context("photo segmentation")?
                                 .into_iter()
                                 .map(|(mask, gray)| (mask, (!args.no_photo_terms).then_some(gray)))
@@ -982,6 +1003,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": !args.clean && !photo,
                     "photo_terms": photo && !args.no_photo_terms,
+                    "random_lighting": photo && args.random_lighting,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));

@@ -121,7 +121,13 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let body = crate::cli::load_model(body_model)?;
     let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
-    let config = SamplerConfig { shape, wide_poses: args.wide_poses, camera_jitter: args.camera_jitter, rig };
+    let config = SamplerConfig {
+        shape,
+        wide_poses: args.wide_poses,
+        camera_jitter: args.camera_jitter,
+        rig,
+        random_lighting: false,
+    };
     // The body must be in front of every camera: check the average body once.
     let probe = sample::body(
         &model,

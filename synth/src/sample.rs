@@ -31,12 +31,41 @@ pub struct SamplerConfig {
     pub wide_poses: bool,
     pub camera_jitter: bool,
     pub rig: Rig,
+    /// Photos lit by a random light and skin ([`lighting`]) instead of the default.
+    pub random_lighting: bool,
 }
 
 impl Default for SamplerConfig {
     fn default() -> Self {
-        Self { shape: ShapeSource::Pca, wide_poses: false, camera_jitter: false, rig: Rig::default_rig() }
+        Self {
+            shape: ShapeSource::Pca,
+            wide_poses: false,
+            camera_jitter: false,
+            rig: Rig::default_rig(),
+            random_lighting: false,
+        }
     }
+}
+
+/// The lighting of sample `index` of dataset `seed`: the default, or with
+/// `config.random_lighting` a light from the upper front half (azimuth −60° to +100°
+/// from +z toward +x, elevation 15°–65°), ambient 0.15–0.45 and a skin albedo from
+/// dark to light (the default's, scaled by 0.35–1.1, each channel ±8%). Its own
+/// random stream: the same body, pose and cameras either way.
+pub fn lighting(config: &SamplerConfig, seed: u64, index: u64) -> crate::render::Lighting {
+    if !config.random_lighting {
+        return crate::render::Lighting::default();
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index).wrapping_add(0x11_6417),
+    );
+    let deg = PI / 180.0;
+    let (azimuth, elevation) = (uniform(&mut rng, -60.0, 100.0) * deg, uniform(&mut rng, 15.0, 65.0) * deg);
+    let direction = Vector3::new(elevation.cos() * azimuth.sin(), elevation.sin(), elevation.cos() * azimuth.cos());
+    let tone = uniform(&mut rng, 0.35, 1.1);
+    let base = crate::render::Lighting::default().albedo;
+    let albedo = base.map(|a| (a * tone * uniform(&mut rng, 0.92, 1.08)).clamp(0.02, 1.0));
+    crate::render::Lighting { direction, ambient: uniform(&mut rng, 0.15, 0.45), albedo }
 }
 
 /// The parameters of one sample.
@@ -205,7 +234,7 @@ pub fn stream<'a>(
         let i = i as u64;
         let params = draw(model, config, seed, i);
         let mesh = body(model, &params).mesh;
-        let lighting = crate::render::Lighting::default();
+        let lighting = lighting(config, seed, i);
         let background = crate::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(i));
         let images = params
             .rig
@@ -215,4 +244,25 @@ pub fn stream<'a>(
             .collect();
         (params, images)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_lighting_is_seeded_varied_and_from_above() {
+        let off = SamplerConfig::default();
+        assert_eq!(lighting(&off, 3, 7).direction, crate::render::Lighting::default().direction);
+        let on = SamplerConfig { random_lighting: true, ..SamplerConfig::default() };
+        let lights: Vec<_> = (0..50).map(|i| lighting(&on, 3, i)).collect();
+        for l in &lights {
+            assert!((l.direction.norm() - 1.0).abs() < 1e-12 && l.direction.y > 0.25, "{l:?}");
+            assert!((0.15..=0.45).contains(&l.ambient) && l.albedo.iter().all(|a| (0.0..=1.0).contains(a)));
+        }
+        assert_eq!(lighting(&on, 3, 7).direction, lights[7].direction, "seeded");
+        let spread = lights.iter().map(|l| l.direction.x).fold(f64::NEG_INFINITY, f64::max)
+            - lights.iter().map(|l| l.direction.x).fold(f64::INFINITY, f64::min);
+        assert!(spread > 0.8, "directions vary: x spread {spread}");
+    }
 }
