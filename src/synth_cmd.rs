@@ -6,7 +6,7 @@ use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
-use bodyshape_synth::render::{Background, Images, Layer, Lighting, render};
+use bodyshape_synth::render::{Background, Images, Layer, render};
 use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -49,6 +49,10 @@ pub struct SynthArgs {
     /// Jitter camera distance, height and tilt per sample.
     #[arg(long)]
     pub camera_jitter: bool,
+    /// Light each sample's shading and photos by its own random light and skin tone
+    /// (seeded; `synth::sample::lighting`) instead of the default light.
+    #[arg(long)]
+    pub random_lighting: bool,
     /// Photo background: flat, gradient or texture.
     #[arg(long, default_value = "texture")]
     pub background: String,
@@ -126,7 +130,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         wide_poses: args.wide_poses,
         camera_jitter: args.camera_jitter,
         rig,
-        random_lighting: false,
+        random_lighting: args.random_lighting,
     };
     // The body must be in front of every camera: check the average body once.
     let probe = sample::body(
@@ -318,7 +322,12 @@ fn write_sample(
             _ => Background::Texture(args.seed.wrapping_mul(31).wrapping_add(params.index)),
         };
         for (name, cam) in &params.rig.views {
-            let img = render(&body.mesh, cam, layers, &Lighting::default(), bg);
+            let lighting = sample::lighting(
+                &SamplerConfig { random_lighting: args.random_lighting, ..SamplerConfig::default() },
+                args.seed,
+                params.index,
+            );
+            let img = render(&body.mesh, cam, layers, &lighting, bg);
             write_images(&tmp, name, &img)?;
             if layers.contains(&Layer::Photo) {
                 // The background plate: the same camera with nobody in front of it.
