@@ -43,6 +43,43 @@ impl Field {
         Ok(Self { width: width as usize, height: height as usize, values })
     }
 
+    /// [`Field::of_mask`] computed only within `margin` px of the body's bounding box,
+    /// where it is exact (the box's border ring is background, so no nearest pixel
+    /// lies outside it); beyond, the value is ½ − (distance to the box + `margin`),
+    /// a bound on the true value's size. Far cheaper when the body is small in the frame.
+    pub fn of_mask_near(mask: &[u8], width: u32, height: u32, margin: usize) -> Result<Self, MaskError> {
+        let (w, h) = (width as usize, height as usize);
+        if mask.len() != w * h {
+            return Err(MaskError::Size { got: mask.len(), width, height });
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (k, _) in mask.iter().enumerate().filter(|(_, m)| **m > 127) {
+            let (x, y) = (k % w, k / w);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+        if x0 == usize::MAX {
+            return Err(MaskError::Empty);
+        }
+        let (cx0, cy0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+        let (cx1, cy1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+        let (cw, ch) = (cx1 - cx0 + 1, cy1 - cy0 + 1);
+        let crop: Vec<u8> = (cy0..=cy1).flat_map(|y| mask[y * w + cx0..=y * w + cx1].iter().copied()).collect();
+        let inner = Self::of_mask(&crop, cw as u32, ch as u32)?;
+        let mut values = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                values[y * w + x] = if (cx0..=cx1).contains(&x) && (cy0..=cy1).contains(&y) {
+                    inner.values[(y - cy0) * cw + (x - cx0)]
+                } else {
+                    let dx = cx0.saturating_sub(x).max(x.saturating_sub(cx1)) as f32;
+                    let dy = cy0.saturating_sub(y).max(y.saturating_sub(cy1)) as f32;
+                    0.5 - ((dx * dx + dy * dy).sqrt() + margin as f32)
+                };
+            }
+        }
+        Ok(Self { width: w, height: h, values })
+    }
+
     /// Bilinear value and gradient (px, px/px) at image point `(u, v)` (pixel
     /// centres at half-integers); clamped at the border.
     pub fn sample(&self, u: f64, v: f64) -> (f64, Vector2<f64>) {
@@ -90,4 +127,48 @@ pub fn outline_points(
             })
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two blobs in a 120 × 90 frame, one touching the top border.
+    fn mask() -> Vec<u8> {
+        let (w, h) = (120usize, 90usize);
+        let mut m = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let a = (x as f64 - 50.0).powi(2) / 400.0 + (y as f64 - 40.0).powi(2) / 100.0 < 1.0;
+                let b = (70..80).contains(&x) && y < 12;
+                if a || b {
+                    m[y * w + x] = 255;
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn the_field_near_the_body_is_the_full_one_there() {
+        let m = mask();
+        let full = Field::of_mask(&m, 120, 90).expect("field");
+        let margin = 6;
+        let near = Field::of_mask_near(&m, 120, 90, margin).expect("field");
+        // Body box: x 31..=79, y 0..=49; exact within the margin around it.
+        let mut compared = 0;
+        for y in 0..90usize {
+            for x in 0..120usize {
+                let (f, n) = (full.values[y * 120 + x], near.values[y * 120 + x]);
+                if (25..=85).contains(&x) && y <= 55 {
+                    assert!((f - n).abs() < 1e-5, "({x}, {y}): {f} vs {n}");
+                    compared += 1;
+                } else {
+                    assert!(n >= f - 1e-5 && n < -(margin as f32), "({x}, {y}): {n} vs true {f}");
+                }
+            }
+        }
+        assert!(compared > 3000);
+        assert!(Field::of_mask_near(&vec![0; 120 * 90], 120, 90, 6).is_err());
+    }
 }

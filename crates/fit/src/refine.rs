@@ -25,7 +25,8 @@
 //! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad)] of a [`LinearBody`].
 //! For fixed rim sets and correspondences the energy is smooth and its gradient
 //! analytic (projection Jacobians × `∂X/∂θ`). [`refine`] re-linearises the body (a
-//! true SCAPE rebuild at the new pose) after every step.
+//! true SCAPE rebuild at the new pose) once a step has turned a joint more than
+//! [`RefineOptions::relinearise_rad`] from the linearised pose.
 
 use crate::image_terms::{OutlinePoint, SignedDistance, outline_points};
 use crate::linear_body::{LinearBody, PLACEMENT};
@@ -94,6 +95,18 @@ pub struct RefineOptions {
     /// (40 two-view cases, noisy masks) two levels gave 2.53 mm vertex error against
     /// 2.36 mm, in 1.08 s against 0.87 s, and the same convergence from 2σ (95%).
     pub pyramid_levels: usize,
+    /// Outer iterations a phase goes on after one that did not lower the energy (the
+    /// correspondences moved), keeping the best state seen. 3: on validation seed 5
+    /// (60 two-view cases, noisy masks) 0 stopped after 6 iterations on average at
+    /// 2.42 mm vertex error and side-view IoU ≥ 0.98 (against the true silhouette) in
+    /// 82% of cases; 3 gave 2.36 mm and 93%, and 6 no better.
+    pub patience: usize,
+    /// A step that turns some joint by more than this (rad) from the linearised pose
+    /// re-linearises the body (K + 1 SCAPE rebuilds); smaller turns stay rigid part
+    /// rotations until they add up. 0.25° (same validation, patience 3): 2.35 mm and
+    /// refinement improving 93% of cases, as with a rebuild after every step (2.34 mm,
+    /// 93%; 0.5°: 2.36 mm, 92%), at 0.97 s against 1.56 s per `bench` estimate.
+    pub relinearise_rad: f64,
 }
 
 impl Default for RefineOptions {
@@ -117,6 +130,8 @@ impl Default for RefineOptions {
             shading_points: 600,
             edge_points: 800,
             pyramid_levels: 1,
+            patience: 3,
+            relinearise_rad: 0.25f64.to_radians(),
         }
     }
 }
@@ -423,7 +438,10 @@ impl<'a> Problem<'a> {
                     },
                 };
                 let rendered = &layers.mask;
-                let Ok(model_field) = SignedDistance::of_mask(rendered, cam.width, cam.height) else {
+                // Exact wherever it is read: rim vertices and image outline points
+                // paired within the truncation distance.
+                let margin = self.options.truncate_px.ceil() as usize + 4;
+                let Ok(model_field) = SignedDistance::of_mask_near(rendered, cam.width, cam.height, margin) else {
                     return Correspondences::default();
                 };
                 let mut on_outline = vec![false; w * h];
@@ -921,10 +939,15 @@ fn nearest_pairs(outline: &[OutlinePoint], projected: &[Vector2<f64>], limit: f6
         .collect()
 }
 
+/// Where a refinement stands: the linearised body, θ, the joint changes made so far
+/// `[3J]` (rad), the correspondences at θ and the energy.
+type State = (LinearBody, Vec<f64>, Vec<f64>, Vec<Correspondences>, f64);
+
 /// Refines β, the pose and the placement from the regressor's `beta`/`pose` against
 /// `images` (see the module docs): a damped Gauss–Newton step on the current
-/// linearisation, then a true rebuild at the new pose, new rims and
-/// correspondences; stops when the energy stops falling.
+/// linearisation, a true rebuild at the new pose once a joint has turned more than
+/// `relinearise_rad`, then new rims and correspondences; each phase ends at its best
+/// state once the energy has failed to fall `patience` + 1 times.
 pub fn refine(
     model: &ScapeModel,
     images: &Images,
@@ -980,6 +1003,8 @@ pub fn refine(
     };
     let mut iterations = 0;
     let mut phase_iterations = 0;
+    let mut patience_left = options.patience;
+    let mut best: Option<State> = None;
     loop {
         let converged = phase_iterations >= options.iterations || {
             iterations += 1;
@@ -991,9 +1016,11 @@ pub fn refine(
                 None => true,
                 Some((next, _)) => {
                     let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
-                    // Re-linearise at the new pose (a true rebuild), keeping the body's
-                    // centroid where the step put it.
-                    let rebuilt = next[o..].iter().any(|w| *w != 0.0).then(|| {
+                    // Re-linearise at the new pose (a true rebuild) once a joint has
+                    // turned more than `relinearise_rad` from the body's pose, keeping
+                    // the body's centroid where the step put it; smaller turns stay
+                    // rigid rotations of the linearised body.
+                    let rebuilt = next[o..].iter().any(|w| w.abs() > options.relinearise_rad).then(|| {
                         let predicted = body.world(&next);
                         let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
                         let mut t = b.initial_theta(&next[..k]);
@@ -1017,18 +1044,31 @@ pub fn refine(
                         let e = problem.terms(&t, &c).total();
                         (c, e, t)
                     };
-                    if next_energy >= energy {
+                    let worse = next_energy >= energy;
+                    if worse && patience_left == 0 {
                         true
                     } else {
+                        if worse {
+                            // The correspondences moved and the energy rose: go on from
+                            // there a few rounds, keeping the best state seen (restored
+                            // when the phase ends).
+                            patience_left -= 1;
+                            if best.is_none() {
+                                best = Some((body.clone(), theta.clone(), pose_change.clone(), corr.clone(), energy));
+                            }
+                        } else if best.as_ref().is_some_and(|b| next_energy < b.4) {
+                            best = None;
+                        }
                         let relative = (energy - next_energy) / energy.max(1e-12);
+                        // A rebuilt body's joint parameters start again from zero.
                         if let Some((b, _)) = rebuilt {
                             body = b;
+                            pose_change = change;
                         }
-                        pose_change = change;
                         theta = next_theta;
                         corr = next_corr;
                         energy = next_energy;
-                        relative < options.tolerance
+                        !worse && relative < options.tolerance
                     }
                 }
             }
@@ -1036,6 +1076,13 @@ pub fn refine(
         if !converged {
             continue;
         }
+        // The phase ends at its best state (the energy is recomputed for the next).
+        if let Some((b, t, p, c, e)) = best.take()
+            && e < energy
+        {
+            (body, theta, pose_change, corr) = (b, t, p, c);
+        }
+        patience_left = options.patience;
         phase += 1;
         let Some(next) = phases.get(phase) else { break };
         phase_iterations = 0;
