@@ -97,13 +97,14 @@ pub struct RefineOptions {
     pub pyramid_levels: usize,
     /// Outer iterations a phase goes on after one that did not lower the energy (the
     /// correspondences moved), keeping the best state seen. 3: on validation seed 5
-    /// (60 two-view cases, noisy masks) 0 stopped after 6 iterations on average at
-    /// 2.42 mm vertex error and side-view IoU ≥ 0.98 (against the true silhouette) in
-    /// 82% of cases; 3 gave 2.36 mm and 93%, and 6 no better.
+    /// (200 two-view cases, noisy masks) 0 stopped after 6 iterations on average at
+    /// 2.50 mm vertex error, improving 90% of cases, side views at IoU ≥ 0.98 against
+    /// the true silhouette in 77%; 3 gave 2.47 mm, 93% and 91% (and 6, on 60 cases,
+    /// no better).
     pub patience: usize,
     /// A step that turns some joint by more than this (rad) from the linearised pose
     /// re-linearises the body (K + 1 SCAPE rebuilds); smaller turns stay rigid part
-    /// rotations until they add up. 0.25° (same validation, patience 3): 2.35 mm and
+    /// rotations until they add up. 0.25° (60 of those cases, patience 3): 2.35 mm and
     /// refinement improving 93% of cases, as with a rebuild after every step (2.34 mm,
     /// 93%; 0.5°: 2.36 mm, 92%), at 0.97 s against 1.56 s per `bench` estimate.
     pub relinearise_rad: f64,
