@@ -65,16 +65,21 @@ impl Field {
         let (cw, ch) = (cx1 - cx0 + 1, cy1 - cy0 + 1);
         let crop: Vec<u8> = (cy0..=cy1).flat_map(|y| mask[y * w + cx0..=y * w + cx1].iter().copied()).collect();
         let inner = Self::of_mask(&crop, cw as u32, ch as u32)?;
+        // Squared horizontal distance to the box, per column.
+        let dx2: Vec<f32> = (0..w)
+            .map(|x| {
+                let dx = cx0.saturating_sub(x).max(x.saturating_sub(cx1)) as f32;
+                dx * dx
+            })
+            .collect();
         let mut values = vec![0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                values[y * w + x] = if (cx0..=cx1).contains(&x) && (cy0..=cy1).contains(&y) {
-                    inner.values[(y - cy0) * cw + (x - cx0)]
-                } else {
-                    let dx = cx0.saturating_sub(x).max(x.saturating_sub(cx1)) as f32;
-                    let dy = cy0.saturating_sub(y).max(y.saturating_sub(cy1)) as f32;
-                    0.5 - ((dx * dx + dy * dy).sqrt() + margin as f32)
-                };
+        for (y, row) in values.chunks_exact_mut(w).enumerate() {
+            let dy = cy0.saturating_sub(y).max(y.saturating_sub(cy1)) as f32;
+            for (v, d) in row.iter_mut().zip(&dx2) {
+                *v = 0.5 - ((d + dy * dy).sqrt() + margin as f32);
+            }
+            if (cy0..=cy1).contains(&y) {
+                row[cx0..=cx1].copy_from_slice(&inner.values[(y - cy0) * cw..(y - cy0 + 1) * cw]);
             }
         }
         Ok(Self { width: w, height: h, values })

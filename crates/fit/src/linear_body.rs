@@ -70,21 +70,28 @@ pub fn turn_derivative(psi: f64) -> Matrix3<f64> {
 }
 
 impl LinearBody {
-    /// The linearisation of `model` at `pose`, placed as `model.body(beta, pose)`
-    /// (K + 2 rebuilds, in parallel).
+    /// The linearisation of `model` at `pose`, placed as `model.body(beta, pose)`:
+    /// the pose's factors of Eq. 3.11 once, K + 1 gradient sets from them, rebuilt
+    /// by multi-RHS solves (one batch per thread), and the placed body.
     pub fn new(model: &ScapeModel, beta: &[f64], pose: &Pose) -> Self {
         let k = model.components();
         let zero = vec![0.0; k];
-        let base = model.rebuild(&model.gradients(&zero, pose, true));
-        let basis: Vec<Vec<Vector3<f64>>> = (0..k)
+        let factors = model.pose_factors(pose, true);
+        // Gradients at β = 0 and at each unit β_k, rebuilt in one multi-RHS solve.
+        let gradients: Vec<Vec<Matrix3<f64>>> = (0..=k)
             .into_par_iter()
             .map(|c| {
                 let mut e = zero.clone();
-                e[c] = 1.0;
-                let v = model.rebuild(&model.gradients(&e, pose, true));
-                v.iter().zip(&base).map(|(a, b)| a - b).collect()
+                if c > 0 {
+                    e[c - 1] = 1.0;
+                }
+                model.gradients_with(&e, &factors)
             })
             .collect();
+        let mut rebuilt = model.rebuild_many(&gradients).into_iter();
+        let base = rebuilt.next().unwrap_or_default();
+        let basis: Vec<Vec<Vector3<f64>>> =
+            rebuilt.map(|v| v.iter().zip(&base).map(|(a, b)| a - b).collect()).collect();
         let pivot = base.iter().sum::<Vector3<f64>>() / base.len().max(1) as f64;
         let placed = model.body(beta, pose);
         let mut body = Self {
@@ -180,8 +187,13 @@ impl LinearBody {
 
     /// `P_i` with the first-order joint turns of θ applied `[V]`.
     pub fn articulated(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
+        self.articulated_from(self.posed(&theta[..self.components()]), theta)
+    }
+
+    /// [`Self::articulated`] from `P(β)` `[V]` already computed by [`Self::posed`].
+    pub fn articulated_from(&self, posed: Vec<Vector3<f64>>, theta: &[f64]) -> Vec<Vector3<f64>> {
         let turns = self.joint_turns(theta);
-        let mut p = self.posed(&theta[..self.components()]);
+        let mut p = posed;
         if turns.iter().any(|w| w.norm() > 0.0) {
             for (i, x) in p.iter_mut().enumerate() {
                 let base = *x;
@@ -195,10 +207,15 @@ impl LinearBody {
 
     /// World vertices `X(θ)` `[V]`.
     pub fn world(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
+        self.world_from(&self.articulated(theta), theta)
+    }
+
+    /// [`Self::world`] from the articulated `P_i` `[V]` of [`Self::articulated`].
+    pub fn world_from(&self, articulated: &[Vector3<f64>], theta: &[f64]) -> Vec<Vector3<f64>> {
         let k = self.components();
         let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
         let r = turn(theta[k + 3]);
-        self.articulated(theta).into_iter().map(|p| r * (p - self.pivot) + self.pivot + t).collect()
+        articulated.iter().map(|p| r * (p - self.pivot) + self.pivot + t).collect()
     }
 
     /// The root joint in the world at θ, and its Jacobian columns `[K + 4 + 3J]`

@@ -707,8 +707,8 @@ impl<'a> Problem<'a> {
     /// Residual rows: (weighted residual, Jacobian row `[K + 4]`) for fixed correspondences.
     fn residuals(&self, theta: &[f64], corr: &[Correspondences]) -> Vec<(f64, Vec<f64>)> {
         let posed = self.body.posed(&theta[..self.body.components()]);
-        let articulated = self.body.articulated(theta);
-        let world = self.body.world(theta);
+        let articulated = self.body.articulated_from(posed.clone(), theta);
+        let world = self.body.world_from(&articulated, theta);
         let sw = self.weight().sqrt();
         let limit = self.options.truncate_px;
         let live_params = if self.options.refine_pose { theta.len() } else { self.body.components() + PLACEMENT };
@@ -717,9 +717,11 @@ impl<'a> Problem<'a> {
         let (we, ws) = self.photo_weights();
         let vertex_triangles =
             if normals.is_empty() { Vec::new() } else { vertex_triangles(&self.body.triangles, world.len()) };
-        // Jacobians of the photo terms' vertices and, for the shading normals, of their
-        // one-rings: computed once, in parallel.
+        // Jacobians of the rim vertices, the photo terms' vertices and, for the shading
+        // normals, of their one-rings: computed once, in parallel.
         let mut needed: Vec<usize> = corr.iter().flat_map(|c| c.edges.iter().map(|e| e.0)).collect();
+        // Every outline pair's vertex is a rim vertex.
+        needed.extend(corr.iter().flat_map(|c| c.rim.iter().map(|r| r.0)));
         for c in corr {
             for &(i, _) in &c.shading {
                 needed.extend(
@@ -735,7 +737,7 @@ impl<'a> Problem<'a> {
         for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
             if let Some(photo) = &terms.photo {
                 let (swe, sws) = (we.sqrt(), ws.sqrt());
-                for &(i, b) in &c.edges {
+                rows.par_extend(c.edges.par_iter().map(|&(i, b)| {
                     let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
                     let (d, grad) = photo.edge_distance.sample(uv.x, uv.y);
                     let (r, live) = self.edge_residual(d, b);
@@ -749,10 +751,10 @@ impl<'a> Problem<'a> {
                     } else {
                         vec![0.0; theta.len()]
                     };
-                    rows.push((swe * r, jac));
-                }
+                    (swe * r, jac)
+                }));
                 if let Some(light) = &c.light {
-                    for &(i, bias) in &c.shading {
+                    rows.par_extend(c.shading.par_iter().map(|&(i, bias)| {
                         let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
                         let (intensity, grad) = photo.intensity.sample(uv.x, uv.y);
                         let r = intensity - light.ambient - light.direction.dot(&normals[i]) - bias;
@@ -769,30 +771,33 @@ impl<'a> Problem<'a> {
                                 },
                             )
                             .collect();
-                        rows.push((sws * r, jac));
-                    }
+                        (sws * r, jac)
+                    }));
                 }
             }
             let row = |i: usize, direction: &Vector2<f64>| -> Vec<f64> {
                 let (_, dq) = project_with_jacobian(&view.camera, &world[i]);
                 let g = dq.transpose() * direction;
-                let cols = self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]);
-                cols.iter().enumerate().map(|(c, col)| if c < live_params { sw * g.dot(col) } else { 0.0 }).collect()
+                jacobian(i)
+                    .iter()
+                    .enumerate()
+                    .map(|(c, col)| if c < live_params { sw * g.dot(col) } else { 0.0 })
+                    .collect()
             };
-            for &(i, bias) in &c.rim {
+            rows.par_extend(c.rim.par_iter().map(|&(i, bias)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
                 let (s, grad) = terms.field.sample(uv.x, uv.y);
                 let (r, live) = truncated(s - bias, limit);
                 let jac = if live { row(i, &grad) } else { vec![0.0; theta.len()] };
-                rows.push((sw * r, jac));
-            }
-            for &(j, i, s_model, q0) in &c.pairs {
+                (sw * r, jac)
+            }));
+            rows.par_extend(c.pairs.par_iter().map(|&(j, i, s_model, q0)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
                 let o = &terms.outline[j];
                 let (r, live) = truncated(s_model + o.normal.dot(&(uv - q0)), limit);
                 let jac = if live { row(i, &o.normal) } else { vec![0.0; theta.len()] };
-                rows.push((sw * r, jac));
-            }
+                (sw * r, jac)
+            }));
         }
         if let Some(sigma) = self.options.ground_sigma_m {
             let (i, y) = lowest(&world);
@@ -817,13 +822,13 @@ impl<'a> Problem<'a> {
     fn normal_equations(&self, theta: &[f64], corr: &[Correspondences]) -> (DMatrix<f64>, DVector<f64>) {
         let n = theta.len();
         let k = self.body.components();
-        let mut h = DMatrix::<f64>::zeros(n, n);
-        let mut g = DVector::<f64>::zeros(n);
-        for (r, jac) in self.residuals(theta, corr) {
-            let j = DVector::from_vec(jac);
-            h += &j * j.transpose();
-            g += &j * r;
-        }
+        let rows = self.residuals(theta, corr);
+        // The stacked Jacobian `[m × n]` and residuals `[m]`: `JᵀJ` and `Jᵀr` by gemm.
+        let jacobian = faer::Mat::<f64>::from_fn(rows.len(), n, |r, c| rows[r].1.get(c).copied().unwrap_or(0.0));
+        let residuals = faer::Mat::<f64>::from_fn(rows.len(), 1, |r, _| rows[r].0);
+        let (jtj, jtr) = (jacobian.transpose() * &jacobian, jacobian.transpose() * &residuals);
+        let mut h = DMatrix::<f64>::from_fn(n, n, |r, c| jtj[(r, c)]);
+        let mut g = DVector::<f64>::from_fn(n, |r, _| jtr[(r, 0)]);
         let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
         let pw = self.options.prior_weight;
         for r in 0..k {

@@ -17,4 +17,4 @@ pub mod shape_space;
 pub mod sparse;
 pub mod train;
 
-pub use model::{ScapeError, ScapeModel};
+pub use model::{PoseFactors, ScapeError, ScapeModel};

@@ -17,6 +17,16 @@ use std::path::Path;
 pub const MAGIC: &str = "BSSCAPE";
 pub const VERSION: u32 = 1;
 
+/// A pose's factors of the deformation gradients (Eq. 3.11), from
+/// [`ScapeModel::pose_factors`].
+#[derive(Clone, Debug)]
+pub struct PoseFactors {
+    /// Rigid part rotations `R_p` `[P]`.
+    pub part_rotations: Vec<Matrix3<f64>>,
+    /// Pose-dependent deformations `Q_t` `[T]` (None: identity).
+    pub deformations: Vec<Option<Matrix3<f64>>>,
+}
+
 /// A SCAPE model over the body model's template.
 #[derive(Debug)]
 pub struct ScapeModel {
@@ -315,7 +325,28 @@ impl ScapeModel {
     /// `vec(S − I) = Σ_k β_k u_k` (the PCA shape space) accumulated in f32, then per triangle
     /// `Q_t = I + W_t f_p(θ)` (the linear pose regression) and the product.
     pub fn gradients(&self, beta: &[f64], pose: &Pose, non_rigid: bool) -> Vec<Matrix3<f64>> {
-        let r = part_rotations(&self.body.skeleton, &pose.rotations());
+        self.gradients_with(beta, &self.pose_factors(pose, non_rigid))
+    }
+
+    /// The pose's factors of Eq. 3.11: the part rotations `R_p` `[P]` and per
+    /// triangle `Q_t = I + W_t f_p(θ)` `[T]` (None where the triangle has no pose
+    /// regression or `non_rigid` is false). Computed once, they serve many β.
+    pub fn pose_factors(&self, pose: &Pose, non_rigid: bool) -> PoseFactors {
+        let part_rotations = part_rotations(&self.body.skeleton, &pose.rotations());
+        let table: Vec<[f32; FEATURES_PER_JOINT]> = if non_rigid {
+            self.pose.pair_features(&pose.axis_angle).iter().map(|f| f.map(|x| x as f32)).collect()
+        } else {
+            Vec::new()
+        };
+        let mut f: Vec<f32> = Vec::with_capacity(64);
+        let deformations = (0..self.parts.len())
+            .map(|t| (non_rigid && !self.pose.drivers[t].is_empty()).then(|| self.pose_deformation(t, &table, &mut f)))
+            .collect();
+        PoseFactors { part_rotations, deformations }
+    }
+
+    /// [`Self::gradients`] for β from a pose's [`PoseFactors`]: `A_t = R_p[t] S_t(β) Q_t`.
+    pub fn gradients_with(&self, beta: &[f64], factors: &PoseFactors) -> Vec<Matrix3<f64>> {
         let t_count = self.parts.len();
         let mut flat = vec![0.0f32; 9 * t_count];
         for (u, &b) in self.shape.components.iter().zip(beta) {
@@ -323,21 +354,14 @@ impl ScapeModel {
                 axpy(&mut flat, b as f32, u);
             }
         }
-        let table: Vec<[f32; FEATURES_PER_JOINT]> = if non_rigid {
-            self.pose.pair_features(&pose.axis_angle).iter().map(|f| f.map(|x| x as f32)).collect()
-        } else {
-            Vec::new()
-        };
-        let mut f: Vec<f32> = Vec::with_capacity(64);
         (0..t_count)
             .map(|t| {
                 let s = identity_plus(&flat[9 * t..9 * t + 9]);
-                let p = self.parts[t] as usize;
-                let rs = r[p] * s;
-                if !non_rigid || self.pose.drivers[t].is_empty() {
-                    return rs;
+                let rs = factors.part_rotations[self.parts[t] as usize] * s;
+                match &factors.deformations[t] {
+                    Some(q) => rs * q,
+                    None => rs,
                 }
-                rs * self.pose_deformation(t, &table, &mut f)
             })
             .collect()
     }
@@ -409,6 +433,11 @@ impl ScapeModel {
     /// Vertices `[V]` (m, anchored) rebuilt from gradients (Eq. 3.10).
     pub fn rebuild(&self, a: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
         self.rebuilder.rebuild(a)
+    }
+
+    /// [`Self::rebuild`] of several gradient sets `[M][T]` in one solve.
+    pub fn rebuild_many(&self, a: &[Vec<Matrix3<f64>>]) -> Vec<Vec<Vector3<f64>>> {
+        self.rebuilder.rebuild_many(a)
     }
 
     /// The body of shape β in `pose`, placed in the world frame: the standing (rest)

@@ -9,6 +9,7 @@ use crate::sparse::{FactorError, SpdSolver};
 use bodyshape_geometry::Mesh;
 use faer::Mat;
 use nalgebra::{Matrix3, Matrix3x2, Vector3};
+use rayon::prelude::*;
 
 /// Unknown index of vertex `i` in the system with `anchor` removed.
 #[inline]
@@ -129,6 +130,27 @@ impl Rebuilder {
         }
         self.solve_vertex_rhs(&rhs)
     }
+
+    /// [`Self::rebuild`] of several gradient sets `[M][T]`: multi-RHS solves, one
+    /// batch per thread.
+    pub fn rebuild_many(&self, a: &[Vec<Matrix3<f64>>]) -> Vec<Vec<Vector3<f64>>> {
+        let batch = a.len().div_ceil(rayon::current_num_threads().max(1)).max(1);
+        a.par_chunks(batch)
+            .flat_map_iter(|batch| {
+                let rhs: Vec<Vec<Vector3<f64>>> = batch
+                    .iter()
+                    .map(|a| {
+                        let mut rhs = vec![Vector3::zeros(); self.vertex_count];
+                        for (t, (x, a)) in self.edges.iter().zip(a).enumerate() {
+                            self.scatter_edges(t, &(a * x), &mut rhs);
+                        }
+                        rhs
+                    })
+                    .collect();
+                self.solve_vertex_rhs_many(&rhs)
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -154,5 +176,36 @@ mod tests {
         for (b, t) in back.iter().zip(&y) {
             assert!((b + shift - t).norm() < 1e-9);
         }
+    }
+
+    #[test]
+    fn rebuilding_many_gradient_sets_at_once_matches_one_at_a_time() {
+        let m = Mesh::new(
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        )
+        .expect("mesh");
+        let r = Rebuilder::new(&m, 2).expect("factor");
+        // Five different (not mutually consistent) gradient sets.
+        let sets: Vec<Vec<Matrix3<f64>>> = (0..5)
+            .map(|s| {
+                (0..4)
+                    .map(|t| {
+                        Matrix3::from_fn(|i, j| ((s * 7 + t * 3 + i * 2 + j) % 5) as f64 * 0.1 + (i == j) as u8 as f64)
+                    })
+                    .collect()
+            })
+            .collect();
+        let many = r.rebuild_many(&sets);
+        assert_eq!(many.len(), sets.len());
+        for (set, got) in sets.iter().zip(&many) {
+            let one = r.rebuild(set);
+            assert_eq!(one.len(), got.len());
+            for (a, b) in one.iter().zip(got) {
+                assert!((a - b).norm() < 1e-12, "{a} vs {b}");
+            }
+        }
+        // The sets differ, so their rebuilds do.
+        assert!((many[0][0] - many[1][0]).norm() + (many[0][1] - many[1][1]).norm() > 1e-6);
     }
 }
