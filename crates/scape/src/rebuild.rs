@@ -158,13 +158,18 @@ mod tests {
     use super::*;
     use crate::gradients::{GradientSolver, adjacent_triangles};
 
-    #[test]
-    fn rebuild_from_exact_gradients_recovers_the_mesh_up_to_translation() {
-        let m = Mesh::new(
+    /// A closed four-triangle mesh.
+    fn tetrahedron() -> Mesh {
+        Mesh::new(
             vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
             vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
         )
-        .expect("mesh");
+        .expect("mesh")
+    }
+
+    #[test]
+    fn rebuild_from_exact_gradients_recovers_the_mesh_up_to_translation() {
+        let m = tetrahedron();
         // An affine deformation: every triangle's gradient is exactly L.
         let l = Matrix3::new(1.2, 0.1, 0.0, -0.2, 0.9, 0.3, 0.05, 0.0, 1.1);
         let y: Vec<Vector3<f64>> = m.vertices_f64().iter().map(|p| l * p + Vector3::new(0.4, 0.0, -1.0)).collect();
@@ -180,11 +185,7 @@ mod tests {
 
     #[test]
     fn rebuilding_many_gradient_sets_at_once_matches_one_at_a_time() {
-        let m = Mesh::new(
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
-        )
-        .expect("mesh");
+        let m = tetrahedron();
         let r = Rebuilder::new(&m, 2).expect("factor");
         // Five different (not mutually consistent) gradient sets.
         let sets: Vec<Vec<Matrix3<f64>>> = (0..5)
