@@ -135,11 +135,15 @@ pub fn run(
             // Features, regression and refinement against `fit_views`; β[0] to the sink.
             let estimate = |fit_views: &[bodyshape_fit::View]| -> f64 {
                 let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return 0.0 };
-                let mut prediction = reg.predict(&f.values);
-                crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&f));
-                let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
+                let starts = crate::learn_cmd::refinement_starts(
+                    reg,
+                    &f.values,
+                    k,
+                    joints,
+                    &crate::learn_cmd::ground_offset(&f),
+                );
                 let Ok(images) = bodyshape_fit::Images::new(fit_views.to_vec()) else { return 0.0 };
-                bodyshape_fit::refine(&scape, &images, &beta, &pose, &bodyshape_fit::RefineOptions::default())
+                bodyshape_fit::refine_best(&scape, &images, &starts, &bodyshape_fit::RefineOptions::default())
                     .map_or(0.0, |fit| fit.beta[0])
             };
             let t = time(n.min(5), || sink += estimate(&fit_views));

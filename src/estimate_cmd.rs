@@ -6,10 +6,10 @@
 //! the person is segmented automatically (`features::segment`); the mask used is
 //! saved beside the result.
 
-use crate::learn_cmd::{Setting, best_regressor, load_set, split_targets};
+use crate::learn_cmd::{Setting, best_regressor, load_set};
 use anyhow::{Context, Result, bail};
 use bodyshape_body::Pose;
-use bodyshape_fit::{Images, RefineOptions, View, refine};
+use bodyshape_fit::{Images, RefineOptions, View, refine_best};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_synth::sample::{self, SampleParams};
 use bodyshape_synth::{Camera, Rig};
@@ -131,10 +131,15 @@ pub fn fit_views(
     let features = bodyshape_features::extract::mask_features(&pairs)
         .with_context(|| format!("features of the {} mask", names.join(" and ")))?;
     let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
-    let mut prediction = reg.predict(&setting.features(&features.values, &sub_rig, height_m.unwrap_or(0.0)));
     let (k, joints) = (model.components(), model.body.skeleton.len());
-    crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&features));
-    let (beta, pose) = split_targets(&prediction, k, joints);
+    let starts = crate::learn_cmd::refinement_starts(
+        reg,
+        &setting.features(&features.values, &sub_rig, height_m.unwrap_or(0.0)),
+        k,
+        joints,
+        &crate::learn_cmd::ground_offset(&features),
+    );
+    let (beta, pose) = starts[0].clone();
     let regress_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let (regressor, setting) = (reg.method.name().to_string(), setting.label());
@@ -162,7 +167,7 @@ pub fn fit_views(
         });
     }
     let images = Images::new(views.to_vec())?;
-    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default())?;
+    let fit = refine_best(model, &images, &starts, &RefineOptions::default())?;
     Ok(Fitted {
         beta: fit.beta,
         pose: fit.pose,

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use bodyshape_body::Pose;
 use bodyshape_features::extract::mask_features;
-use bodyshape_fit::{Images, RefineOptions, View, refine};
+use bodyshape_fit::{Images, RefineOptions, View, refine, refine_best};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_learn::{FitOptions, Method, Regressor};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
@@ -377,6 +377,30 @@ pub fn add_ground(t: &mut [f64], components: usize, joints: usize, ground: &Vect
             t[r + c] += ground[c];
         }
     }
+}
+
+/// Gate posterior an expert of the mixture needs for its own answer to become a
+/// restart of the refinement (where a second expert reaches it, the features fit
+/// two regimes and the blend may lie between them).
+pub const RESTART_MIN_POSTERIOR: f64 = 0.2;
+
+/// The refinement's starts `(β [K], pose)` from features `x`: the blended regression
+/// first, then, where the mixture is ambiguous, each likely expert's answer
+/// ([`Regressor::ambiguous_experts`]); the root placed from `ground` (world, m).
+pub fn refinement_starts(
+    reg: &Regressor,
+    x: &[f32],
+    components: usize,
+    joints: usize,
+    ground: &Vector3<f64>,
+) -> Vec<(Vec<f64>, Pose)> {
+    std::iter::once(reg.predict(x))
+        .chain(reg.ambiguous_experts(x, RESTART_MIN_POSTERIOR).into_iter().map(|(_, t)| t))
+        .map(|mut t| {
+            add_ground(&mut t, components, joints, ground);
+            split_targets(&t, components, joints)
+        })
+        .collect()
 }
 
 /// β and pose out of a [`targets`] vector.
@@ -914,10 +938,14 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
                         let started = std::time::Instant::now();
-                        let mut prediction =
-                            reg.predict(&setting.features(&test[i].features, all, truths[i].2.height_m));
-                        add_ground(&mut prediction, k, joints, &test[i].ground);
-                        let (beta0, pose0) = split_targets(&prediction, k, joints);
+                        let starts = refinement_starts(
+                            reg,
+                            &setting.features(&test[i].features, all, truths[i].2.height_m),
+                            k,
+                            joints,
+                            &test[i].ground,
+                        );
+                        let (beta0, pose0) = starts[0].clone();
                         let params = &test[i].params;
                         let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
                             sample_photos(model, params, args.seed, args.random_lighting)
@@ -946,7 +974,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             .collect();
                         let images = Images::new(views)?;
                         let options = RefineOptions { pyramid_levels: args.pyramid_levels, ..RefineOptions::default() };
-                        let fit = refine(model, &images, &beta0, &pose0, &options)?;
+                        let fit = refine_best(model, &images, &starts, &options)?;
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
                             let p =
                                 SampleParams { beta: Some(fit.beta.clone()), pose: fit.pose.clone(), ..params.clone() };

@@ -154,7 +154,7 @@ fn estimated_mass(
     params: &bodyshape_synth::sample::SampleParams,
     seed: u64,
 ) -> Result<f64> {
-    use bodyshape_fit::{Images, RefineOptions, View, refine};
+    use bodyshape_fit::{Images, RefineOptions, View, refine_best};
     let noise = bodyshape_synth::noise::MaskNoise::default();
     let masks = crate::learn_cmd::sample_masks(model, params, seed, Some(&noise));
     let views: Vec<View> = params
@@ -167,10 +167,14 @@ fn estimated_mass(
     let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
     let features = bodyshape_features::extract::mask_features(&pairs)?;
     let (k, joints) = (model.components(), model.body.skeleton.len());
-    let mut prediction = reg.predict(&features.values);
-    crate::learn_cmd::add_ground(&mut prediction, k, joints, &crate::learn_cmd::ground_offset(&features));
-    let (beta, pose) = crate::learn_cmd::split_targets(&prediction, k, joints);
-    let fit = refine(model, &Images::new(views)?, &beta, &pose, &RefineOptions::default())?;
+    let starts = crate::learn_cmd::refinement_starts(
+        reg,
+        &features.values,
+        k,
+        joints,
+        &crate::learn_cmd::ground_offset(&features),
+    );
+    let fit = refine_best(model, &Images::new(views)?, &starts, &RefineOptions::default())?;
     let p = bodyshape_synth::sample::SampleParams { beta: Some(fit.beta), ..params.clone() };
     let mesh = bodyshape_synth::sample::standard_body(model, &p).mesh;
     Ok(bodyshape_geometry::mesh::signed_volume(&mesh) * 1e3 * bodyshape_measure::DEFAULT_DENSITY_KG_PER_L)

@@ -4,7 +4,7 @@
 mod common;
 
 use bodyshape_fit::photo_terms::intensity_of_rgb;
-use bodyshape_fit::{Images, LinearBody, Problem, RefineOptions, View, refine};
+use bodyshape_fit::{Images, LinearBody, Problem, RefineOptions, View, refine, refine_best};
 use bodyshape_synth::raster::rasterise_mask;
 use bodyshape_synth::render::{Background, Layer, Lighting, render};
 use bodyshape_synth::sample::{self, SamplerConfig};
@@ -141,6 +141,65 @@ fn a_perturbed_truth_is_recovered() {
             assert!(*iou > 0.98, "sample {index} {view}: IoU {iou}");
         }
     }
+}
+
+#[test]
+fn a_leaning_body_is_recovered_from_an_upright_start() {
+    // The truth leans 4° forward and 3° sideways at the pelvis (the sampler's bodies
+    // stand upright); the start is the truth's β and pose with the pelvis upright.
+    let model = common::scape();
+    let mut params = sample::draw(model, &SamplerConfig::default(), 77, 4);
+    let upright = params.pose.clone();
+    let lean = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(4f64, 0.0, 3.0) * 1f64.to_radians());
+    params.pose.rotate(0, lean);
+    let mesh = sample::body(model, &params).mesh;
+    let views: Vec<View> = params
+        .rig
+        .views
+        .iter()
+        .map(|(name, camera)| View {
+            name: name.clone(),
+            camera: camera.clone(),
+            mask: rasterise_mask(&mesh, camera),
+            photo: None,
+        })
+        .collect();
+    let images = Images::new(views).expect("masks");
+    let beta = params.beta.clone().expect("PCA sample");
+    let world = mesh.vertices_f64();
+    let before = mean_vertex_error(&model.body(&beta, &upright).mesh.vertices_f64(), &world);
+    let fit = refine(model, &images, &beta, &upright, &RefineOptions::default()).expect("refines");
+    let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
+    let tilt = |p: &bodyshape_body::Pose| {
+        let r = p.rotations()[0];
+        (r * Vector3::y()).angle(&Vector3::y()).to_degrees()
+    };
+    eprintln!("lean: {before} m → {after} m, pelvis tilt {:.2}° (truth {:.2}°)", tilt(&fit.pose), tilt(&params.pose));
+    // Without the pelvis among the refined joints the hips and spine take up the lean:
+    // 2.2 mm, the pelvis upright.
+    assert!(after < 1.5e-3, "{before} m → {after} m");
+    assert!((tilt(&fit.pose) - tilt(&params.pose)).abs() < 1.0, "tilt {} vs {}", tilt(&fit.pose), tilt(&params.pose));
+}
+
+#[test]
+fn restarts_keep_the_fit_that_explains_the_images_best() {
+    let model = common::scape();
+    let (params, images, _, _, world) = setup(3);
+    let good = perturbed(&params);
+    // A start in the wrong regime: the body facing away (turned 180° about the
+    // vertical), which a local refinement cannot turn back.
+    let mut away = good.clone();
+    away.1.rotate(0, nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * std::f64::consts::PI));
+    let options = RefineOptions::default();
+    let error = |fit: &bodyshape_fit::Fit| mean_vertex_error(&fit.mesh.vertices_f64(), &world);
+    let from_good = refine(model, &images, &good.0, &good.1, &options).expect("refines");
+    let from_away = refine(model, &images, &away.0, &away.1, &options).expect("refines");
+    let (e_good, e_away) = (error(&from_good), error(&from_away));
+    assert!(e_good < 3e-3 && e_away > 3.0 * e_good, "from the start {e_good} m, facing away {e_away} m");
+    let best = refine_best(model, &images, &[away, good], &options).expect("refines");
+    assert!((error(&best) - e_good).abs() < 1e-4, "kept {} m; the good start gave {e_good} m", error(&best));
+    assert!(best.terms.start_free() < from_away.terms.start_free());
+    assert!(matches!(refine_best(model, &images, &[], &options), Err(bodyshape_fit::FitError::NoStarts)));
 }
 
 /// Sample `index` of seed 77 as photos: shaded RGB under a light from the upper left

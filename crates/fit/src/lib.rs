@@ -15,4 +15,4 @@ pub mod photo_terms;
 pub mod refine;
 
 pub use linear_body::LinearBody;
-pub use refine::{Fit, FitError, Images, Problem, RefineOptions, Terms, View, refine};
+pub use refine::{Fit, FitError, Images, Problem, RefineOptions, Terms, View, refine, refine_best};

@@ -17,8 +17,10 @@ use rayon::prelude::*;
 /// Placement parameters after β: translation (3) and turn ψ (1).
 pub const PLACEMENT: usize = 4;
 
-/// The joints whose rotations refinement adjusts (the measurement pose's joints).
-pub const REFINED_JOINTS: [&str; 14] = [
+/// The joints whose rotations refinement adjusts: the measurement pose's joints and
+/// the pelvis, so a body that leans is not forced upright (the pelvis's turn about
+/// the vertical overlaps the turn ψ; the joint prior holds it).
+pub const REFINED_JOINTS: [&str; 15] = [
     "spine_lower",
     "spine_upper",
     "neck",
@@ -33,6 +35,7 @@ pub const REFINED_JOINTS: [&str; 14] = [
     "knee_r",
     "wrist_l",
     "wrist_r",
+    "pelvis",
 ];
 
 /// The linearisation of a SCAPE model at a pose.

@@ -146,6 +146,8 @@ pub enum FitError {
     NoViews,
     #[error("the prior covariance is not positive definite")]
     Prior,
+    #[error("no starting points given")]
+    NoStarts,
 }
 
 /// One picture: its name, calibrated camera and mask (> 127 is body), and, when it
@@ -283,6 +285,13 @@ impl Terms {
             + self.placement
             + self.edges
             + self.shading
+    }
+
+    /// The energy less the terms that measure a change from the start (the joint
+    /// prior, which counts the joint changes made, and the placement prior, centred
+    /// on the start's root): what fits from different starts are compared by.
+    pub fn start_free(&self) -> f64 {
+        self.total() - self.pose_prior - self.placement
     }
 }
 
@@ -943,6 +952,21 @@ fn nearest_pairs(outline: &[OutlinePoint], projected: &[Vector2<f64>], limit: f6
             best.filter(|b| b.0 <= limit * limit).map(|(_, k)| (j, k))
         })
         .collect()
+}
+
+/// Restarts (Sigal et al. 2007): [`refine`] from each start `(β [K], pose)` — the
+/// blended regression and, where the regressor's mixture is ambiguous, each likely
+/// expert's answer — keeping the fit of lowest [`Terms::start_free`] energy. The
+/// starts run in parallel.
+pub fn refine_best(
+    model: &ScapeModel,
+    images: &Images,
+    starts: &[(Vec<f64>, Pose)],
+    options: &RefineOptions,
+) -> Result<Fit, FitError> {
+    let fits: Vec<Fit> =
+        starts.par_iter().map(|(beta, pose)| refine(model, images, beta, pose, options)).collect::<Result<_, _>>()?;
+    fits.into_iter().min_by(|a, b| a.terms.start_free().total_cmp(&b.terms.start_free())).ok_or(FitError::NoStarts)
 }
 
 /// Where a refinement stands: the linearised body, θ, the joint changes made so far

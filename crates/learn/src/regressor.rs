@@ -305,6 +305,30 @@ impl Regressor {
         out.iter().enumerate().map(|(c, v)| self.target_mean[c] + self.target_scale[c] * v).collect()
     }
 
+    /// Where the mixture is ambiguous — at least two experts with gate posterior
+    /// `p(c | x) ≥ min_posterior` — each such expert's own prediction `[K]` with its
+    /// posterior, most probable first; empty otherwise (and for ridge and kernel
+    /// regressors, which have one head). These are the restarts of the refinement
+    /// beside the blended [`Regressor::predict`].
+    pub fn ambiguous_experts(&self, x: &[f32], min_posterior: f64) -> Vec<(f64, Vec<f64>)> {
+        let (row, u) = self.map.expand(x);
+        let Some(posterior) = self.gate.as_ref().map(|g| g.posterior(&u[..g.dims])) else { return Vec::new() };
+        let mut likely: Vec<(usize, f64)> =
+            posterior.iter().copied().enumerate().filter(|&(_, p)| p >= min_posterior).collect();
+        if likely.len() < 2 {
+            return Vec::new();
+        }
+        likely.sort_by(|a, b| b.1.total_cmp(&a.1));
+        likely
+            .into_iter()
+            .map(|(h, p)| {
+                let v = linear::apply(&self.heads[h], self.outputs, &row);
+                let t = v.iter().enumerate().map(|(c, v)| self.target_mean[c] + self.target_scale[c] * v).collect();
+                (p, t)
+            })
+            .collect()
+    }
+
     /// Serialises (gzip; heads and the feature map as f32, the rest as f64).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut w = Writer::new(MAGIC, VERSION);
@@ -506,5 +530,29 @@ mod tests {
         let (er, em) = (rms(&ridge, &xt, &yt), rms(&moe, &xt, &yt));
         assert!(em < 0.05 && em < 0.1 * er, "moe {em} vs ridge {er}");
         assert_eq!(Regressor::from_bytes(&moe.to_bytes()).expect("round trip"), moe);
+        // Inside a cluster one expert owns the answer: no restarts.
+        assert!(moe.ambiguous_experts(&x[0], 0.2).is_empty());
+        assert!(ridge.ambiguous_experts(&x[0], 0.0).is_empty());
+        // Between the clusters both are likely: each expert's own answer, most probable
+        // first, which the blend weighs by the posterior (two components: exactly).
+        // Bisect the line between the clusters for the gate's even split.
+        let at = |c: f32| vec![c, c, 0.5, 0.0];
+        let first = |c: f32| {
+            let (_, u) = moe.map.expand(&at(c));
+            moe.gate.as_ref().map_or(0.0, |g| g.posterior(&u[..g.dims])[0])
+        };
+        let (mut lo, mut hi) = (-4.0f32, 4.0f32);
+        assert!((first(lo) - 0.5) * (first(hi) - 0.5) < 0.0, "the gate does not split the clusters");
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if (first(mid) - 0.5) * (first(lo) - 0.5) > 0.0 { lo = mid } else { hi = mid }
+        }
+        let between = at(0.5 * (lo + hi));
+        let experts = moe.ambiguous_experts(&between, 0.2);
+        assert!(experts[0].0 >= experts[1].0 && experts[1].0 >= 0.2, "{experts:?}");
+        assert!((experts[0].0 + experts[1].0 - 1.0).abs() < 1e-9);
+        let blended: f64 = experts.iter().map(|(p, t)| p * t[0]).sum();
+        assert!((blended - moe.predict(&between)[0]).abs() < 1e-9, "{blended} vs {:?}", moe.predict(&between));
+        assert!((experts[0].1[0] - experts[1].1[0]).abs() > 1e-3, "the experts agree: {experts:?}");
     }
 }
