@@ -16,22 +16,27 @@ fn setup(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec
     let model = common::scape();
     let params = sample::draw(model, &SamplerConfig::default(), 77, index);
     let mesh = sample::body(model, &params).mesh;
-    let views: Vec<View> = params
-        .rig
+    let images = silhouettes(&mesh, &params.rig);
+    let beta = params.beta.clone().expect("PCA sample");
+    let body = LinearBody::new(model, &beta, &params.pose);
+    let theta = body.initial_theta(&beta);
+    let world = mesh.vertices_f64();
+    (params, images, body, theta, world)
+}
+
+/// The noise-free masks of `mesh` in every view of `rig`.
+fn silhouettes(mesh: &bodyshape_geometry::Mesh, rig: &bodyshape_synth::Rig) -> Images {
+    let views: Vec<View> = rig
         .views
         .iter()
         .map(|(name, camera)| View {
             name: name.clone(),
             camera: camera.clone(),
-            mask: rasterise_mask(&mesh, camera),
+            mask: rasterise_mask(mesh, camera),
             photo: None,
         })
         .collect();
-    let beta = params.beta.clone().expect("PCA sample");
-    let body = LinearBody::new(model, &beta, &params.pose);
-    let theta = body.initial_theta(&beta);
-    let world = mesh.vertices_f64();
-    (params, Images::new(views).expect("masks"), body, theta, world)
+    Images::new(views).expect("masks")
 }
 
 fn problem<'a>(body: &'a LinearBody, images: &'a Images) -> Problem<'a> {
@@ -153,18 +158,7 @@ fn a_leaning_body_is_recovered_from_an_upright_start() {
     let lean = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(4f64, 0.0, 3.0) * 1f64.to_radians());
     params.pose.rotate(0, lean);
     let mesh = sample::body(model, &params).mesh;
-    let views: Vec<View> = params
-        .rig
-        .views
-        .iter()
-        .map(|(name, camera)| View {
-            name: name.clone(),
-            camera: camera.clone(),
-            mask: rasterise_mask(&mesh, camera),
-            photo: None,
-        })
-        .collect();
-    let images = Images::new(views).expect("masks");
+    let images = silhouettes(&mesh, &params.rig);
     let beta = params.beta.clone().expect("PCA sample");
     let world = mesh.vertices_f64();
     let before = mean_vertex_error(&model.body(&beta, &upright).mesh.vertices_f64(), &world);
