@@ -379,11 +379,6 @@ pub fn add_ground(t: &mut [f64], components: usize, joints: usize, ground: &Vect
     }
 }
 
-/// Gate posterior an expert of the mixture needs for its own answer to become a
-/// restart of the refinement (where a second expert reaches it, the features fit
-/// two regimes and the blend may lie between them).
-pub const RESTART_MIN_POSTERIOR: f64 = 0.2;
-
 /// The refinement's starts `(β [K], pose)` from features `x`: the blended regression
 /// first, then, where the mixture is ambiguous, each likely expert's answer
 /// ([`Regressor::ambiguous_experts`]); the root placed from `ground` (world, m).
@@ -395,7 +390,7 @@ pub fn refinement_starts(
     ground: &Vector3<f64>,
 ) -> Vec<(Vec<f64>, Pose)> {
     std::iter::once(reg.predict(x))
-        .chain(reg.ambiguous_experts(x, RESTART_MIN_POSTERIOR).into_iter().map(|(_, t)| t))
+        .chain(reg.ambiguous_experts(x, bodyshape_learn::regressor::AMBIGUOUS_POSTERIOR).into_iter().map(|(_, t)| t))
         .map(|mut t| {
             add_ground(&mut t, components, joints, ground);
             split_targets(&t, components, joints)

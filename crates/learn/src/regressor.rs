@@ -23,6 +23,12 @@ use faer::Mat;
 pub const MAGIC: &str = "BSREG";
 pub const VERSION: u32 = 1;
 
+/// Gate posterior `p(c | x)` from which an expert's own answer counts as likely in
+/// [`Regressor::ambiguous_experts`]: where a second expert reaches it, the features
+/// sit between two regimes and the blend may lie between their answers (17% of
+/// validation cases for the two-view mixture).
+pub const AMBIGUOUS_POSTERIOR: f64 = 0.2;
+
 /// Which regressor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
