@@ -51,6 +51,12 @@ pub struct TrainArgs {
     /// distance ±0.3 m, height ±0.15 m, tilt ±3° — so the regressor sees other rigs).
     #[arg(long)]
     pub fixed_cameras: bool,
+    /// How far the training bodies' upper arms are raised from the body (°, LO,HI;
+    /// 0: hanging down, 90: horizontal): wider than the measurement-pose family's
+    /// 30–60, so that people photographed with their arms down, or out, are estimated
+    /// too.
+    #[arg(long, default_value = "5,90")]
+    pub arm_abduction: String,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
     /// SCAPE model file (default: the embedded one).
@@ -77,6 +83,11 @@ pub struct EvalArgs {
     /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
     #[arg(long)]
     pub camera_jitter: bool,
+    /// How far the held-out bodies' upper arms are raised from the body (°; one angle
+    /// or LO,HI; 0: hanging down, 90: horizontal). The default is the measurement-pose
+    /// family's; other angles measure how far regression and refinement generalise.
+    #[arg(long, default_value = "30,60")]
+    pub arm_abduction: String,
     /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
     /// `photo` (shaded RGB over a random textured background, segmented automatically
     /// as `estimate` does without a plate; cases it cannot segment are counted).
@@ -245,11 +256,18 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: bool,
+    arm_abduction_deg: (f64, f64),
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
     let random_lighting = pictures == Pictures::Photos { random_lighting: true };
-    let config = SamplerConfig { rig: rig.clone(), camera_jitter, random_lighting, ..SamplerConfig::default() };
+    let config = SamplerConfig {
+        rig: rig.clone(),
+        camera_jitter,
+        random_lighting,
+        arm_abduction_deg,
+        ..SamplerConfig::default()
+    };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
     let progress = indicatif::ProgressBar::new(n).with_style(
         indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
@@ -622,7 +640,8 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, Pictures::Masks)?;
+    let arms = crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?;
+    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, arms, Pictures::Masks)?;
     let k = model.components();
     let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
@@ -845,7 +864,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     let photo = args.input == "photo";
     let noise = (!args.clean && !photo).then(MaskNoise::default);
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
-    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, pictures)?;
+    let arms = crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?;
+    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, arms, pictures)?;
     let segmentation_failures = args.n as usize - test.len();
     if photo {
         eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);

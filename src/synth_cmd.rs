@@ -42,6 +42,12 @@ pub struct SynthArgs {
     /// Wider everyday poses instead of the standing measurement-pose family.
     #[arg(long)]
     pub wide_poses: bool,
+    /// Measurement poses: how far the upper arms are raised from the body (°; 0:
+    /// hanging down, 90: horizontal), one angle or a range LO,HI drawn per sample.
+    /// The default 30,60 is what the regressor was trained on; other angles test how
+    /// far it generalises (the rest of each sample stays the same).
+    #[arg(long, default_value = "30,60")]
+    pub arm_abduction: String,
     /// Scans only: bodies in the template's rest pose (a shape set) instead of random
     /// measurement poses.
     #[arg(long)]
@@ -65,6 +71,27 @@ pub struct SynthArgs {
     /// Also write a contact sheet PNG: the first samples' rendered layers, ¼ size.
     #[arg(long)]
     pub contact_sheet: Option<PathBuf>,
+}
+
+/// `--arm-abduction`: "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ 90.
+pub fn parse_arm_abduction(s: &str) -> Result<(f64, f64)> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let number = |t: &str| -> Result<f64> {
+        let v: f64 = t.parse().with_context(|| format!("--arm-abduction '{s}': '{t}' is not a number of degrees"))?;
+        if !v.is_finite() {
+            bail!("--arm-abduction '{s}': '{t}' is not finite");
+        }
+        Ok(v)
+    };
+    let (lo, hi) = match parts.as_slice() {
+        [a] => (number(a)?, number(a)?),
+        [a, b] => (number(a)?, number(b)?),
+        _ => bail!("--arm-abduction '{s}': give one angle or LO,HI (degrees)"),
+    };
+    if !(0.0..=90.0).contains(&lo) || !(0.0..=90.0).contains(&hi) || lo > hi {
+        bail!("--arm-abduction '{s}': need 0 ≤ LO ≤ HI ≤ 90 degrees");
+    }
+    Ok((lo, hi))
 }
 
 fn parse_shard(s: &str) -> Result<(u64, u64)> {
@@ -128,6 +155,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     let config = SamplerConfig {
         shape,
         wide_poses: args.wide_poses,
+        arm_abduction_deg: parse_arm_abduction(&args.arm_abduction)?,
         camera_jitter: args.camera_jitter,
         rig,
         random_lighting: args.random_lighting,

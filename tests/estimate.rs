@@ -222,28 +222,62 @@ fn estimate_generalises_to_another_camera_rig() {
     let o = bodyshape(&["synth", "--n", "3", "--seed", "11", "--cameras", s(&rig_path), "--out", s(&data)]);
     assert!(o.status.success(), "{}", stderr(&o));
     for i in 0..3 {
-        let sample = data.join(format!("{i:06}"));
-        let out = dir.join(format!("estimate{i}"));
-        let o = bodyshape(&[
-            "estimate",
-            "--front",
-            s(&sample.join("mask_front.png")),
-            "--side",
-            s(&sample.join("mask_side.png")),
-            "--cameras",
-            s(&rig_path),
-            "--out",
-            s(&out),
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let truth: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("truth")).expect("json");
-        let est: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("result")).expect("json");
-        let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
-        let dh = (q(&est, "height_m") - q(&truth["measurements"], "height_m")).abs();
-        let dv = (q(&est, "volume_l") / q(&truth["measurements"], "volume_l") - 1.0).abs();
+        let (dh, dv, _) = estimate_errors(&data.join(format!("{i:06}")), &rig_path, &dir.join(format!("estimate{i}")));
         assert!(dh < 0.01 && dv < 0.03, "sample {i}: height off by {:.1} mm, volume by {:.1}%", dh * 1e3, dv * 100.0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `estimate` on a synth sample's two masks seen by `cameras`, into `out`: its
+/// absolute height error (m), relative volume error and waist error (m) against the
+/// sample's `truth.json`.
+fn estimate_errors(sample: &Path, cameras: &Path, out: &Path) -> (f64, f64, f64) {
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&sample.join("mask_front.png")),
+        "--side",
+        s(&sample.join("mask_side.png")),
+        "--cameras",
+        s(cameras),
+        "--out",
+        s(out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&p).expect("readable")).expect("json")
+    };
+    let (truth, est) = (read(sample.join("truth.json")), read(out.join("result.json")));
+    let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
+    let m = &truth["measurements"];
+    (
+        (q(&est, "height_m") - q(m, "height_m")).abs(),
+        (q(&est, "volume_l") / q(m, "volume_l") - 1.0).abs(),
+        (q(&est, "waist_circ_m") - q(m, "waist_circ_m")).abs(),
+    )
+}
+
+/// People are photographed with their arms hanging down too, outside the 30–60°
+/// measurement-pose family: the regressor is trained on 5–90°. Trained on 30–60°
+/// only, the first of these bodies came out 112 mm too wide at the waist and 10.6%
+/// too large in volume (the torso filling the outline where the arms lie).
+#[test]
+fn estimate_handles_arms_hanging_down() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-arms-down-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "3", "--seed", "11", "--arm-abduction", "10", "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for i in 0..3 {
+        let sample = data.join(format!("{i:06}"));
+        let (dh, dv, dw) = estimate_errors(&sample, &sample.join("cameras.json"), &dir.join(format!("estimate{i}")));
+        assert!(
+            dh < 0.005 && dv < 0.02 && dw < 0.015,
+            "sample {i}: height off by {:.1} mm, volume by {:.2}%, waist by {:.1} mm",
+            dh * 1e3,
+            dv * 100.0,
+            dw * 1e3
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

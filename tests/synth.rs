@@ -69,6 +69,34 @@ fn same_seed_is_byte_identical_and_shards_make_the_whole() {
     assert!(truth["cameras"]["views"]["front"]["fx"].as_f64() == Some(1100.0));
 }
 
+/// `truth.json`'s pose of sample 0 of a one-sample run with `--arm-abduction angle`.
+fn pose_with_arms_at(d: &Path, angle: &str) -> serde_json::Map<String, serde_json::Value> {
+    let out = d.join(angle);
+    run_ok(&["synth", "--n", "1", "--seed", "4", "--arm-abduction", angle, "--out", out.to_str().expect("utf8")]);
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("000000/truth.json")).expect("truth")).expect("json");
+    assert!(truth["shape"].as_array().is_some_and(|s| !s.is_empty()), "{truth}");
+    truth["pose"]["axis_angle"].as_object().expect("pose").clone()
+}
+
+#[test]
+fn arm_abduction_raises_only_the_arms() {
+    let d = scratch("arms");
+    let (down, a_pose) = (pose_with_arms_at(&d, "10"), pose_with_arms_at(&d, "45"));
+    let z = |p: &serde_json::Map<String, serde_json::Value>, j: &str| p[j][2].as_f64().expect("number");
+    for (joint, sign) in [("shoulder_l", 1.0), ("shoulder_r", -1.0)] {
+        // 35° more abduction is 35° more about z, outward on each side.
+        let turned = (z(&a_pose, joint) - z(&down, joint)).to_degrees();
+        assert!((turned - sign * 35.0).abs() < 1e-6, "{joint}: {turned}°");
+    }
+    for (joint, value) in &down {
+        if !joint.starts_with("shoulder_") {
+            assert_eq!(Some(value), a_pose.get(joint), "{joint} is the same draw either way");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 fn assert_bad(args: &[&str], needle: &str) {
     let o = bodyshape(args);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -87,6 +115,10 @@ fn bad_synth_input_is_a_clear_error() {
     assert_bad(&["synth", "--n", "1", "--out", o, "--views", "back"], "unknown view 'back'");
     assert_bad(&["synth", "--n", "1", "--out", o, "--render", "mask,xray"], "unknown render layer 'xray'");
     assert_bad(&["synth", "--n", "1", "--out", o, "--shard", "2/2"], "--shard");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "95"], "0 ≤ LO ≤ HI ≤ 90");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "60,30"], "0 ≤ LO ≤ HI ≤ 90");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "ten"], "is not a number");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "NaN"], "not finite");
     std::fs::create_dir_all(&d).expect("dir");
     let file = d.join("file");
     std::fs::write(&file, "x").expect("write");

@@ -29,6 +29,11 @@ pub struct SamplerConfig {
     pub shape: ShapeSource,
     /// Wider everyday poses instead of the measurement-pose family.
     pub wide_poses: bool,
+    /// Measurement poses: the range (°, lo ≤ hi) each upper arm is raised from the
+    /// body in the frontal plane (0: hanging down, 90: horizontal); (30, 60) by
+    /// default. Any range draws the same random numbers, so the rest of each sample
+    /// (body, other joints, cameras) stays the same.
+    pub arm_abduction_deg: (f64, f64),
     pub camera_jitter: bool,
     pub rig: Rig,
     /// Photos lit by a random light and skin ([`lighting`]) instead of the default.
@@ -40,6 +45,7 @@ impl Default for SamplerConfig {
         Self {
             shape: ShapeSource::Pca,
             wide_poses: false,
+            arm_abduction_deg: (30.0, 60.0),
             camera_jitter: false,
             rig: Rig::default_rig(),
             random_lighting: false,
@@ -119,12 +125,18 @@ pub fn sample_beta(model: &ScapeModel, rng: &mut impl Rng) -> Vec<f64> {
     model.shape.prior_mean.iter().zip(b.iter()).map(|(m, d)| m + d).collect()
 }
 
-/// A pose of the measurement-pose family for a body with rest joints `joints`.
-pub fn measurement_pose(model: &ScapeModel, joints: &[Vector3<f64>], rng: &mut impl Rng) -> Pose {
+/// A pose of the measurement-pose family for a body with rest joints `joints`, the
+/// upper arms raised `arm_abduction_deg` (a range, °) from the body.
+pub fn measurement_pose(
+    model: &ScapeModel,
+    joints: &[Vector3<f64>],
+    arm_abduction_deg: (f64, f64),
+    rng: &mut impl Rng,
+) -> Pose {
     let sk = &model.body.skeleton;
     let mut pose = Pose::rest(sk.len());
     let deg = PI / 180.0;
-    let abduction = uniform(rng, 30.0, 60.0) * deg;
+    let abduction = uniform(rng, arm_abduction_deg.0, arm_abduction_deg.1) * deg;
     let _ = bodyshape_body::pose::set_arms_below_horizontal(&mut pose, sk, joints, PI / 2.0 - abduction);
     let jitter = |pose: &mut Pose, name: &str, amplitude_deg: [f64; 3], rng: &mut dyn rand::RngCore| {
         if let Some(j) = sk.index(name) {
@@ -181,7 +193,7 @@ pub fn draw(model: &ScapeModel, config: &SamplerConfig, seed: u64, index: u64) -
         p.axis_angle[0] = Vector3::y() * uniform(&mut rng, -0.26, 0.26);
         p
     } else {
-        measurement_pose(model, &joints, &mut rng)
+        measurement_pose(model, &joints, config.arm_abduction_deg, &mut rng)
     };
     let rig = if config.camera_jitter {
         Rig { views: config.rig.views.iter().map(|(n, c)| (n.clone(), jitter_camera(c, &mut rng))).collect() }
