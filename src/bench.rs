@@ -241,11 +241,19 @@ pub fn run(
     // core, three runs.
     let register_scan = {
         faer::set_global_parallelism(faer::Par::rayon(0));
-        let s = crate::register_cmd::synthetic_scan(&scape, 9090, 0, false);
+        let s = crate::register_cmd::synthetic_scan(
+            &scape,
+            9090,
+            0,
+            false,
+            bodyshape_synth::sample::ShapeSource::Phenotype,
+        );
         let scan = bodyshape_register::Scan::new(&s.cloud)?;
         let mut points = 0;
         let times = time(2, || {
-            if let Ok(r) = crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, true) {
+            if let Ok(r) =
+                crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, &Default::default(), true)
+            {
                 sink += r.vertices[0].x;
             }
             points = scan.points.len();

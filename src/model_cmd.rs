@@ -327,7 +327,7 @@ fn read_scans(dir: &Path, list_name: &str, body: &BodyModel) -> Result<(Vec<Exam
                 );
                 let scan = crate::register_cmd::read_scan(&scan_path)?;
                 let markers = crate::register_cmd::read_markers(&markers_path, body)?;
-                let reg = crate::register_cmd::register_logged(body, &scan, &markers, true)
+                let reg = crate::register_cmd::register_logged(body, &scan, &markers, &Default::default(), true)
                     .with_context(|| format!("registering {}", scan_path.display()))?;
                 bar.inc(1);
                 Ok(Example { vertices: reg.vertices, pose: None })

@@ -2,7 +2,7 @@
 //! and the registration's accuracy on synthetic scans with known truth.
 
 use anyhow::{Context, Result, bail};
-use bodyshape_body::{BodyModel, Pose, Skinning};
+use bodyshape_body::{BodyModel, Pose};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_geometry::{Mesh, PointCloud};
 use bodyshape_register::markers::{self, Marker};
@@ -27,6 +27,10 @@ pub struct RegisterArgs {
     /// The true mesh in the template's topology, to report the registration's error.
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// The articulated start's rest shape: a fitted MakeHuman phenotype (phenotype) or
+    /// the average template proportioned per part (template).
+    #[arg(long, default_value = "phenotype")]
+    pub start: String,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -43,8 +47,34 @@ pub struct RegisterEvalArgs {
     /// Bodies in the template's rest pose instead of random measurement poses.
     #[arg(long)]
     pub rest_pose: bool,
+    /// Bodies: MakeHuman phenotypes (phenotype) or SCAPE bodies from the default
+    /// model's shape prior (pca), which lie off MakeHuman's macro family.
+    #[arg(long, default_value = "phenotype")]
+    pub shape: String,
+    /// The articulated start's rest shape (see `register --start`).
+    #[arg(long, default_value = "phenotype")]
+    pub start: String,
     #[arg(long)]
     pub json: bool,
+}
+
+/// Registration options of `--start`: `phenotype` ([`Options::default`]) or
+/// `template` ([`Options::template_start`]).
+pub fn registration_options(start: &str) -> Result<Options> {
+    match start {
+        "phenotype" => Ok(Options::default()),
+        "template" => Ok(Options::template_start()),
+        other => bail!("--start: unknown start '{other}' (phenotype or template)"),
+    }
+}
+
+/// The body source of synthetic scans named by `--shape`.
+pub fn scan_shape_source(name: &str) -> Result<ShapeSource> {
+    match name {
+        "phenotype" => Ok(ShapeSource::Phenotype),
+        "pca" => Ok(ShapeSource::Pca),
+        other => bail!("--shape: unknown shape source '{other}' (phenotype or pca)"),
+    }
 }
 
 /// Reads a scan file by its extension (.ply or .obj).
@@ -71,19 +101,25 @@ pub fn template(body: &BodyModel) -> Mesh {
     bodyshape_scape::model::scape_template(body)
 }
 
-/// Registers, logging each stage with the elapsed time.
-pub fn register_logged(body: &BodyModel, scan: &Scan, markers: &[Marker], quiet: bool) -> Result<Registration> {
+/// Registers with `options`, logging each stage with the elapsed time.
+pub fn register_logged(
+    body: &BodyModel,
+    scan: &Scan,
+    markers: &[Marker],
+    options: &Options,
+    quiet: bool,
+) -> Result<Registration> {
     let started = std::time::Instant::now();
     let mut log = |s: &str| {
         if !quiet {
             eprintln!("[{:6.1}s] {s}", started.elapsed().as_secs_f64());
         }
     };
-    bodyshape_register::register(body, &template(body), scan, markers, &Options::default(), &mut log)
-        .context("registration failed")
+    bodyshape_register::register(body, &template(body), scan, markers, options, &mut log).context("registration failed")
 }
 
 pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
+    let options = registration_options(&args.start)?;
     let body = crate::cli::load_model(body_model)?;
     crate::cli::mesh_format_checked(&args.out)?;
     let truth = match &args.truth {
@@ -112,7 +148,7 @@ pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
         markers.len()
     );
     let started = std::time::Instant::now();
-    let reg = register_logged(&body, &scan, &markers, args.json)?;
+    let reg = register_logged(&body, &scan, &markers, &options, args.json)?;
     let seconds = started.elapsed().as_secs_f64();
     let mut mesh = body.template.clone();
     mesh.set_vertices_f64(&reg.vertices);
@@ -156,18 +192,22 @@ pub struct SyntheticScan {
     pub markers: Vec<Marker>,
     pub truth: Mesh,
     pub gender: f64,
+    /// The true MakeHuman phenotype (none for a SCAPE-prior body).
+    pub phenotype: Option<bodyshape_body::Phenotype>,
 }
 
-/// Scan `index` of dataset `seed`: a MakeHuman adult (uniform over the adult box) in a
-/// random measurement pose (or the rest pose), posed by DQS, scanned by [`ScanConfig`].
-pub fn synthetic_scan(model: &ScapeModel, seed: u64, index: u64, rest_pose: bool) -> SyntheticScan {
-    let config = SamplerConfig { shape: ShapeSource::Phenotype, ..SamplerConfig::default() };
+/// Scan `index` of dataset `seed`: a MakeHuman adult (uniform over the adult box; DQS)
+/// or, with [`ShapeSource::Pca`], a SCAPE body drawn from `model`'s shape prior (a body
+/// off MakeHuman's macro family; gender 0.5), in a random measurement pose (or the
+/// rest pose), scanned by [`ScanConfig`].
+pub fn synthetic_scan(model: &ScapeModel, seed: u64, index: u64, rest_pose: bool, shape: ShapeSource) -> SyntheticScan {
+    let config = SamplerConfig { shape, ..SamplerConfig::default() };
     let mut params = sample::draw(model, &config, seed, index);
-    let phenotype = params.phenotype.unwrap_or_default();
     if rest_pose {
         params.pose = Pose::rest(model.body.skeleton.len());
     }
-    let body = model.body.body(&phenotype, &params.pose, Skinning::Dqs);
+    let body = sample::body(model, &params);
+    let gender = params.phenotype.map_or(0.5, |p| p.gender);
     let mut rng = sample::sample_rng(seed ^ 0x5CA9_5CA9, index);
     let marker_vertices = bodyshape_body::landmarks::marker_vertices(&model.body, ScanConfig::default().markers);
     let scan = bodyshape_synth::scan::scan(&body.mesh, &marker_vertices, &ScanConfig::default(), &mut rng);
@@ -180,7 +220,8 @@ pub fn synthetic_scan(model: &ScapeModel, seed: u64, index: u64, rest_pose: bool
         },
         markers: scan.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect(),
         truth: body.mesh,
-        gender: phenotype.gender,
+        gender,
+        phenotype: params.phenotype,
     }
 }
 
@@ -201,14 +242,16 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
     if args.n == 0 || args.n > 10_000 {
         bail!("--n must be in 1–10000, got {}", args.n);
     }
+    let shape = scan_shape_source(&args.shape)?;
+    let options = registration_options(&args.start)?;
     let body = crate::cli::load_model(body_model)?;
     let model = crate::model_cmd::load_scape(None, body)?;
     let mut rows = Vec::new();
     for i in 0..args.n {
-        let s = synthetic_scan(&model, args.seed, i, args.rest_pose);
+        let s = synthetic_scan(&model, args.seed, i, args.rest_pose, shape);
         let scan = Scan::new(&s.cloud).with_context(|| format!("synthetic scan {i}"))?;
         let started = std::time::Instant::now();
-        let reg = register_logged(&model.body, &scan, &s.markers, true)?;
+        let reg = register_logged(&model.body, &scan, &s.markers, &options, true)?;
         let seconds = started.elapsed().as_secs_f64();
         let acc = bodyshape_register::evaluate(&reg, &s.truth.vertices_f64(), &model.body.template.triangles);
         eprintln!(
@@ -231,6 +274,8 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
         "n": args.n,
         "seed": args.seed,
         "rest_pose": args.rest_pose,
+        "shape": args.shape,
+        "start": args.start,
         "mean_mm": mean(&|r| r.0.mean_mm),
         "worst_mean_mm": rows.iter().map(|r| r.0.mean_mm).fold(0.0, f64::max),
         "filled_mean_mm": mean(&|r| r.0.filled_mean_mm),

@@ -36,9 +36,10 @@ pub struct SynthArgs {
     /// Camera file (CONVENTIONS.md layout; default: the default rig).
     #[arg(long)]
     pub cameras: Option<PathBuf>,
-    /// Shapes from the SCAPE prior (pca) or MakeHuman phenotypes (phenotype).
-    #[arg(long, default_value = "pca")]
-    pub shape: String,
+    /// Shapes from the SCAPE prior (pca) or MakeHuman phenotypes (phenotype); the
+    /// default is pca for pictures and phenotype for `--render scan`.
+    #[arg(long)]
+    pub shape: Option<String>,
     /// Wider everyday poses instead of the standing measurement-pose family.
     #[arg(long)]
     pub wide_poses: bool,
@@ -134,7 +135,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         }
         rig = rig.select(&names).map_err(anyhow::Error::msg).context("--views")?;
     }
-    let shape = match args.shape.as_str() {
+    let shape = match args.shape.as_deref().unwrap_or("pca") {
         "pca" => ShapeSource::Pca,
         "phenotype" => ShapeSource::Phenotype,
         other => bail!("--shape: unknown shape source '{other}' (pca or phenotype)"),
@@ -212,9 +213,7 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
     if args.out.exists() && !args.out.is_dir() {
         bail!("--out {} exists and is not a folder", args.out.display());
     }
-    if args.shape != "phenotype" && args.shape != "pca" {
-        bail!("--shape: unknown shape source '{}' (scans are of MakeHuman phenotypes)", args.shape);
-    }
+    let shape = crate::register_cmd::scan_shape_source(args.shape.as_deref().unwrap_or("phenotype"))?;
     let body = crate::cli::load_model(body_model)?;
     let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
     let (shard, shards) = match &args.shard {
@@ -228,15 +227,15 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
     let genders: Vec<f64> = indices
         .par_iter()
         .map(|&i| -> Result<f64> {
-            let s = crate::register_cmd::synthetic_scan(&model, args.seed, i, args.rest_pose);
+            let s = crate::register_cmd::synthetic_scan(&model, args.seed, i, args.rest_pose, shape);
             let final_dir = sample_dir(&args.out, i);
             let tmp = args.out.join(format!(".{i:06}.{}.tmp", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
             let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
             std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
             let written = crate::register_cmd::write_synthetic_scan(&tmp, &s).and_then(|_| {
-                let truth = serde_json::json!({ "index": i, "seed": args.seed, "gender": s.gender, "mesh": "mesh.obj",
-                    "points": s.cloud.points.len(), "markers": s.markers.len() });
+                let truth = serde_json::json!({ "index": i, "seed": args.seed, "gender": s.gender,
+                    "phenotype": s.phenotype.map(|p| p.to_string()), "mesh": "mesh.obj", "points": s.cloud.points.len(), "markers": s.markers.len() });
                 write_atomic(&tmp.join("truth.json"), serde_json::to_string_pretty(&truth)?.as_bytes())?;
                 let _ = std::fs::remove_dir_all(&final_dir);
                 std::fs::rename(&tmp, &final_dir).with_context(|| format!("moving {} into place", final_dir.display()))

@@ -37,14 +37,19 @@ fn scanned_body() -> (Vec<Vector3<f64>>, Scan, Vec<Marker>, Vector3<f64>) {
         s.points.iter().zip(&s.normals).zip(&keep).filter(|(_, k)| **k).map(|((p, n), _)| (*p, *n)).unzip();
     s.points = points;
     s.normals = normals;
+    let markers = s.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect();
+    (v, scan_of(&s.points, &s.normals), markers, centre)
+}
+
+/// A checked scan of points and their normals (m).
+fn scan_of(points: &[Vector3<f64>], normals: &[Vector3<f64>]) -> Scan {
     let f32s = |p: &Vector3<f64>| [p.x as f32, p.y as f32, p.z as f32];
     let cloud = bodyshape_geometry::PointCloud {
-        points: s.points.iter().map(f32s).collect(),
-        normals: Some(s.normals.iter().map(f32s).collect()),
+        points: points.iter().map(f32s).collect(),
+        normals: Some(normals.iter().map(f32s).collect()),
         triangles: Vec::new(),
     };
-    let markers = s.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect();
-    (v, Scan::new(&cloud).expect("scan"), markers, centre)
+    Scan::new(&cloud).expect("scan")
 }
 
 #[test]
@@ -69,6 +74,100 @@ fn a_noisy_scan_with_holes_registers_to_the_truth() {
     let reg2 = bodyshape_register::register(body, &template, &scan, &markers, &plain, &mut |_| {}).expect("registers");
     let acc2 = bodyshape_register::evaluate(&reg2, &truth, &body.template.triangles);
     assert!(acc2.mean_mm > acc.mean_mm, "{acc2:?} vs {acc:?}");
+    // The template start (per-part scales, no phenotype) slides along the surface:
+    // markers and point-to-plane data cannot say where a vertex sits on smooth skin.
+    let template_start = Options::template_start();
+    let reg3 = bodyshape_register::register(body, &template, &scan, &markers, &template_start, &mut |_| {})
+        .expect("registers");
+    let acc3 = bodyshape_register::evaluate(&reg3, &truth, &body.template.triangles);
+    assert!(acc.mean_mm < 0.7 * acc3.mean_mm, "phenotype start {acc:?} vs template start {acc3:?}");
+}
+
+/// The phenotype start on exact data (the true mesh's vertices and normals as the scan,
+/// markers without noise) finds the body's MakeHuman phenotype, and with it every
+/// vertex; the template start, with only per-part scales, cannot.
+#[test]
+fn the_phenotype_start_finds_a_makehuman_body_on_exact_data() {
+    use bodyshape_register::articulated::{StartShape, pose_to_scan};
+    let body = common::model();
+    let phenotype =
+        bodyshape_body::Phenotype::parse("gender=0.2,weight=0.75,height=0.6,age=0.6,muscle=0.3").expect("phenotype");
+    let truth = body.body(&phenotype, &Pose::rest(body.skeleton.len()), Skinning::Dqs).mesh;
+    let v = truth.vertices_f64();
+    let normals = bodyshape_register::nicp::vertex_normals(&v, &truth.triangles);
+    let scan = scan_of(&v, &normals);
+    let markers: Vec<Marker> = bodyshape_body::landmarks::marker_vertices(body, 40)
+        .into_iter()
+        .map(|vertex| Marker { vertex, point: v[vertex as usize] })
+        .collect();
+    let rest = bodyshape_scape::model::scape_template(body).vertices_f64();
+    let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
+    let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
+    let similarity = bodyshape_register::nicp::similarity(&from, &to).expect("similarity");
+    let mean_mm =
+        |x: &[Vector3<f64>]| x.iter().zip(&v).map(|(a, b)| (a - b).norm()).sum::<f64>() / v.len() as f64 * 1e3;
+    let fit = |shape| pose_to_scan(body, &rest, &truth.triangles, &markers, Some(&scan), similarity, shape);
+    let phenotype_start = fit(StartShape::Phenotype);
+    let template_start = fit(StartShape::Template);
+    let (e_phenotype, e_template) = (mean_mm(&phenotype_start.vertices), mean_mm(&template_start.vertices));
+    let found = phenotype_start.phenotype.expect("a fitted phenotype");
+    assert!(e_phenotype < 0.5, "phenotype start {e_phenotype:.2} mm off ({found})");
+    assert!(e_template > 2.0, "template start {e_template:.2} mm off");
+    assert!((found.gender - 0.2).abs() < 0.05 && (found.weight - 0.75).abs() < 0.05, "{found}");
+    assert!(template_start.phenotype.is_none());
+}
+
+/// A thin man without muscle, scanned with noise and holes: MakeHuman's muscle and
+/// weight targets trade off, and from the default phenotype alone the fit ends at
+/// weight 0 and high muscle. The phenotype starts find him.
+#[test]
+fn a_thin_body_without_muscle_is_not_taken_for_a_muscular_one() {
+    use bodyshape_register::articulated::{StartShape, pose_to_scan};
+    let body = common::model();
+    let truth_phenotype =
+        bodyshape_body::Phenotype::parse("gender=0.8,muscle=0.05,weight=0.15,height=0.6,age=0.7").expect("phenotype");
+    let truth = body.body(&truth_phenotype, &Pose::rest(body.skeleton.len()), Skinning::Dqs).mesh;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let s = scan(&truth, &bodyshape_body::landmarks::marker_vertices(body, 40), &ScanConfig::default(), &mut rng);
+    let scan = scan_of(&s.points, &s.normals);
+    let markers: Vec<Marker> = s.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect();
+    let rest = bodyshape_scape::model::scape_template(body).vertices_f64();
+    let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
+    let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
+    let similarity = bodyshape_register::nicp::similarity(&from, &to).expect("similarity");
+    let start = pose_to_scan(body, &rest, &truth.triangles, &markers, Some(&scan), similarity, StartShape::Phenotype);
+    let found = start.phenotype.expect("a fitted phenotype");
+    assert!(found.muscle < 0.25 && (found.weight - 0.15).abs() < 0.1, "{found}");
+    assert!(start.marker_rms_m < 0.006, "markers {:.1} mm RMS ({found})", start.marker_rms_m * 1e3);
+}
+
+/// A SCAPE body drawn from the default model's prior is not a MakeHuman phenotype:
+/// the phenotype start comes only so close, the free-form stages take up the rest, and
+/// the registration comes within the 5 mm.
+#[test]
+fn a_body_off_the_macro_family_registers() {
+    use bodyshape_synth::sample::{self, SamplerConfig, ShapeSource};
+    let model = common::scape();
+    let body = &model.body;
+    let config = SamplerConfig { shape: ShapeSource::Pca, ..SamplerConfig::default() };
+    let params = sample::draw(model, &config, 4242, 0);
+    let truth = sample::body(model, &params).mesh;
+    let v = truth.vertices_f64();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let s = scan(&truth, &bodyshape_body::landmarks::marker_vertices(body, 40), &ScanConfig::default(), &mut rng);
+    let scan = scan_of(&s.points, &s.normals);
+    let markers: Vec<Marker> = s.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect();
+    let template = bodyshape_scape::model::scape_template(body);
+    let start_only = Options { stages: Vec::new(), ..Options::default() };
+    let start =
+        bodyshape_register::register(body, &template, &scan, &markers, &start_only, &mut |_| {}).expect("registers");
+    let reg = bodyshape_register::register(body, &template, &scan, &markers, &Options::default(), &mut |_| {})
+        .expect("registers");
+    let e_start = bodyshape_register::evaluate(&start, &v, &truth.triangles);
+    let e_final = bodyshape_register::evaluate(&reg, &v, &truth.triangles);
+    assert!(e_final.mean_mm < 5.0, "{e_final:?}");
+    assert!(e_final.mean_mm < 0.85 * e_start.mean_mm, "stages {e_final:?} vs start alone {e_start:?}");
+    assert_eq!(e_final.folded_triangles, 0, "{e_final:?}");
 }
 
 #[test]

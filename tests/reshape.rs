@@ -2,6 +2,9 @@
 //! the edited body, both images written), its refusals (one line, exit code 2, no
 //! output), and `bodyshape reshape-eval` against direct renders of the changed truth.
 
+mod common;
+
+use common::scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -11,13 +14,6 @@ fn bodyshape(args: &[&str]) -> Output {
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf8 path")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bodyshape-reshape-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
 }
 
 /// A synthetic photo, its mask and cameras (seeded).

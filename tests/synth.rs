@@ -1,16 +1,13 @@
 //! `bodyshape synth`: determinism, shards, layout and bad input.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::scratch;
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn bodyshape(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bodyshape-synth-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 /// Every file below `dir` (relative path → bytes), sorted.
@@ -119,6 +116,12 @@ fn bad_synth_input_is_a_clear_error() {
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "60,30"], "0 ≤ LO ≤ HI ≤ 90");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "ten"], "is not a number");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "NaN"], "not finite");
+    assert_bad(
+        &["synth", "--n", "1", "--out", o, "--render", "scan", "--shape", "smpl"],
+        "unknown shape source 'smpl'",
+    );
+    assert_bad(&["register-eval", "--n", "1", "--shape", "smpl"], "unknown shape source 'smpl'");
+    assert_bad(&["register-eval", "--n", "1", "--start", "mean"], "unknown start 'mean'");
     std::fs::create_dir_all(&d).expect("dir");
     let file = d.join("file");
     std::fs::write(&file, "x").expect("write");

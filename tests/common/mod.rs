@@ -28,12 +28,38 @@ pub fn bodyshape(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
 }
 
-/// A fresh scratch folder for one test.
-pub fn scratch(name: &str) -> PathBuf {
+/// A fresh, empty scratch folder for one test (under the system's temp dir, named by
+/// test binary, process and `name`). It is removed when dropped, unless the test is
+/// failing (panicking), so a failure leaves its files to look at.
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh, empty scratch folder for one test; see [`Scratch`].
+pub fn scratch(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("bodyshape-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("scratch dir");
-    d
+    Scratch(d)
 }
 
 /// The standard error of a run, as text.

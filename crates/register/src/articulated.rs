@@ -15,22 +15,186 @@
 //! points (m, correspondences refreshed each round); ridges `r θ` and `r σ` toward the
 //! rest pose and the template's proportions. Levenberg–Marquardt on a forward-difference
 //! Jacobian; each evaluation skins only the vertices it needs.
+//!
+//! With [`StartShape::Phenotype`] the rest shape itself is fitted too: MakeHuman's macro
+//! phenotype φ (gender, age, muscle, weight, height, proportions, breasts, ethnic mix;
+//! [`bodyshape_body::Phenotype`]) blends the body model's macro targets,
+//! `v(φ) = v̄ + Σ_k w_k(φ) Δ_k`, and the joints follow through the joint regressor. The
+//! template's surface parametrisation then follows the body's shape the way MakeHuman's
+//! targets move it, which no point-to-plane or marker term can tell on smooth skin: the
+//! per-part scales alone leave the registration sliding along the surface by ~3 mm.
+//! The part scales stay on top, for bodies outside the macro family. The fit starts
+//! from a few phenotypes (`PHENOTYPE_STARTS`: muscle and weight trade off, and one
+//! start can end in the wrong trade), runs each through the first correspondence round
+//! and goes on with the one that leaves the scan and markers least.
 
 use crate::markers::Marker;
 use crate::scan::Scan;
-use bodyshape_body::{BodyModel, Pose, Skinning};
+use bodyshape_body::{BodyModel, Phenotype, Pose, Skinning};
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Rotation3, Vector3};
+use rayon::prelude::*;
 
 /// Ridge on joint rotations (m per rad): a joint turned by 0.1 rad costs like a 5 mm miss.
 const POSE_RIDGE_M_PER_RAD: f64 = 0.05;
-/// Ridge on part log-scales (m per unit): a part 10% off the template's costs like 3 mm.
-const SCALE_RIDGE_M: f64 = 0.03;
 /// Every this many template vertices one joins the data term.
 const DATA_STRIDE: usize = 8;
-/// Weight of a data residual relative to a marker's (there are many more of them).
-const DATA_WEIGHT: f64 = 0.25;
 /// Correspondence rounds (closest points, then LM on fixed correspondences).
 const ROUNDS: usize = 4;
+/// Ridge on the phenotype parameters (m per unit of a [0, 1] parameter) toward the
+/// default phenotype: weak, it only settles directions the data leave free (the ethnic
+/// mix's overall scale).
+const PHENOTYPE_RIDGE_M: f64 = 0.002;
+/// Pull back into range (m per unit beyond it) of a phenotype parameter: the body is
+/// made of the clamped value, so without it a parameter past its bound would have no
+/// gradient and stay there.
+const PHENOTYPE_BOUND_M: f64 = 0.05;
+/// Starting (muscle, weight) of the phenotype fit. MakeHuman's muscle and weight targets
+/// trade off: from the default (0.5, 0.5) a thin body without muscle ends at weight 0
+/// and muscle ~0.8, markers twice their noise off (all 8 such validation scans, seed
+/// 6061). Each start runs [`SCREEN_ROUNDS`] rounds and the best goes on.
+const PHENOTYPE_STARTS: [(f64, f64); 3] = [(0.5, 0.5), (0.15, 0.15), (0.85, 0.85)];
+/// Correspondence rounds every phenotype start runs before the best is kept.
+const SCREEN_ROUNDS: usize = 1;
+/// Cap on a vertex's point-to-plane distance when starts are compared (m).
+const MISFIT_CAP_M: f64 = 0.01;
+/// The fitted phenotype parameters, in [`Phenotype`]'s order of fields.
+const PHENOTYPE_PARAMETERS: usize = 11;
+
+/// What the rest shape of the articulated start may be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StartShape {
+    /// The given template, proportioned only by the per-part scales.
+    Template,
+    /// A MakeHuman macro phenotype fitted with the pose (see the module doc).
+    Phenotype,
+}
+
+/// The fit's weights for one start shape (chosen on validation scans, seed 6061).
+#[derive(Clone, Copy)]
+struct Weights {
+    /// Weight of a data residual relative to a marker's (markers carry 5 mm noise).
+    data: f64,
+    /// Ridge on part log-scales (m per unit) in the first [`ROUNDS`] rounds, then in
+    /// `extra_rounds` more: 0.03 makes a part 10% off the template's cost like 3 mm.
+    part_scale_ridge_m: [f64; 2],
+    extra_rounds: usize,
+    /// Ridge on the global log-scale (m per unit; 0 = free).
+    global_scale_ridge_m: f64,
+}
+
+impl StartShape {
+    fn weights(self) -> Weights {
+        match self {
+            // The template's shape is wrong by centimetres: the part scales take it
+            // up, and the markers lead.
+            Self::Template => {
+                Weights { data: 0.25, part_scale_ridge_m: [0.03, 0.03], extra_rounds: 0, global_scale_ridge_m: 0.0 }
+            }
+            // The phenotype takes the shape up first, with the scales held (scans are in
+            // meters, and MakeHuman's height target sets the size); then the part scales
+            // are let go a little for proportions outside the macro family. The scan's
+            // points, not the noisy markers, lead.
+            Self::Phenotype => {
+                Weights { data: 1.0, part_scale_ridge_m: [1.0, 0.3], extra_rounds: 2, global_scale_ridge_m: 3.0 }
+            }
+        }
+    }
+}
+
+/// The macro targets arranged for fast partial evaluation: per-vertex deltas and each
+/// target's effect on the rest joints.
+struct MacroBasis<'a> {
+    body: &'a BodyModel,
+    /// MakeHuman's base mesh `[V]` (m), before any target.
+    base: Vec<Vector3<f64>>,
+    /// Per vertex, `(target, delta)` for every target that moves it (m).
+    per_vertex: Vec<Vec<(u32, Vector3<f64>)>>,
+    /// Rest joints of the base mesh `[J]` and each target's joint delta `[K][J]` (m):
+    /// the joint regressor is linear, so `J(φ) = J̄ + Σ_k w_k J(Δ_k)`.
+    base_joints: Vec<Vector3<f64>>,
+    joint_deltas: Vec<Vec<Vector3<f64>>>,
+}
+
+impl<'a> MacroBasis<'a> {
+    fn new(body: &'a BodyModel) -> Self {
+        let base = body.template.vertices_f64();
+        let mut per_vertex = vec![Vec::new(); base.len()];
+        let mut joint_deltas = Vec::with_capacity(body.targets.len());
+        let mut dense = vec![Vector3::zeros(); base.len()];
+        for (k, t) in body.targets.iter().enumerate() {
+            for (&i, d) in t.indices.iter().zip(&t.deltas) {
+                let d = Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+                per_vertex[i as usize].push((k as u32, d));
+                dense[i as usize] = d;
+            }
+            joint_deltas.push(body.joints(&dense));
+            for &i in &t.indices {
+                dense[i as usize] = Vector3::zeros();
+            }
+        }
+        let base_joints = body.joints(&base);
+        Self { body, base, per_vertex, base_joints, joint_deltas }
+    }
+
+    /// Target weights `w_k(φ)` `[K]`.
+    fn weights(&self, phenotype: &Phenotype) -> Vec<f64> {
+        self.body.targets.iter().map(|t| phenotype.target_weight(&t.variations)).collect()
+    }
+
+    /// Rest vertex `i` of the weights `w` (m).
+    fn vertex(&self, i: usize, w: &[f64]) -> Vector3<f64> {
+        self.per_vertex[i].iter().fold(self.base[i], |v, (k, d)| v + w[*k as usize] * d)
+    }
+
+    /// Rest joints `[J]` of the weights `w` (m).
+    fn joints(&self, w: &[f64]) -> Vec<Vector3<f64>> {
+        let mut out = self.base_joints.clone();
+        for (wk, deltas) in w.iter().zip(&self.joint_deltas) {
+            if *wk != 0.0 {
+                for (o, d) in out.iter_mut().zip(deltas) {
+                    *o += *wk * d;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Phenotype of the raw parameters `[11]` (Phenotype's field order), clamped to the
+/// model's ranges.
+fn phenotype_of(raw: &[f64]) -> Phenotype {
+    let c = |x: f64, lo: f64| x.clamp(lo, 1.0);
+    Phenotype {
+        gender: c(raw[0], 0.0),
+        age: c(raw[1], bodyshape_body::phenotype::MIN_AGE),
+        muscle: c(raw[2], 0.0),
+        weight: c(raw[3], 0.0),
+        height: c(raw[4], 0.0),
+        proportions: c(raw[5], 0.0),
+        cupsize: c(raw[6], 0.0),
+        firmness: c(raw[7], 0.0),
+        african: c(raw[8], 1e-3),
+        asian: c(raw[9], 1e-3),
+        caucasian: c(raw[10], 1e-3),
+    }
+}
+
+/// The raw parameters `[11]` of a phenotype (inverse of [`phenotype_of`] in range).
+fn phenotype_raw(p: &Phenotype) -> [f64; PHENOTYPE_PARAMETERS] {
+    [
+        p.gender,
+        p.age,
+        p.muscle,
+        p.weight,
+        p.height,
+        p.proportions,
+        p.cupsize,
+        p.firmness,
+        p.african,
+        p.asian,
+        p.caucasian,
+    ]
+}
 
 /// The template posed, proportioned and placed on the scan.
 #[derive(Clone, Debug)]
@@ -41,15 +205,23 @@ pub struct PosedTemplate {
     pub scale: f64,
     /// Per-part length and girth scale factors `[2J]` relative to the global scale.
     pub part_scales: Vec<f64>,
+    /// The fitted macro phenotype ([`StartShape::Phenotype`] only).
+    pub phenotype: Option<Phenotype>,
     /// RMS marker miss after the fit (m).
     pub marker_rms_m: f64,
 }
 
 /// The fixed inputs of the fit.
+#[derive(Clone)]
 struct Problem<'a> {
     body: &'a BodyModel,
     rest: &'a [Vector3<f64>],
     joints: Vec<Vector3<f64>>,
+    /// The macro targets, when the phenotype is fitted.
+    basis: Option<&'a MacroBasis<'a>>,
+    weights: Weights,
+    /// The part-scale ridge of the current round (m per unit).
+    scale_ridge: f64,
     markers: &'a [Marker],
     /// Data vertices with their target point and unit normal (m).
     data: Vec<(u32, Vector3<f64>, Vector3<f64>)>,
@@ -59,13 +231,22 @@ struct Problem<'a> {
     bone_directions: Vec<Vector3<f64>>,
 }
 
-/// Parameter layout: [ω (3), t (3), log s (1), θ_1..θ_{J−1} (3 each), σ_0..σ_{J−1}].
+/// Parameter layout: [ω (3), t (3), log s (1), θ_1..θ_{J−1} (3 each), σ_0..σ_{2J−1},
+/// then φ (11) when the phenotype is fitted].
 struct Params {
     rotation: Matrix3<f64>,
     translation: Vector3<f64>,
     scale: f64,
     pose: Pose,
     part_log_scales: Vec<f64>,
+    phenotype: Option<Phenotype>,
+}
+
+/// The rest shape of one parameter vector: a vertex function and the rest joints.
+struct RestShape {
+    /// Target weights `[K]` (empty for the plain template).
+    weights: Vec<f64>,
+    joints: Vec<Vector3<f64>>,
 }
 
 impl Problem<'_> {
@@ -74,7 +255,32 @@ impl Problem<'_> {
     }
 
     fn parameter_count(&self) -> usize {
+        self.phenotype_offset() + if self.basis.is_some() { PHENOTYPE_PARAMETERS } else { 0 }
+    }
+
+    /// Index of the first phenotype parameter (= the count without them).
+    fn phenotype_offset(&self) -> usize {
         7 + 3 * (self.joint_count() - 1) + 2 * self.joint_count()
+    }
+
+    /// The rest shape of `params`: the template's, or the phenotype's.
+    fn rest_shape(&self, params: &Params) -> RestShape {
+        match (self.basis, &params.phenotype) {
+            (Some(b), Some(ph)) => {
+                let weights = b.weights(ph);
+                let joints = b.joints(&weights);
+                RestShape { weights, joints }
+            }
+            _ => RestShape { weights: Vec::new(), joints: self.joints.clone() },
+        }
+    }
+
+    /// Rest vertex `i` of a rest shape (m).
+    fn rest_vertex(&self, i: usize, shape: &RestShape) -> Vector3<f64> {
+        match self.basis {
+            Some(b) if !shape.weights.is_empty() => b.vertex(i, &shape.weights),
+            _ => self.rest[i],
+        }
     }
 
     fn unpack(&self, p: &DVector<f64>) -> Params {
@@ -91,6 +297,10 @@ impl Problem<'_> {
             scale: p[6].exp(),
             pose,
             part_log_scales: (0..2 * jn).map(|j| p[s0 + j]).collect(),
+            phenotype: self.basis.as_ref().map(|_| {
+                let f = self.phenotype_offset();
+                phenotype_of(&p.as_slice()[f..f + PHENOTYPE_PARAMETERS])
+            }),
         }
     }
 
@@ -107,26 +317,34 @@ impl Problem<'_> {
             .collect()
     }
 
-    /// Rest joints `J'` `[J]`: each bone scaled by its parent part's matrix.
-    fn scaled_joints(&self, scales: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
+    /// Rest joints `J'` `[J]` of rest joints `joints`: each bone scaled by its parent
+    /// part's matrix.
+    fn scaled_joints(&self, joints: &[Vector3<f64>], scales: &[Matrix3<f64>]) -> Vec<Vector3<f64>> {
         let sk = &self.body.skeleton;
-        let mut out: Vec<Vector3<f64>> = Vec::with_capacity(self.joints.len());
-        for j in 0..self.joints.len() {
+        let mut out: Vec<Vector3<f64>> = Vec::with_capacity(joints.len());
+        for j in 0..joints.len() {
             out.push(match sk.parents[j] {
-                None => self.joints[j],
-                Some(p) => out[p] + scales[p] * (self.joints[j] - self.joints[p]),
+                None => joints[j],
+                Some(p) => out[p] + scales[p] * (joints[j] - joints[p]),
             });
         }
         out
     }
 
-    /// Rest vertex `i` with the part scales applied: `Σ_j w_j (J'_j + S_j (v − J_j))`.
-    fn scaled_vertex(&self, i: usize, scaled_joints: &[Vector3<f64>], scales: &[Matrix3<f64>]) -> Vector3<f64> {
-        let v = self.rest[i];
+    /// Rest vertex `v` (vertex `i` of a rest shape with rest joints `joints`) with the
+    /// part scales applied: `Σ_j w_j (J'_j + S_j (v − J_j))`.
+    fn scaled_vertex(
+        &self,
+        i: usize,
+        v: Vector3<f64>,
+        joints: &[Vector3<f64>],
+        scaled_joints: &[Vector3<f64>],
+        scales: &[Matrix3<f64>],
+    ) -> Vector3<f64> {
         let mut out = Vector3::zeros();
         let mut sum = 0.0;
         for (j, w) in self.body.skin.of(i) {
-            out += w * (scaled_joints[j] + scales[j] * (v - self.joints[j]));
+            out += w * (scaled_joints[j] + scales[j] * (v - joints[j]));
             sum += w;
         }
         out / sum.max(1e-12)
@@ -134,12 +352,14 @@ impl Problem<'_> {
 
     /// Vertices `indices` posed (LBS) and placed by the parameters (m, scan frame).
     fn posed(&self, params: &Params, indices: impl Iterator<Item = usize>) -> Vec<Vector3<f64>> {
+        let shape = self.rest_shape(params);
         let scales = self.scale_matrices(&params.part_log_scales);
-        let joints = self.scaled_joints(&scales);
+        let joints = self.scaled_joints(&shape.joints, &scales);
         let transforms = self.body.skeleton.skinning_transforms(&joints, &params.pose.rotations(), Vector3::zeros());
         indices
             .map(|i| {
-                let v = Point3::from(self.scaled_vertex(i, &joints, &scales));
+                let rest = self.rest_vertex(i, &shape);
+                let v = Point3::from(self.scaled_vertex(i, rest, &shape.joints, &joints, &scales));
                 let mut x = Vector3::zeros();
                 let mut sum = 0.0;
                 for (j, w) in self.body.skin.of(i) {
@@ -151,7 +371,54 @@ impl Problem<'_> {
             .collect()
     }
 
-    /// Residuals: markers (3M), data (D), pose ridge (3(J−1)), scale ridge (J).
+    /// Data correspondences of parameters `p`: every [`DATA_STRIDE`]th vertex with its
+    /// closest scan point and that point's normal, where the point is within 5 cm,
+    /// faces the same way and is not on a hole's rim.
+    fn correspondences(
+        &self,
+        p: &DVector<f64>,
+        scan: &Scan,
+        triangles: &[[u32; 3]],
+    ) -> Vec<(u32, Vector3<f64>, Vector3<f64>)> {
+        let all = self.posed(&self.unpack(p), 0..self.rest.len());
+        let normals = crate::nicp::vertex_normals(&all, triangles);
+        (0..self.rest.len())
+            .step_by(DATA_STRIDE)
+            .filter_map(|i| {
+                let (j, d2) = scan.nearest(&all[i]);
+                let facing = normals[i].dot(&scan.normals[j]);
+                let facing = if scan.oriented { facing } else { facing.abs() };
+                (d2 < 0.05 * 0.05 && facing > 0.5 && !scan.boundary[j])
+                    .then(|| (i as u32, scan.points[j], scan.normals[j]))
+            })
+            .collect()
+    }
+
+    /// How far parameters `p` leave the scan, comparable between starts (m²): over every
+    /// [`DATA_STRIDE`]th vertex, the squared point-to-plane distance to its closest scan
+    /// point, capped at [`MISFIT_CAP_M`] (a vertex over a hole costs the cap whatever
+    /// the start), times the data weight squared.
+    fn scan_misfit(&self, p: &DVector<f64>, scan: &Scan) -> f64 {
+        let params = self.unpack(p);
+        let x = self.posed(&params, (0..self.rest.len()).step_by(DATA_STRIDE));
+        let w2 = self.weights.data * self.weights.data;
+        x.iter()
+            .map(|x| {
+                let (j, _) = scan.nearest(x);
+                let d = scan.normals[j].dot(&(x - scan.points[j])).abs().min(MISFIT_CAP_M);
+                w2 * d * d
+            })
+            .sum()
+    }
+
+    /// Sum of squared marker misses of parameters `p` (m²).
+    fn marker_misfit(&self, p: &DVector<f64>) -> f64 {
+        let x = self.posed(&self.unpack(p), self.markers.iter().map(|m| m.vertex as usize));
+        x.iter().zip(self.markers).map(|(x, m)| (x - m.point).norm_squared()).sum()
+    }
+
+    /// Residuals: markers (3M), data (D), pose ridge (3(J−1)), scale ridge (2J),
+    /// phenotype ridge (11, when fitted), global-scale ridge (1).
     fn residuals(&self, p: &DVector<f64>) -> DVector<f64> {
         let params = self.unpack(p);
         let m = self.markers.len();
@@ -159,12 +426,15 @@ impl Problem<'_> {
         let indices = self.markers.iter().map(|mk| mk.vertex as usize).chain(self.data.iter().map(|x| x.0 as usize));
         let x = self.posed(&params, indices);
         let jn = self.joint_count();
-        let mut out = DVector::zeros(3 * m + d + 3 * (jn - 1) + 2 * jn);
+        let phenotype_count = if self.basis.is_some() { PHENOTYPE_PARAMETERS } else { 0 };
+        let mut out = DVector::zeros(3 * m + d + 3 * (jn - 1) + 2 * jn + phenotype_count + 1);
+        let last = out.len() - 1;
+        out[last] = self.weights.global_scale_ridge_m * p[6];
         for (k, mk) in self.markers.iter().enumerate() {
             out.fixed_rows_mut::<3>(3 * k).copy_from(&(x[k] - mk.point));
         }
         for (k, (_, u, n)) in self.data.iter().enumerate() {
-            out[3 * m + k] = DATA_WEIGHT * n.dot(&(x[m + k] - u));
+            out[3 * m + k] = self.weights.data * n.dot(&(x[m + k] - u));
         }
         let base = 3 * m + d;
         for k in 7..7 + 3 * (jn - 1) {
@@ -172,7 +442,16 @@ impl Problem<'_> {
         }
         let s0 = 7 + 3 * (jn - 1);
         for j in 0..2 * jn {
-            out[base + 3 * (jn - 1) + j] = SCALE_RIDGE_M * p[s0 + j];
+            out[base + 3 * (jn - 1) + j] = self.scale_ridge * p[s0 + j];
+        }
+        if phenotype_count > 0 {
+            let f = self.phenotype_offset();
+            let default = phenotype_raw(&Phenotype::default());
+            let clamped = phenotype_raw(&phenotype_of(&p.as_slice()[f..f + PHENOTYPE_PARAMETERS]));
+            for k in 0..PHENOTYPE_PARAMETERS {
+                out[base + 3 * (jn - 1) + 2 * jn + k] =
+                    PHENOTYPE_RIDGE_M * (p[f + k] - default[k]) + PHENOTYPE_BOUND_M * (p[f + k] - clamped[k]);
+            }
         }
         out
     }
@@ -229,8 +508,29 @@ fn levenberg_marquardt(
     p
 }
 
+/// Correspondence rounds `rounds` of the fit from `p` (see [`ROUNDS`]): closest
+/// compatible scan points of every [`DATA_STRIDE`]th vertex, then LM on them. Without a
+/// scan nothing changes.
+fn fit_rounds(
+    problem: &mut Problem,
+    mut p: DVector<f64>,
+    scan: Option<&Scan>,
+    triangles: &[[u32; 3]],
+    rounds: std::ops::Range<usize>,
+) -> DVector<f64> {
+    let Some(scan) = scan else { return p };
+    for round in rounds {
+        problem.scale_ridge = problem.weights.part_scale_ridge_m[usize::from(round >= ROUNDS)];
+        problem.data = problem.correspondences(&p, scan, triangles);
+        p = levenberg_marquardt(&|q| problem.residuals(q), p, 10);
+    }
+    p
+}
+
 /// Poses and proportions `rest` (the template's rest vertices) onto the markers and,
-/// when given, the scan, starting from the marker similarity `(scale, rotation, translation)`.
+/// when given, the scan, starting from the marker similarity `(scale, rotation, translation)`;
+/// `shape` says whether the rest shape is the template's or a fitted phenotype's (which
+/// starts from the default phenotype, so `rest` should be that phenotype's).
 pub fn pose_to_scan(
     body: &BodyModel,
     rest: &[Vector3<f64>],
@@ -238,6 +538,7 @@ pub fn pose_to_scan(
     markers: &[Marker],
     scan: Option<&Scan>,
     similarity: (f64, Matrix3<f64>, Vector3<f64>),
+    shape: StartShape,
 ) -> PosedTemplate {
     let (s0, r0, t0) = similarity;
     let joints = body.joints(rest);
@@ -252,36 +553,69 @@ pub fn pose_to_scan(
             d.try_normalize(1e-9).unwrap_or(Vector3::y())
         })
         .collect();
-    let mut problem = Problem { body, rest, joints, markers, data: Vec::new(), r0, bone_directions };
+    let basis = (shape == StartShape::Phenotype && body.vertex_count() == rest.len()).then(|| MacroBasis::new(body));
+    let weights = if basis.is_some() { StartShape::Phenotype } else { StartShape::Template }.weights();
+    let scale_ridge = weights.part_scale_ridge_m[0];
+    let problem = Problem {
+        body,
+        rest,
+        joints,
+        basis: basis.as_ref(),
+        weights,
+        scale_ridge,
+        markers,
+        data: Vec::new(),
+        r0,
+        bone_directions,
+    };
     let mut p = DVector::zeros(problem.parameter_count());
     p[3] = t0.x;
     p[4] = t0.y;
     p[5] = t0.z;
     p[6] = s0.ln();
-    p = levenberg_marquardt(&|q| problem.residuals(q), p, 30);
-    if let Some(scan) = scan {
-        for _ in 0..ROUNDS {
-            let params = problem.unpack(&p);
-            let all = problem.posed(&params, 0..rest.len());
-            let normals = crate::nicp::vertex_normals(&all, triangles);
-            problem.data = (0..rest.len())
-                .step_by(DATA_STRIDE)
-                .filter_map(|i| {
-                    let (j, d2) = scan.nearest(&all[i]);
-                    let facing = normals[i].dot(&scan.normals[j]);
-                    let facing = if scan.oriented { facing } else { facing.abs() };
-                    (d2 < 0.05 * 0.05 && facing > 0.5 && !scan.boundary[j])
-                        .then(|| (i as u32, scan.points[j], scan.normals[j]))
-                })
-                .collect();
-            p = levenberg_marquardt(&|q| problem.residuals(q), p, 10);
-        }
-    }
+    let starts: Vec<DVector<f64>> = if problem.basis.is_some() {
+        let f = problem.phenotype_offset();
+        PHENOTYPE_STARTS
+            .iter()
+            .map(|&(muscle, weight)| {
+                let mut q = p.clone();
+                let start = Phenotype { muscle, weight, ..Phenotype::default() };
+                q.rows_mut(f, PHENOTYPE_PARAMETERS).copy_from_slice(&phenotype_raw(&start));
+                q
+            })
+            .collect()
+    } else {
+        vec![p]
+    };
+    let total_rounds = ROUNDS + problem.weights.extra_rounds;
+    // Every start through the screening rounds, then the best of them on to the end.
+    let screened: Vec<(Problem, DVector<f64>)> = starts
+        .into_par_iter()
+        .map(|p| {
+            let mut problem = problem.clone();
+            let p = levenberg_marquardt(&|q| problem.residuals(q), p, 30);
+            let p = fit_rounds(&mut problem, p, scan, triangles, 0..SCREEN_ROUNDS.min(total_rounds));
+            (problem, p)
+        })
+        .collect();
+    let (mut problem, p) = screened
+        .into_iter()
+        .map(|(problem, p)| {
+            let score = scan.map_or(0.0, |scan| problem.scan_misfit(&p, scan)) + problem.marker_misfit(&p);
+            (score, problem, p)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, problem, p)| (problem, p))
+        .expect("at least one start");
+    let p = fit_rounds(&mut problem, p, scan, triangles, SCREEN_ROUNDS.min(total_rounds)..total_rounds);
     let params = problem.unpack(&p);
+    let shape = problem.rest_shape(&params);
     let scales = problem.scale_matrices(&params.part_log_scales);
     let part_scales: Vec<f64> = params.part_log_scales.iter().map(|s| s.exp()).collect();
-    let joints = problem.scaled_joints(&scales);
-    let scaled_rest: Vec<Vector3<f64>> = (0..rest.len()).map(|i| problem.scaled_vertex(i, &joints, &scales)).collect();
+    let joints = problem.scaled_joints(&shape.joints, &scales);
+    let scaled_rest: Vec<Vector3<f64>> = (0..rest.len())
+        .map(|i| problem.scaled_vertex(i, problem.rest_vertex(i, &shape), &shape.joints, &joints, &scales))
+        .collect();
     let transforms = body.skeleton.skinning_transforms(&joints, &params.pose.rotations(), Vector3::zeros());
     let posed = bodyshape_body::skinning::skin(&scaled_rest, &body.skin, &transforms, Skinning::Dqs);
     let vertices: Vec<Vector3<f64>> =
@@ -289,5 +623,12 @@ pub fn pose_to_scan(
     let marker_rms_m = (markers.iter().map(|m| (vertices[m.vertex as usize] - m.point).norm_squared()).sum::<f64>()
         / markers.len().max(1) as f64)
         .sqrt();
-    PosedTemplate { vertices, pose: params.pose, scale: params.scale, part_scales, marker_rms_m }
+    PosedTemplate {
+        vertices,
+        pose: params.pose,
+        scale: params.scale,
+        part_scales,
+        phenotype: params.phenotype,
+        marker_rms_m,
+    }
 }

@@ -55,6 +55,9 @@ pub struct Options {
     pub gamma: f64,
     /// Pose the template's skeleton to the markers before the non-rigid stages.
     pub articulated: bool,
+    /// The rest shape of that articulated start: the template, or a MakeHuman macro
+    /// phenotype fitted with the pose (see [`crate::articulated`]).
+    pub start_shape: crate::articulated::StartShape,
     /// Data targets on the scan's tangent planes (point-to-plane) instead of the
     /// closest points themselves.
     pub tangent_targets: bool,
@@ -67,7 +70,32 @@ pub struct Options {
 }
 
 impl Default for Options {
+    /// The phenotype start ([`crate::articulated::StartShape::Phenotype`]) and its
+    /// schedule. The start is already within about a millimetre of the surface and of
+    /// the body's proportions, so the stages are stiffer (3×) than
+    /// [`Options::template_start`]'s and lean less on the markers (0.2×: their 5 mm
+    /// noise would pull a good start off), and each data target averages 4 scan points.
+    /// Chosen on validation scans (seed 6061).
     fn default() -> Self {
+        let template = Self::template_start();
+        Self {
+            stages: template
+                .stages
+                .iter()
+                .map(|s| Stage { stiffness: 3.0 * s.stiffness, marker_weight: 0.2 * s.marker_weight, data: s.data })
+                .collect(),
+            start_shape: crate::articulated::StartShape::Phenotype,
+            target_neighbours: 4,
+            ..template
+        }
+    }
+}
+
+impl Options {
+    /// The template start ([`crate::articulated::StartShape::Template`]: the template
+    /// proportioned by per-part scales) and the schedule made for it: markers first,
+    /// then shape, then refinement, stiffness falling from 20 to 0.8.
+    pub fn template_start() -> Self {
         let stage = |stiffness: f64, marker_weight: f64, data: bool| Stage { stiffness, marker_weight, data };
         Self {
             stages: vec![
@@ -85,6 +113,7 @@ impl Default for Options {
             max_normal_angle: 60f64.to_radians(),
             gamma: 1.0,
             articulated: true,
+            start_shape: crate::articulated::StartShape::Template,
             tangent_targets: true,
             target_neighbours: 1,
             short_edge_stiffening: 2.0,
@@ -447,12 +476,21 @@ pub fn register(
     let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
     let alignment = similarity(&from, &to).ok_or(RegisterError::Alignment)?;
     let aligned = if options.articulated && body.vertex_count() == vcount {
-        let posed = crate::articulated::pose_to_scan(body, &rest, &template.triangles, markers, Some(scan), alignment);
+        let posed = crate::articulated::pose_to_scan(
+            body,
+            &rest,
+            &template.triangles,
+            markers,
+            Some(scan),
+            alignment,
+            options.start_shape,
+        );
         let (lo, hi) = posed.part_scales.iter().fold((f64::MAX, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
         progress(&format!(
-            "posed and proportioned the skeleton: scale {:.3}, parts ×{lo:.2}–{hi:.2}, markers {:.1} mm RMS",
+            "posed and proportioned the skeleton: scale {:.3}, parts ×{lo:.2}–{hi:.2}, markers {:.1} mm RMS{}",
             posed.scale,
-            posed.marker_rms_m * 1e3
+            posed.marker_rms_m * 1e3,
+            posed.phenotype.map(|p| format!(", phenotype {p}")).unwrap_or_default()
         ));
         posed.vertices
     } else {
