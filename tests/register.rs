@@ -83,6 +83,26 @@ fn a_noisy_scan_with_holes_registers_to_the_truth() {
     assert!(acc.mean_mm < 0.7 * acc3.mean_mm, "phenotype start {acc:?} vs template start {acc3:?}");
 }
 
+/// A similarity transform: scale, rotation, translation (m).
+type Similarity = (f64, nalgebra::Matrix3<f64>, Vector3<f64>);
+
+/// The template's rest vertices `[V]` (m) and the marker similarity that places them
+/// on `markers` (scale, rotation, translation): the articulated start's inputs.
+fn template_on_markers(markers: &[Marker]) -> (Vec<Vector3<f64>>, Similarity) {
+    let rest = bodyshape_scape::model::scape_template(common::model()).vertices_f64();
+    let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
+    let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
+    let similarity = bodyshape_register::nicp::similarity(&from, &to).expect("similarity");
+    (rest, similarity)
+}
+
+/// The default body model's MakeHuman body of `phenotype` in the rest pose (DQS).
+fn rest_body(phenotype: &str) -> bodyshape_geometry::Mesh {
+    let body = common::model();
+    let phenotype = bodyshape_body::Phenotype::parse(phenotype).expect("phenotype");
+    body.body(&phenotype, &Pose::rest(body.skeleton.len()), Skinning::Dqs).mesh
+}
+
 /// The phenotype start on exact data (the true mesh's vertices and normals as the scan,
 /// markers without noise) finds the body's MakeHuman phenotype, and with it every
 /// vertex; the template start, with only per-part scales, cannot.
@@ -90,9 +110,7 @@ fn a_noisy_scan_with_holes_registers_to_the_truth() {
 fn the_phenotype_start_finds_a_makehuman_body_on_exact_data() {
     use bodyshape_register::articulated::{StartShape, pose_to_scan};
     let body = common::model();
-    let phenotype =
-        bodyshape_body::Phenotype::parse("gender=0.2,weight=0.75,height=0.6,age=0.6,muscle=0.3").expect("phenotype");
-    let truth = body.body(&phenotype, &Pose::rest(body.skeleton.len()), Skinning::Dqs).mesh;
+    let truth = rest_body("gender=0.2,weight=0.75,height=0.6,age=0.6,muscle=0.3");
     let v = truth.vertices_f64();
     let normals = bodyshape_register::nicp::vertex_normals(&v, &truth.triangles);
     let scan = scan_of(&v, &normals);
@@ -100,10 +118,7 @@ fn the_phenotype_start_finds_a_makehuman_body_on_exact_data() {
         .into_iter()
         .map(|vertex| Marker { vertex, point: v[vertex as usize] })
         .collect();
-    let rest = bodyshape_scape::model::scape_template(body).vertices_f64();
-    let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
-    let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
-    let similarity = bodyshape_register::nicp::similarity(&from, &to).expect("similarity");
+    let (rest, similarity) = template_on_markers(&markers);
     let mean_mm =
         |x: &[Vector3<f64>]| x.iter().zip(&v).map(|(a, b)| (a - b).norm()).sum::<f64>() / v.len() as f64 * 1e3;
     let fit = |shape| pose_to_scan(body, &rest, &truth.triangles, &markers, Some(&scan), similarity, shape);
@@ -124,17 +139,12 @@ fn the_phenotype_start_finds_a_makehuman_body_on_exact_data() {
 fn a_thin_body_without_muscle_is_not_taken_for_a_muscular_one() {
     use bodyshape_register::articulated::{StartShape, pose_to_scan};
     let body = common::model();
-    let truth_phenotype =
-        bodyshape_body::Phenotype::parse("gender=0.8,muscle=0.05,weight=0.15,height=0.6,age=0.7").expect("phenotype");
-    let truth = body.body(&truth_phenotype, &Pose::rest(body.skeleton.len()), Skinning::Dqs).mesh;
+    let truth = rest_body("gender=0.8,muscle=0.05,weight=0.15,height=0.6,age=0.7");
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let s = scan(&truth, &bodyshape_body::landmarks::marker_vertices(body, 40), &ScanConfig::default(), &mut rng);
     let scan = scan_of(&s.points, &s.normals);
     let markers: Vec<Marker> = s.markers.iter().map(|&(vertex, point)| Marker { vertex, point }).collect();
-    let rest = bodyshape_scape::model::scape_template(body).vertices_f64();
-    let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
-    let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
-    let similarity = bodyshape_register::nicp::similarity(&from, &to).expect("similarity");
+    let (rest, similarity) = template_on_markers(&markers);
     let start = pose_to_scan(body, &rest, &truth.triangles, &markers, Some(&scan), similarity, StartShape::Phenotype);
     let found = start.phenotype.expect("a fitted phenotype");
     assert!(found.muscle < 0.25 && (found.weight - 0.15).abs() < 0.1, "{found}");
