@@ -10,7 +10,9 @@ fn body() -> &'static bodyshape_body::BodyModel {
     })
 }
 
-fuzz_target!(|data: &[u8]| {
+// The body model loads before fuzzing starts: under the sanitizer it takes about a
+// second, which libFuzzer would otherwise charge to the first input as a hang.
+fuzz_target!(init: { body(); }, |data: &[u8]| {
     if let Ok(text) = std::str::from_utf8(data)
         && let Ok(markers) = bodyshape_register::markers::parse(text, body())
     {

@@ -19,7 +19,9 @@ fn gzip(bytes: &[u8]) -> Vec<u8> {
     e.finish().unwrap_or_default()
 }
 
-fuzz_target!(|data: &[u8]| {
+// The body model loads before fuzzing starts: under the sanitizer it takes about a
+// second, which libFuzzer would otherwise charge to the first input as a hang.
+fuzz_target!(init: { body(); }, |data: &[u8]| {
     let Some((&which, rest)) = data.split_first() else { return };
     let file = gzip(rest);
     match which % 3 {
