@@ -78,8 +78,18 @@ pub struct EvalArgs {
     #[arg(long)]
     pub views: Option<String>,
     /// Evaluate on noise-free masks (default: ±1 px boundary noise and small holes).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["mask_noise", "mask_bias"])]
     pub clean: bool,
+    /// Largest random displacement of the held-out masks' outlines (px): 1 is the
+    /// noise the regressor was trained with; larger measures how far it and
+    /// refinement tolerate rougher segmentations.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
+    pub mask_noise: u32,
+    /// Grow (> 0) or shrink (< 0) every held-out mask's outline by this many pixels
+    /// before the random noise, as a segmenter that over- or under-segments does.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true,
+          value_parser = clap::value_parser!(i32).range(-4..=4))]
+    pub mask_bias: i32,
     /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
     #[arg(long)]
     pub camera_jitter: bool,
@@ -116,6 +126,11 @@ pub struct EvalArgs {
     /// SCAPE model file (default: the embedded one).
     #[arg(long)]
     pub scape: Option<PathBuf>,
+}
+
+/// The noise `eval` puts on its held-out masks (None: `--clean`).
+fn eval_mask_noise(args: &EvalArgs) -> Option<MaskNoise> {
+    (!args.clean).then(|| MaskNoise { boundary_px: args.mask_noise, bias_px: args.mask_bias, ..MaskNoise::default() })
 }
 
 fn parse_views(v: &str) -> Result<Rig> {
@@ -741,14 +756,14 @@ fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 
 /// Errors of one case: vertex, height, chest, waist, hip (mm), volume (%), mass
 /// (kg), pose (deg, mean over the varied joints), yaw (deg), translation (mm),
-/// seconds.
+/// seconds, signed volume error (%, estimate − truth).
 fn case_errors(
     model: &ScapeModel,
     truth: &(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements),
     prediction: &[f64],
     varied: &[usize],
     seconds: f64,
-) -> Result<[f64; 11]> {
+) -> Result<[f64; 12]> {
     let (tp, tb, t) = truth;
     let (beta, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
     let p = SampleParams { beta: Some(beta), phenotype: None, ..tp.clone() };
@@ -775,6 +790,7 @@ fn case_errors(
         yaw_deg,
         (dt.x * dt.x + dt.z * dt.z).sqrt() * 1e3,
         seconds,
+        (m.volume_l - t.volume_l) / t.volume_l * 100.0,
     ])
 }
 
@@ -810,6 +826,9 @@ const COLUMNS: [&str; 10] = [
 pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n == 0 {
         bail!("--n must be at least 1");
+    }
+    if args.input == "photo" && (args.mask_noise != 1 || args.mask_bias != 0) {
+        bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
     let RegressorSet { entries: mut set, height: height_model } = load_set(args.model.as_deref())?;
     if let Some(v) = &args.views {
@@ -849,20 +868,18 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     let mut mean_targets: Vec<f64> =
         (0..hm_y[0].len()).map(|c| hm_y.iter().map(|t| t[c]).sum::<f64>() / hm_y.len() as f64).collect();
     mean_targets[..k].copy_from_slice(&model.shape.prior_mean);
+    let photo = args.input == "photo";
+    let noise = if photo { None } else { eval_mask_noise(&args) };
     eprintln!(
         "evaluating on {} held-out samples (seed {}, {})",
         args.n,
         args.seed,
-        if args.input == "photo" {
-            "photos, segmented automatically"
-        } else if args.clean {
-            "clean masks"
-        } else {
-            "noisy masks"
+        match noise {
+            _ if photo => "photos, segmented automatically".to_string(),
+            None => "clean masks".to_string(),
+            Some(z) => format!("noisy masks: ±{} px outline noise, {:+} px bias", z.boundary_px, z.bias_px),
         }
     );
-    let photo = args.input == "photo";
-    let noise = (!args.clean && !photo).then(MaskNoise::default);
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
     let arms = crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?;
     let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, arms, pictures)?;
@@ -911,9 +928,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             false,
             Box::new(|i: usize| hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32])),
         ));
-        let mut regression_rows: Vec<(&str, Vec<[f64; 11]>)> = Vec::new();
+        let mut regression_rows: Vec<(&str, Vec<[f64; 12]>)> = Vec::new();
         for (method, uses_images, predict) in &methods {
-            let rows: Vec<[f64; 11]> = (0..test.len())
+            let rows: Vec<[f64; 12]> = (0..test.len())
                 .into_par_iter()
                 .map(|i| {
                     let started = std::time::Instant::now();
@@ -931,11 +948,14 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             let inputs: Vec<&str> = if setting.known_height { vec!["height"] } else { vec![] };
             let mut row = serde_json::json!({
                 "method": method, "views": views, "known_inputs": inputs, "refined": false, "input": args.input,
-                "mask_noise": !args.clean && !photo,
+                "mask_noise": noise.is_some(), "mask_noise_px": noise.map_or(0, |z| z.boundary_px),
+                "mask_bias_px": noise.map_or(0, |z| z.bias_px),
             });
             for (c, name) in COLUMNS.iter().enumerate() {
                 row[*name] = stats(col(c));
             }
+            // Signed: a biased mask shows as a biased volume, which the MAE hides.
+            row["volume_signed_pct"] = stats(col(11));
             row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
             table.push(row);
             regression_rows.push((method, rows));
@@ -944,11 +964,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             // Refine the best regressor of the setting (moe when present).
             if let Some(reg) = best_regressor(&set, setting) {
                 eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
-                let noise = (!args.clean).then(MaskNoise::default);
                 // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
                 // ceiling), with --refine-perturbed whether a start 2σ off converged, and the
                 // fitted IoU per view against the true body's noise-free silhouette.
-                type Refined = ([f64; 11], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>);
+                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>);
                 let refined: Vec<Refined> = (0..test.len())
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
@@ -1044,13 +1063,16 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 secs.sort_by(f64::total_cmp);
                 let mut row = serde_json::json!({
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
-                    "input": args.input, "mask_noise": !args.clean && !photo,
+                    "input": args.input, "mask_noise": noise.is_some(), "mask_noise_px": noise.map_or(0, |z| z.boundary_px),
+                "mask_bias_px": noise.map_or(0, |z| z.bias_px),
                     "photo_terms": photo && !args.no_photo_terms,
                     "random_lighting": photo && args.random_lighting,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));
                 }
+                // Signed: a biased mask shows as a biased volume, which the MAE hides.
+                row["volume_signed_pct"] = stats(col(11));
                 row["iou"] = serde_json::json!({
                     "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
                     "min": ious.iter().copied().fold(f64::INFINITY, f64::min),

@@ -247,6 +247,7 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
     let body = crate::cli::load_model(body_model)?;
     let model = crate::model_cmd::load_scape(None, body)?;
     let mut rows = Vec::new();
+    let mut scans = Vec::new();
     for i in 0..args.n {
         let s = synthetic_scan(&model, args.seed, i, args.rest_pose, shape);
         let scan = Scan::new(&s.cloud).with_context(|| format!("synthetic scan {i}"))?;
@@ -254,16 +255,32 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
         let reg = register_logged(&model.body, &scan, &s.markers, &options, true)?;
         let seconds = started.elapsed().as_secs_f64();
         let acc = bodyshape_register::evaluate(&reg, &s.truth.vertices_f64(), &model.body.template.triangles);
+        // Gender, muscle and weight: the macro parameters a thin or heavy body is told by.
+        let gmw = |p: &bodyshape_body::Phenotype| format!("{:.2}/{:.2}/{:.2}", p.gender, p.muscle, p.weight);
         eprintln!(
-            "scan {i}: {} points, mean {:.2} mm, filled {:.2} mm ({} vertices), {} folded, {} flipped vs the truth, {:.1} s",
+            "scan {i}: {} points, mean {:.2} mm, filled {:.2} mm ({} vertices), {} folded, {} flipped vs the truth, {:.1} s{}",
             scan.points.len(),
             acc.mean_mm,
             acc.filled_mean_mm,
             acc.filled_vertices,
             acc.folded_triangles,
             acc.flipped_vs_truth,
-            seconds
+            seconds,
+            reg.phenotype
+                .map(|p| format!(
+                    "; gender/muscle/weight {}{}",
+                    gmw(&p),
+                    s.phenotype.map(|t| format!(" (true {})", gmw(&t))).unwrap_or_default()
+                ))
+                .unwrap_or_default()
         );
+        scans.push(serde_json::json!({
+            "mean_mm": acc.mean_mm,
+            "filled_mean_mm": acc.filled_mean_mm,
+            "seconds": seconds,
+            "fitted_phenotype": reg.phenotype.map(|p| p.to_string()),
+            "true_phenotype": s.phenotype.map(|p| p.to_string()),
+        }));
         rows.push((acc, seconds, scan.points.len()));
     }
     let n = rows.len() as f64;
@@ -284,6 +301,7 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
         "flipped_vs_truth": rows.iter().map(|r| r.0.flipped_vs_truth).sum::<usize>(),
         "points_mean": mean(&|r| r.2 as f64),
         "seconds_median": secs[secs.len() / 2],
+        "scans": scans,
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -247,6 +247,26 @@ fn train_and_eval_produce_the_table() {
     assert_eq!(refined[0]["method"], "moe");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
+    // A segmenter's bias: masks grown by 2 px give a larger refined body than masks
+    // shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say which it was.
+    let refined_volume = |bias: &str| -> f64 {
+        let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--mask-bias", bias]);
+        let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
+        assert_eq!(row["mask_bias_px"].as_i64(), bias.parse::<i64>().ok(), "{row}");
+        row["volume_signed_pct"]["mean"].as_f64().expect("signed volume")
+    };
+    let (grown, shrunk) = (refined_volume("2"), refined_volume("-2"));
+    assert!(grown > shrunk + 10.0, "volume {grown:+.1}% from grown masks, {shrunk:+.1}% from shrunk ones");
+    for (extra, needle) in [
+        (&["--clean", "--mask-bias", "1"][..], "--clean"),
+        (&["--mask-noise", "9"][..], "--mask-noise"),
+        (&["--mask-bias", "-5"][..], "--mask-bias"),
+        (&["--input", "photo", "--mask-noise", "2"][..], "apply to masks"),
+    ] {
+        let o = bodyshape(&[&["eval", "--n", "2", "--model", model], extra].concat());
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "'{needle}' missing from: {}", stderr(&o));
+    }
     // Photos instead of masks: segmented automatically, rows marked as photo input.
     let p = eval(&["--n", "2", "--views", "front,side", "--input", "photo", "--refine"]);
     assert_eq!(p["segmentation_failures"], 0, "{p}");

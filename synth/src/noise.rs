@@ -1,6 +1,7 @@
 //! Mask noise, as real segmentations have it: the outline moved in or out by up to
 //! one pixel (spatially correlated, so it reads as a wobbly edge, not salt and
-//! pepper) and a few small holes inside the body.
+//! pepper) and a few small holes inside the body; optionally a segmenter's bias (the
+//! whole outline grown or shrunk by whole pixels).
 //!
 //! Every draw is a pure function of the rng it is given (seeded by the caller).
 
@@ -16,12 +17,15 @@ pub struct MaskNoise {
     pub cell_px: f64,
     /// Most holes punched into the body (0 = none); each a disc of radius 1–2 px.
     pub max_holes: u32,
+    /// The whole outline grown (> 0) or shrunk (< 0) by this many pixels before the
+    /// random noise, as a segmenter that over- or under-segments does (0 = none).
+    pub bias_px: i32,
 }
 
 impl Default for MaskNoise {
     /// ±1 px boundary noise on an 8 px correlation length and up to 4 small holes.
     fn default() -> Self {
-        Self { boundary_px: 1, cell_px: 8.0, max_holes: 4 }
+        Self { boundary_px: 1, cell_px: 8.0, max_holes: 4, bias_px: 0 }
     }
 }
 
@@ -114,10 +118,22 @@ fn punch_holes(mask: &mut [u8], width: usize, height: usize, max_holes: u32, rng
     }
 }
 
-/// `mask` (`width × height`, > 127 is body) with [`MaskNoise`] applied.
+/// `mask` (`width × height`, > 127 is body) grown (`grow`) or shrunk by one pixel:
+/// every pixel with a 4-neighbour on the other side of the outline changes side.
+fn grow_or_shrink_once(mask: &[u8], width: usize, height: usize, grow: bool) -> Vec<u8> {
+    let flat = |_: usize, _: usize| if grow { 1.0 } else { -1.0 };
+    perturb_outline_once(mask, width, height, &flat)
+}
+
+/// `mask` (`width × height`, > 127 is body) with [`MaskNoise`] applied: the bias
+/// first (no random draws, so a biased dataset draws the same noise as an unbiased
+/// one), then the outline noise, then the holes.
 pub fn perturb_mask(mask: &[u8], width: u32, height: u32, noise: &MaskNoise, rng: &mut impl Rng) -> Vec<u8> {
     let (w, h) = (width as usize, height as usize);
     let mut out = mask.to_vec();
+    for _ in 0..noise.bias_px.unsigned_abs() {
+        out = grow_or_shrink_once(&out, w, h, noise.bias_px > 0);
+    }
     for _ in 0..noise.boundary_px {
         let field = smooth_field(w, h, noise.cell_px, rng);
         out = perturb_outline_once(&out, w, h, &field);
@@ -162,9 +178,41 @@ mod tests {
             &clean,
             w as u32,
             h as u32,
-            &MaskNoise { boundary_px: 0, cell_px: 8.0, max_holes: 4 },
+            &MaskNoise { boundary_px: 0, max_holes: 4, ..MaskNoise::default() },
             &mut rand::rngs::StdRng::seed_from_u64(3),
         );
         assert!(holed.iter().zip(&clean).all(|(x, y)| x <= y), "holes only remove body pixels");
+    }
+
+    #[test]
+    fn bias_grows_or_shrinks_the_whole_outline_by_whole_pixels() {
+        let (w, h) = (120, 100);
+        let clean = disc(w, h, 30.0);
+        let area = |m: &[u8]| m.iter().filter(|&&p| p > 127).count() as f64;
+        for bias in [-2i32, -1, 1, 2] {
+            let noise = MaskNoise { boundary_px: 0, max_holes: 0, bias_px: bias, ..MaskNoise::default() };
+            let m = perturb_mask(&clean, w as u32, h as u32, &noise, &mut rand::rngs::StdRng::seed_from_u64(1));
+            // A 4-neighbour step moves a disc's outline by 1/√2..1 px, so its area by
+            // between 2πr/√2 and 2πr per step.
+            let grown = area(&m) - area(&clean);
+            let per_px = 2.0 * std::f64::consts::PI * 30.0;
+            let steps = f64::from(bias);
+            assert!(
+                grown * steps.signum() > 0.65 * per_px * steps.abs()
+                    && grown * steps.signum() < 1.1 * per_px * steps.abs(),
+                "bias {bias}: area changed by {grown} px"
+            );
+            for k in 0..w * h {
+                if m[k] != clean[k] {
+                    assert_eq!(m[k] > 127, bias > 0, "bias {bias}: pixel {k} moved the wrong way");
+                    let (x, y) = ((k % w) as f64 + 0.5 - 60.0, (k / w) as f64 + 0.5 - 50.0);
+                    let d = (x * x + y * y).sqrt() - 30.0;
+                    assert!(
+                        d.abs() < steps.abs() * 1.5 + 0.8,
+                        "bias {bias}: pixel {k} changed {d} px from the outline"
+                    );
+                }
+            }
+        }
     }
 }

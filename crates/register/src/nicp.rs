@@ -140,6 +140,8 @@ pub struct Registration {
     /// Triangles turned over (more than 90°) from the posed start that fold repair
     /// could not undo (0 when it succeeded).
     pub folded_triangles: usize,
+    /// The MakeHuman phenotype the articulated start fitted (None for other starts).
+    pub phenotype: Option<bodyshape_body::Phenotype>,
 }
 
 /// Why a registration failed.
@@ -475,6 +477,7 @@ pub fn register(
     let from: Vec<Vector3<f64>> = markers.iter().map(|m| rest[m.vertex as usize]).collect();
     let to: Vec<Vector3<f64>> = markers.iter().map(|m| m.point).collect();
     let alignment = similarity(&from, &to).ok_or(RegisterError::Alignment)?;
+    let mut phenotype = None;
     let aligned = if options.articulated && body.vertex_count() == vcount {
         let posed = crate::articulated::pose_to_scan(
             body,
@@ -492,6 +495,7 @@ pub fn register(
             posed.marker_rms_m * 1e3,
             posed.phenotype.map(|p| format!(", phenotype {p}")).unwrap_or_default()
         ));
+        phenotype = posed.phenotype;
         posed.vertices
     } else {
         let (scale, rotation, translation) = alignment;
@@ -583,7 +587,7 @@ pub fn register(
     let data_rms_m = (reached.iter().sum::<f64>() / reached.len().max(1) as f64).sqrt();
     let filled = data.iter().map(|d| d.0 == 0.0).collect();
     let folded_triangles = folded_triangles(&initial, &positions, &template.triangles).len();
-    Ok(Registration { vertices, filled, scale, marker_rms_m, data_rms_m, rounds, folded_triangles })
+    Ok(Registration { vertices, filled, scale, marker_rms_m, data_rms_m, rounds, folded_triangles, phenotype })
 }
 
 #[cfg(test)]
