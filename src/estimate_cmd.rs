@@ -328,6 +328,20 @@ pub fn read_image(path: &Path, view: &str, camera: &Camera) -> Result<image::Dyn
     })
 }
 
+/// How much the volume (L) moves per pixel of systematic mask error (a segmentation
+/// grown or shrunk by one pixel all round): the skin area of `standard` (m²) times the
+/// size of a pixel on the body (m, at the posed body's centroid, mean over the views).
+/// The pictures cannot tell such a bias from the body's shape (README, "Mask quality").
+fn volume_per_mask_pixel_l(
+    standard: &bodyshape_geometry::Mesh,
+    posed: &bodyshape_geometry::Mesh,
+    views: &[bodyshape_fit::View],
+) -> f64 {
+    let centroid = bodyshape_geometry::mesh::volume_centroid(posed);
+    let pixel_m = views.iter().map(|v| v.camera.pixel_size_at(&centroid)).sum::<f64>() / views.len().max(1) as f64;
+    bodyshape_geometry::mesh::surface_area(standard) * pixel_m * 1e3
+}
+
 /// Standard deviation (L) of the standard body's volume under β's covariance
 /// `[K × K]` (Laplace approximation of the fit): `√(gᵀ Σ g)` with `g = ∂V/∂β` by
 /// forward differences.
@@ -572,6 +586,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     if volume_sd_l.is_none() {
         warnings.push("no shape uncertainty (regression only, or a singular fit): mass_sd_kg is absent".into());
     }
+    let volume_per_pixel_l = volume_per_mask_pixel_l(&standard.mesh, &mesh, &views);
     for (view, v) in &iou {
         if *v < 0.95 {
             warnings.push(format!("the fitted silhouette matches the {view} mask poorly (IoU {v:.3})"));
@@ -598,6 +613,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         result["volume_sd_l"] = serde_json::json!(sd);
         result["mass_sd_kg"] = serde_json::json!(sd * args.density);
     }
+    result["volume_per_mask_pixel_l"] = serde_json::json!(volume_per_pixel_l);
     result["pose"] = serde_json::json!({
         "axis_angle": pose.axis_angle.iter().map(|a| [a.x, a.y, a.z]).collect::<Vec<_>>(),
         "joints": model.body.skeleton.names,

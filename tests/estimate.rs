@@ -72,6 +72,45 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     };
     let dh = (result["height_m"].as_f64().expect("h") - truth["height_m"].as_f64().expect("h")).abs();
     assert!(dh < 0.01, "height off by {dh} m");
+    // `volume_per_mask_pixel_l` says what a segmentation one pixel too large costs:
+    // the demo's masks grown by one pixel (4-neighbours) move the volume by about that.
+    let per_pixel = result["volume_per_mask_pixel_l"].as_f64().expect("volume_per_mask_pixel_l");
+    let grown = dir.join("grown");
+    std::fs::create_dir_all(&grown).expect("scratch");
+    for view in ["front", "side"] {
+        let m = image::open(demo.join(format!("mask_{view}.png"))).expect("mask").to_luma8();
+        let body = |i: i64, j: i64| {
+            i >= 0
+                && j >= 0
+                && i < m.width() as i64
+                && j < m.height() as i64
+                && m.get_pixel(i as u32, j as u32)[0] > 127
+        };
+        write_mask(&grown.join(format!("mask_{view}.png")), m.width(), m.height(), |i, j| {
+            let (i, j) = (i as i64, j as i64);
+            let near = body(i, j) || body(i - 1, j) || body(i + 1, j) || body(i, j - 1) || body(i, j + 1);
+            if near { 255 } else { 0 }
+        });
+    }
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&grown.join("mask_front.png")),
+        "--side",
+        s(&grown.join("mask_side.png")),
+        "--cameras",
+        s(&demo.join("cameras.json")),
+        "--out",
+        s(&grown.join("estimate")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let grown_result: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(grown.join("estimate/result.json")).expect("result.json")).expect("json");
+    let dv = grown_result["volume_l"].as_f64().expect("volume") - result["volume_l"].as_f64().expect("volume");
+    assert!(
+        dv > 0.6 * per_pixel && dv < 1.2 * per_pixel,
+        "growing the masks by a pixel moved the volume by {dv:.2} L; result.json says {per_pixel:.2} L per pixel"
+    );
 
     let (front, side, cams) = (demo.join("mask_front.png"), demo.join("mask_side.png"), demo.join("cameras.json"));
     let out = dir.join("out");

@@ -52,6 +52,12 @@ impl Camera {
         self.rotation * (x - self.position)
     }
 
+    /// Size (m) of one pixel on a surface facing the camera at the depth of `x`
+    /// (world, m): depth / focal length, the focal length the mean of fx and fy.
+    pub fn pixel_size_at(&self, x: &Vector3<f64>) -> f64 {
+        self.to_camera(x).z / (0.5 * (self.fx + self.fy))
+    }
+
     /// Projection of a world point.
     #[inline]
     pub fn project(&self, x: &Vector3<f64>) -> Projected {

@@ -127,6 +127,17 @@ pub fn signed_volume(mesh: &Mesh) -> f64 {
         / 6.0
 }
 
+/// Surface area (m²): `A = Σ_t ‖(b − a) × (c − a)‖ / 2`.
+pub fn surface_area(mesh: &Mesh) -> f64 {
+    (0..mesh.triangles.len())
+        .map(|t| {
+            let [a, b, c] = mesh.corners(t);
+            (b - a).cross(&(c - a)).norm()
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
 /// Centroid (m) of the solid a closed mesh encloses (signed tetrahedra from the origin).
 pub fn volume_centroid(mesh: &Mesh) -> Vector3<f64> {
     let mut moment = Vector3::zeros();
