@@ -185,6 +185,8 @@ mod tests {
         assert!((signed_volume(&m) - 1.0).abs() < 1e-12);
         assert!((volume_centroid(&m) - Vector3::new(2.5, 3.5, -0.5)).norm() < 1e-12);
         assert!((ground_placement(&m) - Vector3::new(-2.5, -3.0, 0.5)).norm() < 1e-12);
+        let box_123 = crate::primitives::cuboid([0.0; 3], [1.0, 2.0, 3.0]);
+        assert!((surface_area(&box_123) - 22.0).abs() < 1e-12, "2·(1·2 + 2·3 + 1·3)");
     }
 
     #[test]
