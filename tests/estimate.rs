@@ -92,20 +92,7 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
             if near { 255 } else { 0 }
         });
     }
-    let o = bodyshape(&[
-        "estimate",
-        "--front",
-        s(&grown.join("mask_front.png")),
-        "--side",
-        s(&grown.join("mask_side.png")),
-        "--cameras",
-        s(&demo.join("cameras.json")),
-        "--out",
-        s(&grown.join("estimate")),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let grown_result: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(grown.join("estimate/result.json")).expect("result.json")).expect("json");
+    let grown_result = estimate_masks(&grown, &demo.join("cameras.json"), &grown.join("estimate"));
     let dv = grown_result["volume_l"].as_f64().expect("volume") - result["volume_l"].as_f64().expect("volume");
     assert!(
         dv > 0.6 * per_pixel && dv < 1.2 * per_pixel,
@@ -267,26 +254,31 @@ fn estimate_generalises_to_another_camera_rig() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `estimate` on a synth sample's two masks seen by `cameras`, into `out`: its
-/// absolute height error (m), relative volume error and waist error (m) against the
-/// sample's `truth.json`.
-fn estimate_errors(sample: &Path, cameras: &Path, out: &Path) -> (f64, f64, f64) {
+/// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into
+/// `out`: its result.json (it must succeed).
+fn estimate_masks(dir: &Path, cameras: &Path, out: &Path) -> serde_json::Value {
     let o = bodyshape(&[
         "estimate",
         "--front",
-        s(&sample.join("mask_front.png")),
+        s(&dir.join("mask_front.png")),
         "--side",
-        s(&sample.join("mask_side.png")),
+        s(&dir.join("mask_side.png")),
         "--cameras",
         s(cameras),
         "--out",
         s(out),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let read = |p: PathBuf| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(&p).expect("readable")).expect("json")
-    };
-    let (truth, est) = (read(sample.join("truth.json")), read(out.join("result.json")));
+    serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("readable")).expect("json")
+}
+
+/// `estimate` on a synth sample's two masks seen by `cameras`, into `out`: its
+/// absolute height error (m), relative volume error and waist error (m) against the
+/// sample's `truth.json`.
+fn estimate_errors(sample: &Path, cameras: &Path, out: &Path) -> (f64, f64, f64) {
+    let est = estimate_masks(sample, cameras, out);
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("readable")).expect("json");
     let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
     let m = &truth["measurements"];
     (
