@@ -1063,8 +1063,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 secs.sort_by(f64::total_cmp);
                 let mut row = serde_json::json!({
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
-                    "input": args.input, "mask_noise": noise.is_some(), "mask_noise_px": noise.map_or(0, |z| z.boundary_px),
-                "mask_bias_px": noise.map_or(0, |z| z.bias_px),
+                    "input": args.input, "mask_noise": noise.is_some(),
+                    "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
                     "photo_terms": photo && !args.no_photo_terms,
                     "random_lighting": photo && args.random_lighting,
                 });
