@@ -278,8 +278,8 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
             "mean_mm": acc.mean_mm,
             "filled_mean_mm": acc.filled_mean_mm,
             "seconds": seconds,
-            "fitted_phenotype": reg.phenotype.map(|p| p.to_string()),
-            "true_phenotype": s.phenotype.map(|p| p.to_string()),
+            "fitted_phenotype": reg.phenotype.map(|p| p.with_ethnic_mix_normalised().to_string()),
+            "true_phenotype": s.phenotype.map(|p| p.with_ethnic_mix_normalised().to_string()),
         }));
         rows.push((acc, seconds, scan.points.len()));
     }

@@ -265,6 +265,16 @@ impl Phenotype {
         }
     }
 
+    /// The same body with the ethnic mix scaled to sum 1 (the body depends only on
+    /// the ratios), so that two phenotypes' sliders can be compared directly.
+    pub fn with_ethnic_mix_normalised(&self) -> Phenotype {
+        let sum = self.african + self.asian + self.caucasian;
+        if sum <= 0.0 {
+            return *self;
+        }
+        Phenotype { african: self.african / sum, asian: self.asian / sum, caucasian: self.caucasian / sum, ..*self }
+    }
+
     /// Weight of one macro variation (e.g. `"female"`, `"young"`, `"maxweight"`),
     /// as MakeHuman's `human.py` computes it; `None` for an unknown name.
     pub fn variation_weight(&self, variation: &str) -> Option<f64> {
@@ -364,6 +374,16 @@ mod tests {
         assert_eq!(p.variation_weight("minheight"), Some(0.0));
         assert_eq!(p.variation_weight("maxheight"), Some(0.0));
         assert_eq!(p.variation_weight("young"), Some(1.0));
+        // Normalising the ethnic mix leaves every variation weight, so the body, alone.
+        let raw = Phenotype { african: 0.454, asian: 0.441, caucasian: 0.825, ..Default::default() };
+        let n = raw.with_ethnic_mix_normalised();
+        assert!((n.african + n.asian + n.caucasian - 1.0).abs() < 1e-12);
+        for v in ["african", "asian", "caucasian", "female", "young"] {
+            assert!(
+                (n.variation_weight(v).expect("known") - raw.variation_weight(v).expect("known")).abs() < 1e-12,
+                "{v}"
+            );
+        }
     }
 
     #[test]
