@@ -57,6 +57,11 @@ pub struct TrainArgs {
     /// too.
     #[arg(long, default_value = "5,90")]
     pub arm_abduction: String,
+    /// How far the training bodies' legs are turned out from the body (°, LO,HI, at
+    /// most 20): wider than the measurement-pose family's stance (0), so that people
+    /// photographed with their feet apart are estimated too.
+    #[arg(long, default_value = "0,10")]
+    pub leg_abduction: String,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
     /// SCAPE model file (default: the embedded one).
@@ -98,6 +103,10 @@ pub struct EvalArgs {
     /// family's; other angles measure how far regression and refinement generalise.
     #[arg(long, default_value = "30,60")]
     pub arm_abduction: String,
+    /// How far the held-out bodies' legs are turned out from the body (°; one angle or
+    /// LO,HI, at most 20; feet set apart). The default 0 is the family's stance.
+    #[arg(long, default_value = "0")]
+    pub leg_abduction: String,
     /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
     /// `photo` (shaded RGB over a random textured background, segmented automatically
     /// as `estimate` does without a plate; cases it cannot segment are counted).
@@ -271,7 +280,7 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: bool,
-    arm_abduction_deg: (f64, f64),
+    (arm_abduction_deg, leg_abduction_deg): ((f64, f64), (f64, f64)),
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
@@ -281,6 +290,7 @@ fn dataset(
         camera_jitter,
         random_lighting,
         arm_abduction_deg,
+        leg_abduction_deg,
         ..SamplerConfig::default()
     };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
@@ -655,8 +665,11 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let arms = crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?;
-    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, arms, Pictures::Masks)?;
+    let limbs = (
+        crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
+        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+    );
+    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, limbs, Pictures::Masks)?;
     let k = model.components();
     let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
@@ -881,8 +894,11 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         }
     );
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
-    let arms = crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?;
-    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, arms, pictures)?;
+    let limbs = (
+        crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
+        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+    );
+    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, limbs, pictures)?;
     let segmentation_failures = args.n as usize - test.len();
     if photo {
         eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);
@@ -1100,6 +1116,28 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         (name.to_string(), summary(&per))
                     })
                     .collect::<serde_json::Map<_, _>>()
+                    .into();
+                // The views that match their true silhouette worst, to look at: `sample`
+                // is the index `synth --seed S` (with the same pose and camera flags)
+                // writes that body under.
+                let mut worst: Vec<(usize, usize, f64)> = refined
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, r)| r.4.iter().enumerate().map(move |(v, &x)| (i, v, x)))
+                    .collect();
+                worst.sort_by(|a, b| a.2.total_cmp(&b.2));
+                row["worst_views"] = worst
+                    .iter()
+                    .take(5)
+                    .map(|&(i, v, x)| {
+                        serde_json::json!({
+                            "sample": test[i].params.index,
+                            "view": fitted_names.get(v).map_or(String::new(), |n| n.to_string()),
+                            "iou_vs_true_silhouette": x,
+                            "vertex_mm": refined[i].0[0],
+                        })
+                    })
+                    .collect::<Vec<_>>()
                     .into();
                 row["improved_fraction"] = serde_json::json!(improved);
                 let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();

@@ -49,6 +49,11 @@ pub struct SynthArgs {
     /// far it generalises (the rest of each sample stays the same).
     #[arg(long, default_value = "30,60")]
     pub arm_abduction: String,
+    /// Measurement poses: how far both legs are turned out from the body (°; one
+    /// angle or LO,HI, at most 20), feet set apart as measurement photos often ask.
+    /// The default 0 is the family's stance (the rest of each sample stays the same).
+    #[arg(long, default_value = "0")]
+    pub leg_abduction: String,
     /// Scans only: bodies in the template's rest pose (a shape set) instead of random
     /// measurement poses.
     #[arg(long)]
@@ -76,21 +81,31 @@ pub struct SynthArgs {
 
 /// `--arm-abduction`: "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ 90.
 pub fn parse_arm_abduction(s: &str) -> Result<(f64, f64)> {
+    parse_degree_range("--arm-abduction", s, 90.0)
+}
+
+/// `--leg-abduction`: "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ 20.
+pub fn parse_leg_abduction(s: &str) -> Result<(f64, f64)> {
+    parse_degree_range("--leg-abduction", s, 20.0)
+}
+
+/// `flag`'s "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ `max`.
+fn parse_degree_range(flag: &str, s: &str, max: f64) -> Result<(f64, f64)> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let number = |t: &str| -> Result<f64> {
-        let v: f64 = t.parse().with_context(|| format!("--arm-abduction '{s}': '{t}' is not a number of degrees"))?;
+        let v: f64 = t.parse().with_context(|| format!("{flag} '{s}': '{t}' is not a number of degrees"))?;
         if !v.is_finite() {
-            bail!("--arm-abduction '{s}': '{t}' is not finite");
+            bail!("{flag} '{s}': '{t}' is not finite");
         }
         Ok(v)
     };
     let (lo, hi) = match parts.as_slice() {
         [a] => (number(a)?, number(a)?),
         [a, b] => (number(a)?, number(b)?),
-        _ => bail!("--arm-abduction '{s}': give one angle or LO,HI (degrees)"),
+        _ => bail!("{flag} '{s}': give one angle or LO,HI (degrees)"),
     };
-    if !(0.0..=90.0).contains(&lo) || !(0.0..=90.0).contains(&hi) || lo > hi {
-        bail!("--arm-abduction '{s}': need 0 ≤ LO ≤ HI ≤ 90 degrees");
+    if !(0.0..=max).contains(&lo) || !(0.0..=max).contains(&hi) || lo > hi {
+        bail!("{flag} '{s}': need 0 ≤ LO ≤ HI ≤ {max} degrees");
     }
     Ok((lo, hi))
 }
@@ -157,6 +172,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         shape,
         wide_poses: args.wide_poses,
         arm_abduction_deg: parse_arm_abduction(&args.arm_abduction)?,
+        leg_abduction_deg: parse_leg_abduction(&args.leg_abduction)?,
         camera_jitter: args.camera_jitter,
         rig,
         random_lighting: args.random_lighting,

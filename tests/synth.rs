@@ -66,14 +66,19 @@ fn same_seed_is_byte_identical_and_shards_make_the_whole() {
     assert!(truth["cameras"]["views"]["front"]["fx"].as_f64() == Some(1100.0));
 }
 
-/// `truth.json`'s pose of sample 0 of a one-sample run with `--arm-abduction angle`.
-fn pose_with_arms_at(d: &Path, angle: &str) -> serde_json::Map<String, serde_json::Value> {
-    let out = d.join(angle);
-    run_ok(&["synth", "--n", "1", "--seed", "4", "--arm-abduction", angle, "--out", out.to_str().expect("utf8")]);
+/// `truth.json` of sample 0 of a one-sample run with `flag angle` (`--mesh` too).
+fn truth_with(d: &Path, flag: &str, angle: &str) -> serde_json::Value {
+    let out = d.join(format!("{}{angle}", flag.trim_start_matches('-')));
+    run_ok(&["synth", "--n", "1", "--seed", "4", flag, angle, "--mesh", "--out", out.to_str().expect("utf8")]);
     let truth: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("000000/truth.json")).expect("truth")).expect("json");
     assert!(truth["shape"].as_array().is_some_and(|s| !s.is_empty()), "{truth}");
-    truth["pose"]["axis_angle"].as_object().expect("pose").clone()
+    truth
+}
+
+/// `truth.json`'s pose of sample 0 of a one-sample run with `--arm-abduction angle`.
+fn pose_with_arms_at(d: &Path, angle: &str) -> serde_json::Map<String, serde_json::Value> {
+    truth_with(d, "--arm-abduction", angle)["pose"]["axis_angle"].as_object().expect("pose").clone()
 }
 
 #[test]
@@ -91,6 +96,58 @@ fn arm_abduction_raises_only_the_arms() {
             assert_eq!(Some(value), a_pose.get(joint), "{joint} is the same draw either way");
         }
     }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// The x extent (m) of a posed mesh's vertices below `below_m`, and its lowest y (m).
+fn feet_span_and_floor(obj: &Path, below_m: f64) -> (f64, f64) {
+    let text = std::fs::read_to_string(obj).expect("mesh.obj");
+    let v: Vec<[f64; 3]> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| {
+            let c: Vec<f64> = l.split_whitespace().map(|x| x.parse().expect("number")).collect();
+            [c[0], c[1], c[2]]
+        })
+        .collect();
+    let low = v.iter().filter(|p| p[1] < below_m);
+    let (lo, hi) = low.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    (hi - lo, v.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min))
+}
+
+#[test]
+fn leg_abduction_sets_the_feet_apart_and_changes_nothing_else() {
+    let d = scratch("legs");
+    let (stance, apart) = (truth_with(&d, "--leg-abduction", "0"), truth_with(&d, "--leg-abduction", "10"));
+    let rotation = |t: &serde_json::Value, j: &str| {
+        let a: Vec<f64> =
+            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
+        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
+    };
+    for (joint, sign) in [("hip_l", 1.0), ("hip_r", -1.0)] {
+        // Each hip turned 10° further about its z axis, outward on each side.
+        let extra = rotation(&stance, joint).inverse() * rotation(&apart, joint);
+        let (axis, angle) = extra.axis_angle().expect("a turn");
+        assert!((angle.to_degrees() - 10.0).abs() < 1e-6 && (axis.z - sign).abs() < 1e-9, "{joint}: {extra:?}");
+    }
+    let (a, b) = (&stance["pose"]["axis_angle"], &apart["pose"]["axis_angle"]);
+    for (joint, value) in a.as_object().expect("pose") {
+        if !joint.starts_with("hip_") {
+            assert_eq!(Some(value), b.get(joint), "{joint} is the same draw either way");
+        }
+    }
+    assert_eq!(stance["shape"], apart["shape"]);
+    assert_eq!(stance["cameras"], apart["cameras"]);
+    // The feet move apart by about 2 × leg length × sin 10° (~0.3 m).
+    let (s0, f0) = feet_span_and_floor(&d.join("leg-abduction0/000000/mesh.obj"), 0.1);
+    let (s1, f1) = feet_span_and_floor(&d.join("leg-abduction10/000000/mesh.obj"), 0.1);
+    assert!((0.2..0.4).contains(&(s1 - s0)), "feet span {s0:.3} → {s1:.3} m");
+    // Either way the body stands on the ground (CONVENTIONS.md): set apart, the feet
+    // would lift off it, so the root is lowered (by ~1.3 cm at 10°).
+    assert!(f0.abs() < 1e-6 && f1.abs() < 1e-6, "lowest vertex: {f0} {f1} m");
+    let root_y = |t: &serde_json::Value| t["pose"]["root_translation"][1].as_f64().expect("number");
+    let lowered = root_y(&stance) - root_y(&apart);
+    assert!((0.005..0.02).contains(&lowered), "root lowered by {lowered} m");
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -116,6 +173,8 @@ fn bad_synth_input_is_a_clear_error() {
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "60,30"], "0 ≤ LO ≤ HI ≤ 90");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "ten"], "is not a number");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "NaN"], "not finite");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--leg-abduction", "25"], "0 ≤ LO ≤ HI ≤ 20");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--leg-abduction=-5"], "--leg-abduction");
     assert_bad(
         &["synth", "--n", "1", "--out", o, "--render", "scan", "--shape", "smpl"],
         "unknown shape source 'smpl'",

@@ -5,7 +5,9 @@
 //!   MakeHuman's, posed by DQS, and β is absent).
 //! - Pose: the standing "measurement pose" family around the A-pose — shoulder
 //!   abduction 30–60°, small elbow, hip, knee, torso and head variation, rotation about
-//!   the vertical ±15°, root translation ±5 cm — or, optionally, wider everyday poses.
+//!   the vertical ±15°, root translation ±5 cm; optionally the feet set apart (each
+//!   leg turned out in the frontal plane) — or, optionally, wider everyday poses.
+//! - Placement: every posed body stands on the ground, its lowest vertex on y = 0.
 //! - Cameras: the rig as given, or jittered (distance ±0.3 m, height ±0.15 m, tilt ±3°).
 
 use crate::camera::{Camera, Rig};
@@ -34,6 +36,12 @@ pub struct SamplerConfig {
     /// default. Any range draws the same random numbers, so the rest of each sample
     /// (body, other joints, cameras) stays the same.
     pub arm_abduction_deg: (f64, f64),
+    /// Measurement poses: the range (°, lo ≤ hi) both legs are turned out from the
+    /// body in the frontal plane (feet set apart; 0: the template's stance), one
+    /// angle per sample for both legs; (0, 0) by default. It draws from its own
+    /// random stream ([`leg_abduction`]), so every range leaves the rest of each
+    /// sample (body, other joints, cameras) the same.
+    pub leg_abduction_deg: (f64, f64),
     pub camera_jitter: bool,
     pub rig: Rig,
     /// Photos lit by a random light and skin ([`lighting`]) instead of the default.
@@ -46,6 +54,7 @@ impl Default for SamplerConfig {
             shape: ShapeSource::Pca,
             wide_poses: false,
             arm_abduction_deg: (30.0, 60.0),
+            leg_abduction_deg: (0.0, 0.0),
             camera_jitter: false,
             rig: Rig::default_rig(),
             random_lighting: false,
@@ -162,6 +171,31 @@ pub fn measurement_pose(
     pose
 }
 
+/// How far (rad) both legs of sample `index` of dataset `seed` are turned out (the
+/// body then stands on them, see [`draw`]): uniform
+/// in `config.leg_abduction_deg`, from its own random stream (0 for the default range,
+/// with no draw at all).
+pub fn leg_abduction(config: &SamplerConfig, seed: u64, index: u64) -> f64 {
+    let (lo, hi) = config.leg_abduction_deg;
+    if hi <= 0.0 {
+        return 0.0;
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index).wrapping_add(0x1E6_AB0C),
+    );
+    uniform(&mut rng, lo, hi) * PI / 180.0
+}
+
+/// Turns both legs out by `angle` (rad) in the frontal plane, about each hip: the left
+/// leg (+x) toward +x, the right toward −x.
+pub fn set_legs_apart(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, angle: f64) {
+    for (side, sign) in [("l", 1.0), ("r", -1.0)] {
+        if let Some(h) = skeleton.index(&format!("hip_{side}")) {
+            pose.rotate(h, UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sign * angle));
+        }
+    }
+}
+
 /// A camera moved along its view axis (±0.3 m), up or down (±0.15 m) and tilted
 /// about its x axis (±3°).
 pub fn jitter_camera(camera: &Camera, rng: &mut impl Rng) -> Camera {
@@ -173,8 +207,14 @@ pub fn jitter_camera(camera: &Camera, rng: &mut impl Rng) -> Camera {
     c
 }
 
-/// Draws sample `index` of dataset `seed`.
+/// Draws sample `index` of dataset `seed`, standing on the ground (its lowest vertex
+/// on y = 0).
 pub fn draw(model: &ScapeModel, config: &SamplerConfig, seed: u64, index: u64) -> SampleParams {
+    draw_with_body(model, config, seed, index).0
+}
+
+/// [`draw`], with the sample's placed body ([`body`] of the parameters, built once).
+pub fn draw_with_body(model: &ScapeModel, config: &SamplerConfig, seed: u64, index: u64) -> (SampleParams, Body) {
     let mut rng = sample_rng(seed, index);
     let (beta, phenotype, joints) = match config.shape {
         ShapeSource::Pca => {
@@ -200,7 +240,32 @@ pub fn draw(model: &ScapeModel, config: &SamplerConfig, seed: u64, index: u64) -
     } else {
         config.rig.clone()
     };
-    SampleParams { index, beta, phenotype, pose, rig }
+    let mut params = SampleParams { index, beta, phenotype, pose, rig };
+    let legs = if config.wide_poses { 0.0 } else { leg_abduction(config, seed, index) };
+    if legs > 0.0 {
+        set_legs_apart(&mut params.pose, &model.body.skeleton, legs);
+    }
+    let mut placed = body(model, &params);
+    stand_on_the_ground(&mut params, &mut placed);
+    (params, placed)
+}
+
+/// Moves the sample's root up or down so its posed body's lowest vertex is on y = 0
+/// (CONVENTIONS.md), and the body with it: a pose keeps the root where the rest body
+/// stood, and bent knees or legs set apart would otherwise sink the feet into the
+/// floor or lift them off it (−18 to +2 mm over the measurement-pose family).
+fn stand_on_the_ground(params: &mut SampleParams, body: &mut Body) {
+    let lowest = body.mesh.vertices.iter().map(|v| v[1] as f64).fold(f64::INFINITY, f64::min);
+    if !lowest.is_finite() {
+        return;
+    }
+    params.pose.root_translation.y -= lowest;
+    for v in &mut body.mesh.vertices {
+        v[1] = (v[1] as f64 - lowest) as f32;
+    }
+    for j in &mut body.joints {
+        j.y -= lowest;
+    }
 }
 
 /// The placed body of a sample (SCAPE, or MakeHuman + DQS for phenotype samples).
@@ -244,8 +309,8 @@ pub fn stream<'a>(
     use rayon::prelude::*;
     (indices.start as usize..indices.end as usize).into_par_iter().map(move |i| {
         let i = i as u64;
-        let params = draw(model, config, seed, i);
-        let mesh = body(model, &params).mesh;
+        let (params, body) = draw_with_body(model, config, seed, i);
+        let mesh = body.mesh;
         let lighting = lighting(config, seed, i);
         let background = crate::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(i));
         let images = params
