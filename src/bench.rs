@@ -82,8 +82,8 @@ pub fn run(
         sink += bodyshape_synth::raster::rasterise_mask(&mesh0, &front).len() as f64;
     });
     let one_sample = |i: u64, layers: &[Layer]| -> f64 {
-        let params = sample::draw(&scape, &config, 1, i);
-        let mesh = sample::body(&scape, &params).mesh;
+        let (params, body) = sample::draw_with_body(&scape, &config, 1, i);
+        let mesh = body.mesh;
         params
             .rig
             .views

@@ -311,16 +311,26 @@ fn dataset(
             };
             Some((params, masks))
         })
-        .map(|(params, masks)| {
+        .map(|(params, masks)| -> Result<Option<Example>> {
             let started = std::time::Instant::now();
             let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
                 params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
-            let f = mask_features(&views).with_context(|| format!("sample {}", params.index))?;
+            let f = match mask_features(&views) {
+                Ok(f) => f,
+                // An automatic segmentation that kept a wrong region (the legs lost
+                // against the backdrop, say) is a failed segmentation, counted as one.
+                Err(e) if photo => {
+                    progress.suspend(|| eprintln!("sample {}: segmented mask unusable: {e} (left out)", params.index));
+                    return Ok(None);
+                }
+                Err(e) => return Err(anyhow::Error::new(e).context(format!("sample {}", params.index))),
+            };
             let feature_seconds = started.elapsed().as_secs_f64();
             progress.inc(1);
             let ground = ground_offset(&f);
-            Ok(Example { params, features: f.values, ground, feature_seconds })
+            Ok(Some(Example { params, features: f.values, ground, feature_seconds }))
         })
+        .filter_map(Result::transpose)
         .collect::<Result<Vec<_>>>();
     progress.finish_and_clear();
     out
@@ -1140,6 +1150,28 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .collect::<Vec<_>>()
                     .into();
                 row["improved_fraction"] = serde_json::json!(improved);
+                // The cases refinement did not improve, worst first: the regressor's and
+                // the refined vertex error (mm).
+                if let Some(b) = before {
+                    let mut kept: Vec<(usize, f64, f64)> = refined
+                        .iter()
+                        .zip(b)
+                        .enumerate()
+                        .filter(|(_, (r, b))| r.0[0] >= b[0])
+                        .map(|(i, (r, b))| (i, b[0], r.0[0]))
+                        .collect();
+                    kept.sort_by(|a, b| (b.2 - b.1).total_cmp(&(a.2 - a.1)));
+                    row["not_improved"] = kept
+                        .iter()
+                        .map(|&(i, before, after)| {
+                            serde_json::json!({
+                                "sample": test[i].params.index, "regression_vertex_mm": before,
+                                "refined_vertex_mm": after,
+                            })
+                        })
+                        .collect::<Vec<_>>()
+                        .into();
+                }
                 let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();
                 row["iou_of_truth"] = serde_json::json!({
                     "mean": truth_ious.iter().sum::<f64>() / truth_ious.len().max(1) as f64,

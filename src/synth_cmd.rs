@@ -208,8 +208,9 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         eprintln!("{skipped} samples already complete, skipped");
     }
     todo.par_iter().try_for_each(|&i| -> Result<()> {
-        let params = sample::draw(&model, &config, args.seed, i);
-        write_sample(&args, &model, &params, &layers, background)?;
+        // One SCAPE build per sample: the one that placed it on the ground.
+        let (params, body) = sample::draw_with_body(&model, &config, args.seed, i);
+        write_sample(&args, &model, &params, &body, &layers, background)?;
         bar.inc(1);
         Ok(())
     })?;
@@ -349,6 +350,7 @@ fn write_sample(
     args: &SynthArgs,
     model: &ScapeModel,
     params: &SampleParams,
+    body: &bodyshape_body::Body,
     layers: &[Layer],
     background: &str,
 ) -> Result<()> {
@@ -358,7 +360,6 @@ fn write_sample(
     let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let result = (|| -> Result<()> {
-        let body = sample::body(model, params);
         let bg = match background {
             "flat" => Background::Flat([128, 128, 128]),
             "gradient" => Background::Gradient([200, 210, 220], [90, 80, 70]),

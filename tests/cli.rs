@@ -247,6 +247,14 @@ fn train_and_eval_produce_the_table() {
     assert_eq!(refined[0]["method"], "moe");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
+    // The cases refinement did not improve are listed, each no better than its start.
+    let not_improved = refined[0]["not_improved"].as_array().expect("not_improved");
+    let improved = refined[0]["improved_fraction"].as_f64().expect("improved_fraction");
+    assert_eq!(not_improved.len(), ((1.0 - improved) * 2.0).round() as usize, "{v}");
+    for c in not_improved {
+        let (before, after) = (c["regression_vertex_mm"].as_f64(), c["refined_vertex_mm"].as_f64());
+        assert!(before.zip(after).is_some_and(|(b, a)| a >= b), "{c}");
+    }
     // A segmenter's bias: masks grown by 2 px give a larger refined body than masks
     // shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say which it was.
     let refined_volume = |bias: &str| -> f64 {

@@ -108,6 +108,13 @@ pub struct RefineOptions {
     /// refinement improving 93% of cases, as with a rebuild after every step (2.34 mm,
     /// 93%; 0.5°: 2.36 mm, 92%), at 0.97 s against 1.56 s per `bench` estimate.
     pub relinearise_rad: f64,
+    /// `patience` and `relinearise_rad` of the last phase when the photo terms are on
+    /// (it starts from the silhouettes' converged answer): 1 and 1°. On validation
+    /// seed 5 (99 two-view photo cases, default light) they gave 2.30 mm vertex error
+    /// in 2.43 s per case, against 2.21 mm in 3.41 s with 3 and 0.25° (patience 1
+    /// alone: 2.27 mm, 2.73 s); both far below the masks' 2.6 mm.
+    pub photo_patience: usize,
+    pub photo_relinearise_rad: f64,
 }
 
 impl Default for RefineOptions {
@@ -133,6 +140,8 @@ impl Default for RefineOptions {
             pyramid_levels: 1,
             patience: 3,
             relinearise_rad: 0.25f64.to_radians(),
+            photo_patience: 1,
+            photo_relinearise_rad: 1f64.to_radians(),
         }
     }
 }
@@ -1021,7 +1030,18 @@ pub fn refine(
     if photo {
         phases.push((images, silhouettes));
     }
-    phases.push((images, options.clone()));
+    // The photo phase starts from the silhouettes' answer: shorter patience and rarer
+    // rebuilds (`photo_patience`, `photo_relinearise_rad`).
+    let last = if photo {
+        RefineOptions {
+            patience: options.photo_patience,
+            relinearise_rad: options.photo_relinearise_rad,
+            ..options.clone()
+        }
+    } else {
+        options.clone()
+    };
+    phases.push((images, last));
     let mut phase = 0;
     let (mut images, mut current) = (phases[0].0, phases[0].1.clone());
     let (mut corr, mut energy) = {
@@ -1033,7 +1053,7 @@ pub fn refine(
     };
     let mut iterations = 0;
     let mut phase_iterations = 0;
-    let mut patience_left = options.patience;
+    let mut patience_left = phases[0].1.patience;
     let mut best: Option<State> = None;
     loop {
         let converged = phase_iterations >= options.iterations || {
@@ -1050,7 +1070,7 @@ pub fn refine(
                     // turned more than `relinearise_rad` from the body's pose, keeping
                     // the body's centroid where the step put it; smaller turns stay
                     // rigid rotations of the linearised body.
-                    let rebuilt = next[o..].iter().any(|w| w.abs() > options.relinearise_rad).then(|| {
+                    let rebuilt = next[o..].iter().any(|w| w.abs() > current.relinearise_rad).then(|| {
                         let predicted = body.world(&next);
                         let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
                         let mut t = b.initial_theta(&next[..k]);
@@ -1112,7 +1132,7 @@ pub fn refine(
         {
             (body, theta, pose_change, corr) = (b, t, p, c);
         }
-        patience_left = options.patience;
+        patience_left = phases.get(phase + 1).map_or(0, |p| p.1.patience);
         phase += 1;
         let Some(next) = phases.get(phase) else { break };
         phase_iterations = 0;
