@@ -107,6 +107,10 @@ pub struct EvalArgs {
     /// LO,HI, at most 20; feet set apart). The default 0 is the family's stance.
     #[arg(long, default_value = "0")]
     pub leg_abduction: String,
+    /// With --leg-abduction: turn out one leg of each held-out body only (left or
+    /// right at random), the weight on the other.
+    #[arg(long)]
+    pub one_leg_out: bool,
     /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
     /// `photo` (shaded RGB over a random textured background, segmented automatically
     /// as `estimate` does without a plate; cases it cannot segment are counted).
@@ -280,7 +284,7 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: bool,
-    (arm_abduction_deg, leg_abduction_deg): ((f64, f64), (f64, f64)),
+    (arm_abduction_deg, leg_abduction_deg, one_leg_out): ((f64, f64), (f64, f64), bool),
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
@@ -291,6 +295,7 @@ fn dataset(
         random_lighting,
         arm_abduction_deg,
         leg_abduction_deg,
+        one_leg_out,
         ..SamplerConfig::default()
     };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
@@ -678,6 +683,7 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
     let limbs = (
         crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
         crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+        false,
     );
     let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, limbs, Pictures::Masks)?;
     let k = model.components();
@@ -906,7 +912,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
     let limbs = (
         crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
-        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)
+            .and_then(|legs| crate::synth_cmd::check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
+        args.one_leg_out,
     );
     let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, limbs, pictures)?;
     let segmentation_failures = args.n as usize - test.len();

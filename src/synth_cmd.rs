@@ -54,6 +54,10 @@ pub struct SynthArgs {
     /// The default 0 is the family's stance (the rest of each sample stays the same).
     #[arg(long, default_value = "0")]
     pub leg_abduction: String,
+    /// With --leg-abduction: turn out one leg only (left or right at random), the
+    /// weight on the other.
+    #[arg(long)]
+    pub one_leg_out: bool,
     /// Scans only: bodies in the template's rest pose (a shape set) instead of random
     /// measurement poses.
     #[arg(long)]
@@ -87,6 +91,15 @@ pub fn parse_arm_abduction(s: &str) -> Result<(f64, f64)> {
 /// `--leg-abduction`: "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ 20.
 pub fn parse_leg_abduction(s: &str) -> Result<(f64, f64)> {
     parse_degree_range("--leg-abduction", s, 20.0)
+}
+
+/// `--one-leg-out` needs legs to turn: an error when `legs` (°, from
+/// [`parse_leg_abduction`]) is (0, 0).
+pub fn check_one_leg_out(one_leg_out: bool, legs: (f64, f64)) -> Result<()> {
+    if one_leg_out && legs.1 <= 0.0 {
+        bail!("--one-leg-out turns one leg out by --leg-abduction's angle: give --leg-abduction above 0");
+    }
+    Ok(())
 }
 
 /// `flag`'s "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ `max`.
@@ -172,7 +185,9 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         shape,
         wide_poses: args.wide_poses,
         arm_abduction_deg: parse_arm_abduction(&args.arm_abduction)?,
-        leg_abduction_deg: parse_leg_abduction(&args.leg_abduction)?,
+        leg_abduction_deg: parse_leg_abduction(&args.leg_abduction)
+            .and_then(|legs| check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
+        one_leg_out: args.one_leg_out,
         camera_jitter: args.camera_jitter,
         rig,
         random_lighting: args.random_lighting,

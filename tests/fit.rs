@@ -149,6 +149,31 @@ fn a_perturbed_truth_is_recovered() {
 }
 
 #[test]
+fn a_start_placed_far_off_is_brought_over_the_images() {
+    // A regressor extrapolating (one leg out, say) can place the body a hand's width
+    // off: here 12 cm in depth (~33 px in the side view, beyond the silhouette
+    // terms' 25 px truncation) and 4 cm sideways, shape and pose right.
+    let model = common::scape();
+    let (params, images, _, _, world) = setup(5);
+    let beta = params.beta.clone().expect("PCA sample");
+    let mut pose = params.pose.clone();
+    pose.root_translation += Vector3::new(0.04, 0.0, 0.12);
+    let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
+    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
+    let without = RefineOptions { placement_truncate_px: 0.0, ..RefineOptions::default() };
+    let unplaced = refine(model, &images, &beta, &pose, &without).expect("refines");
+    let stuck = mean_vertex_error(&unplaced.mesh.vertices_f64(), &world);
+    eprintln!("placed far off: {before} m → {after} m (without the placement phase {stuck} m), IoU {:?}", fit.iou);
+    assert!(after < 2e-3, "{before} m → {after} m");
+    for (view, iou) in &fit.iou {
+        assert!(*iou > 0.98, "{view}: IoU {iou}");
+    }
+    // Without it the body bends to the images where it can and stays off (15 mm).
+    assert!(stuck > 5e-3, "without the placement phase: {before} m → {stuck} m");
+}
+
+#[test]
 fn a_leaning_body_is_recovered_from_an_upright_start() {
     // The truth leans 4° forward and 3° sideways at the pelvis (the sampler's bodies
     // stand upright); the start is the truth's β and pose with the pelvis upright.

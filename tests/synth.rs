@@ -151,6 +151,50 @@ fn leg_abduction_sets_the_feet_apart_and_changes_nothing_else() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+#[test]
+fn one_leg_out_turns_one_hip_and_keeps_the_rest_of_the_draw() {
+    let d = scratch("one-leg");
+    let run = |name: &str, extra: &[&str]| -> Vec<serde_json::Value> {
+        let out = d.join(name);
+        let mut args = vec!["synth", "--n", "6", "--seed", "4", "--out", out.to_str().expect("utf8")];
+        args.extend_from_slice(extra);
+        run_ok(&args);
+        (0..6)
+            .map(|i| {
+                let path = out.join(format!("{i:06}/truth.json"));
+                serde_json::from_slice(&std::fs::read(path).expect("truth")).expect("json")
+            })
+            .collect()
+    };
+    let (stance, one) =
+        (run("stance", &["--leg-abduction", "0"]), run("one", &["--leg-abduction", "10", "--one-leg-out"]));
+    let rotation = |t: &serde_json::Value, j: &str| {
+        let a: Vec<f64> =
+            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
+        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
+    };
+    let mut sides = Vec::new();
+    for (s, o) in stance.iter().zip(&one) {
+        let turned: Vec<&str> =
+            ["hip_l", "hip_r"].into_iter().filter(|j| rotation(s, j).angle_to(&rotation(o, j)) > 1e-9).collect();
+        assert_eq!(turned.len(), 1, "exactly one hip turns: {turned:?}");
+        let (joint, sign) = if turned[0] == "hip_l" { ("hip_l", 1.0) } else { ("hip_r", -1.0) };
+        let extra = rotation(s, joint).inverse() * rotation(o, joint);
+        let (axis, angle) = extra.axis_angle().expect("a turn");
+        assert!((angle.to_degrees() - 10.0).abs() < 1e-6 && (axis.z - sign).abs() < 1e-9, "{joint}: {extra:?}");
+        for (j, value) in s["pose"]["axis_angle"].as_object().expect("pose") {
+            if !j.starts_with("hip_") {
+                assert_eq!(Some(value), o["pose"]["axis_angle"].get(j), "{j} is the same draw either way");
+            }
+        }
+        assert_eq!(s["shape"], o["shape"]);
+        sides.push(joint);
+    }
+    // Seed 4 draws both sides among its six samples.
+    assert!(sides.contains(&"hip_l") && sides.contains(&"hip_r"), "{sides:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 fn assert_bad(args: &[&str], needle: &str) {
     let o = bodyshape(args);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -173,6 +217,7 @@ fn bad_synth_input_is_a_clear_error() {
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "60,30"], "0 ≤ LO ≤ HI ≤ 90");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "ten"], "is not a number");
     assert_bad(&["synth", "--n", "1", "--out", o, "--arm-abduction", "NaN"], "not finite");
+    assert_bad(&["synth", "--n", "1", "--out", o, "--one-leg-out"], "give --leg-abduction above 0");
     assert_bad(&["synth", "--n", "1", "--out", o, "--leg-abduction", "25"], "0 ≤ LO ≤ HI ≤ 20");
     assert_bad(&["synth", "--n", "1", "--out", o, "--leg-abduction=-5"], "--leg-abduction");
     assert_bad(

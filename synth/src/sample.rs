@@ -42,6 +42,10 @@ pub struct SamplerConfig {
     /// random stream ([`leg_abduction`]), so every range leaves the rest of each
     /// sample (body, other joints, cameras) the same.
     pub leg_abduction_deg: (f64, f64),
+    /// Turn out one leg only (left or right, drawn from the leg stream after the
+    /// angle), the other standing as the template's: the weight on one foot, the
+    /// other resting lightly (lifted ~1 cm at 10°). False: both legs.
+    pub one_leg_out: bool,
     pub camera_jitter: bool,
     pub rig: Rig,
     /// Photos lit by a random light and skin ([`lighting`]) instead of the default.
@@ -55,6 +59,7 @@ impl Default for SamplerConfig {
             wide_poses: false,
             arm_abduction_deg: (30.0, 60.0),
             leg_abduction_deg: (0.0, 0.0),
+            one_leg_out: false,
             camera_jitter: false,
             rig: Rig::default_rig(),
             random_lighting: false,
@@ -171,27 +176,35 @@ pub fn measurement_pose(
     pose
 }
 
-/// How far (rad) both legs of sample `index` of dataset `seed` are turned out (the
-/// body then stands on them, see [`draw`]): uniform
-/// in `config.leg_abduction_deg`, from its own random stream (0 for the default range,
-/// with no draw at all).
-pub fn leg_abduction(config: &SamplerConfig, seed: u64, index: u64) -> f64 {
+/// How far (rad) the left and the right leg of sample `index` of dataset `seed` are
+/// turned out (the body then stands on them, see [`draw`]): one angle uniform in
+/// `config.leg_abduction_deg` for both legs, or with `config.one_leg_out` for one
+/// leg drawn at random (the other 0); from its own random stream (0 for the default
+/// range, with no draw at all), so the angle is the same either way.
+pub fn leg_abduction(config: &SamplerConfig, seed: u64, index: u64) -> (f64, f64) {
     let (lo, hi) = config.leg_abduction_deg;
     if hi <= 0.0 {
-        return 0.0;
+        return (0.0, 0.0);
     }
     let mut rng = rand::rngs::StdRng::seed_from_u64(
         seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index).wrapping_add(0x1E6_AB0C),
     );
-    uniform(&mut rng, lo, hi) * PI / 180.0
+    let angle = uniform(&mut rng, lo, hi) * PI / 180.0;
+    match (config.one_leg_out, rng.random_bool(0.5)) {
+        (false, _) => (angle, angle),
+        (true, true) => (angle, 0.0),
+        (true, false) => (0.0, angle),
+    }
 }
 
-/// Turns both legs out by `angle` (rad) in the frontal plane, about each hip: the left
-/// leg (+x) toward +x, the right toward −x.
-pub fn set_legs_apart(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, angle: f64) {
-    for (side, sign) in [("l", 1.0), ("r", -1.0)] {
-        if let Some(h) = skeleton.index(&format!("hip_{side}")) {
-            pose.rotate(h, UnitQuaternion::from_axis_angle(&Vector3::z_axis(), sign * angle));
+/// Turns the legs out by `(left, right)` (rad) in the frontal plane, about each hip:
+/// the left leg (+x) toward +x, the right toward −x.
+pub fn set_legs_apart(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, (left, right): (f64, f64)) {
+    for (side, angle) in [("l", left), ("r", -right)] {
+        if let Some(h) = skeleton.index(&format!("hip_{side}"))
+            && angle != 0.0
+        {
+            pose.rotate(h, UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle));
         }
     }
 }
@@ -241,8 +254,8 @@ pub fn draw_with_body(model: &ScapeModel, config: &SamplerConfig, seed: u64, ind
         config.rig.clone()
     };
     let mut params = SampleParams { index, beta, phenotype, pose, rig };
-    let legs = if config.wide_poses { 0.0 } else { leg_abduction(config, seed, index) };
-    if legs > 0.0 {
+    let legs = if config.wide_poses { (0.0, 0.0) } else { leg_abduction(config, seed, index) };
+    if legs.0 > 0.0 || legs.1 > 0.0 {
         set_legs_apart(&mut params.pose, &model.body.skeleton, legs);
     }
     let mut placed = body(model, &params);

@@ -68,6 +68,23 @@ pub struct RefineOptions {
     pub pose_sigma: f64,
     /// Refine the joints' rotations (else only β and the placement).
     pub refine_pose: bool,
+    /// Refine β (else it stays at the start's).
+    pub refine_shape: bool,
+    /// Hold the placement's height (the start stands on the ground); the placement
+    /// phase does.
+    pub hold_height: bool,
+    /// Truncation (px) of a first phase that moves only the placement — the
+    /// horizontal translation and the turn; β, the joints and the height (the start
+    /// stands on the ground) held — so a start placed far off (a regressor
+    /// extrapolating to a pose it was not trained on) is brought over the images
+    /// before the body bends to them; 0: no such phase. 100: on validation seed 5
+    /// (two views, noisy masks) the phase took 100 family cases from 2.42 to 2.35 mm
+    /// (improved 93 → 95) and 60 with one leg out 15° from 3.63 to 2.73 mm (side IoU
+    /// against the true silhouette min 0.907 → 0.972). Moving the height too gave
+    /// 2.39 and 2.75 mm, and sank a start with a wrong β into the floor (the
+    /// perturbed truth of `tests/fit.rs` ended 5 mm off instead of under 3); 25, 50
+    /// and 200 px gave the same, 100 reaches starts farther off.
+    pub placement_truncate_px: f64,
     /// The person stands on the ground plane y = 0 (CONVENTIONS.md): the lowest
     /// vertex is held there with this standard deviation (m); None: no ground term.
     /// With one view it is what fixes the distance (and so the size).
@@ -129,6 +146,9 @@ impl Default for RefineOptions {
             pose_prior_weight: 1.0,
             pose_sigma: 1f64.to_radians(),
             refine_pose: true,
+            refine_shape: true,
+            hold_height: false,
+            placement_truncate_px: 100.0,
             ground_sigma_m: Some(0.002),
             placement_sigma_m: Some(0.01),
             edge_weight: 1.0,
@@ -415,6 +435,19 @@ impl<'a> Problem<'a> {
         let d = (at - reference) / sigma;
         let row = |a: usize| cols.iter().map(|c| c[a] / sigma).collect::<Vec<f64>>();
         Some([(d.x, row(0)), (d.z, row(2))])
+    }
+
+    /// Whether a step moves parameter `p` of θ: β unless `refine_shape` is off, the
+    /// placement (the height unless `hold_height`), the joints when `refine_pose` is on.
+    fn moves(&self, p: usize) -> bool {
+        let k = self.body.components();
+        if p < k {
+            self.options.refine_shape
+        } else if p < k + PLACEMENT {
+            !(self.options.hold_height && p == k + 1)
+        } else {
+            self.options.refine_pose
+        }
     }
 
     fn pose_weight(&self) -> f64 {
@@ -729,7 +762,6 @@ impl<'a> Problem<'a> {
         let world = self.body.world_from(&articulated, theta);
         let sw = self.weight().sqrt();
         let limit = self.options.truncate_px;
-        let live_params = if self.options.refine_pose { theta.len() } else { self.body.components() + PLACEMENT };
         let mut rows = Vec::new();
         let normals = self.normals_if_shading(&world, corr);
         let (we, ws) = self.photo_weights();
@@ -764,7 +796,7 @@ impl<'a> Problem<'a> {
                         jacobian(i)
                             .iter()
                             .enumerate()
-                            .map(|(p, col)| if p < live_params { swe * g.dot(col) } else { 0.0 })
+                            .map(|(p, col)| if self.moves(p) { swe * g.dot(col) } else { 0.0 })
                             .collect()
                     } else {
                         vec![0.0; theta.len()]
@@ -785,7 +817,7 @@ impl<'a> Problem<'a> {
                             .enumerate()
                             .map(
                                 |(p, (col, dn))| {
-                                    if p < live_params { sws * (g.dot(col) - light.direction.dot(dn)) } else { 0.0 }
+                                    if self.moves(p) { sws * (g.dot(col) - light.direction.dot(dn)) } else { 0.0 }
                                 },
                             )
                             .collect();
@@ -799,7 +831,7 @@ impl<'a> Problem<'a> {
                 jacobian(i)
                     .iter()
                     .enumerate()
-                    .map(|(c, col)| if c < live_params { sw * g.dot(col) } else { 0.0 })
+                    .map(|(c, col)| if self.moves(c) { sw * g.dot(col) } else { 0.0 })
                     .collect()
             };
             rows.par_extend(c.rim.par_iter().map(|&(i, bias)| {
@@ -820,8 +852,7 @@ impl<'a> Problem<'a> {
         if let Some(sigma) = self.options.ground_sigma_m {
             let (i, y) = lowest(&world);
             let cols = self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]);
-            let jac =
-                cols.iter().enumerate().map(|(c, col)| if c < live_params { col.y / sigma } else { 0.0 }).collect();
+            let jac = cols.iter().enumerate().map(|(c, col)| if self.moves(c) { col.y / sigma } else { 0.0 }).collect();
             rows.push((y / sigma, jac));
         }
         if let Some(placement) = self.placement_residuals(theta) {
@@ -848,7 +879,8 @@ impl<'a> Problem<'a> {
         let mut h = DMatrix::<f64>::from_fn(n, n, |r, c| jtj[(r, c)]);
         let mut g = DVector::<f64>::from_fn(n, |r, _| jtr[(r, 0)]);
         let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
-        let pw = self.options.prior_weight;
+        // A held β's prior is a constant.
+        let pw = if self.options.refine_shape { self.options.prior_weight } else { 0.0 };
         for r in 0..k {
             for c in 0..k {
                 h[(r, c)] += pw * self.prior_precision[(r, c)];
@@ -982,11 +1014,133 @@ pub fn refine_best(
 /// `[3J]` (rad), the correspondences at θ and the energy.
 type State = (LinearBody, Vec<f64>, Vec<f64>, Vec<Correspondences>, f64);
 
+/// What every phase of one refinement shares: the model, the PCA prior `(mean [K],
+/// covariance [K × K])` and where the regressor put the root joint (world, m).
+struct Fitting<'a> {
+    model: &'a ScapeModel,
+    mean: &'a [f64],
+    cov: &'a [f64],
+    root_reference: Vector3<f64>,
+}
+
+impl Fitting<'_> {
+    fn problem<'b>(
+        &self,
+        body: &'b LinearBody,
+        images: &'b Images,
+        pose_change: &[f64],
+        options: &RefineOptions,
+    ) -> Result<Problem<'b>, FitError> {
+        Ok(Problem::new(body, images, self.mean, self.cov, pose_change.to_vec(), options.clone())?
+            .with_root_reference(self.root_reference))
+    }
+
+    /// The body re-linearised at θ's pose (a true rebuild) and θ on it: the same β
+    /// and placement, the joint changes folded into the pose, the centroid kept where
+    /// θ put it.
+    fn relinearised(&self, body: &LinearBody, next: &[f64]) -> (LinearBody, Vec<f64>) {
+        let k = body.components();
+        let o = k + PLACEMENT;
+        let predicted = body.world(next);
+        let b = LinearBody::new(self.model, &next[..k], &body.pose_after(next));
+        let mut t = b.initial_theta(&next[..k]);
+        t[k..o].copy_from_slice(&next[k..o]);
+        let now = b.world(&t);
+        let shift =
+            (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>()) / now.len().max(1) as f64;
+        for a in 0..3 {
+            t[k + a] += shift[a];
+        }
+        (b, t)
+    }
+
+    /// One phase: damped Gauss–Newton steps on `images` with `current`'s settings
+    /// from `(body, θ, joint changes)`, new correspondences after each step and a
+    /// rebuild once a joint has turned more than `current.relinearise_rad`; it ends
+    /// at its best state once the energy has failed to fall `current.patience` + 1
+    /// times, after `current.iterations` steps, or when a step lowers the energy by
+    /// less than `current.tolerance`. Returns the state and the steps taken.
+    fn descend(
+        &self,
+        images: &Images,
+        current: &RefineOptions,
+        (mut body, mut theta, mut pose_change): (LinearBody, Vec<f64>, Vec<f64>),
+    ) -> Result<(State, usize), FitError> {
+        let o = body.components() + PLACEMENT;
+        let (mut corr, mut energy) = {
+            let problem = self.problem(&body, images, &pose_change, current)?;
+            let corr = problem.correspondences(&theta);
+            let e = problem.terms(&theta, &corr).total();
+            (corr, e)
+        };
+        let mut steps = 0;
+        let mut patience_left = current.patience;
+        let mut best: Option<State> = None;
+        while steps < current.iterations {
+            steps += 1;
+            let Some((next, _)) = self.problem(&body, images, &pose_change, current)?.step(&theta, &corr, energy)
+            else {
+                break;
+            };
+            let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
+            // Re-linearise at the new pose once a joint has turned more than
+            // `relinearise_rad` from the body's pose; smaller turns stay rigid
+            // rotations of the linearised body.
+            let rebuilt =
+                next[o..].iter().any(|w| w.abs() > current.relinearise_rad).then(|| self.relinearised(&body, &next));
+            let (next_corr, next_energy, next_theta) = {
+                let (b, t) = match &rebuilt {
+                    Some((b, t)) => (b, t.clone()),
+                    None => (&body, next.clone()),
+                };
+                let problem = self.problem(b, images, &change, current)?;
+                let c = problem.correspondences(&t);
+                let e = problem.terms(&t, &c).total();
+                (c, e, t)
+            };
+            let worse = next_energy >= energy;
+            if worse && patience_left == 0 {
+                break;
+            }
+            if worse {
+                // The correspondences moved and the energy rose: go on from there a
+                // few rounds, keeping the best state seen (restored at the end).
+                patience_left -= 1;
+                if best.is_none() {
+                    best = Some((body.clone(), theta.clone(), pose_change.clone(), corr.clone(), energy));
+                }
+            } else if best.as_ref().is_some_and(|b| next_energy < b.4) {
+                best = None;
+            }
+            let relative = (energy - next_energy) / energy.max(1e-12);
+            // A rebuilt body's joint parameters start again from zero.
+            if let Some((b, _)) = rebuilt {
+                body = b;
+                pose_change = change;
+            }
+            theta = next_theta;
+            corr = next_corr;
+            energy = next_energy;
+            if !worse && relative < current.tolerance {
+                break;
+            }
+        }
+        if let Some(b) = best.take()
+            && b.4 < energy
+        {
+            return Ok((b, steps));
+        }
+        Ok(((body, theta, pose_change, corr, energy), steps))
+    }
+}
+
 /// Refines β, the pose and the placement from the regressor's `beta`/`pose` against
 /// `images` (see the module docs): a damped Gauss–Newton step on the current
 /// linearisation, a true rebuild at the new pose once a joint has turned more than
 /// `relinearise_rad`, then new rims and correspondences; each phase ends at its best
-/// state once the energy has failed to fall `patience` + 1 times.
+/// state once the energy has failed to fall `patience` + 1 times. Phases: the
+/// placement alone (`placement_truncate_px`), the silhouettes coarse to fine, then
+/// with photos the edge and shading terms.
 pub fn refine(
     model: &ScapeModel,
     images: &Images,
@@ -995,12 +1149,15 @@ pub fn refine(
     options: &RefineOptions,
 ) -> Result<Fit, FitError> {
     let k = model.components();
-    let o = k + PLACEMENT;
-    let (mean, cov) = (&model.shape.prior_mean, &model.shape.prior_covariance);
-    let mut body = LinearBody::new(model, beta, pose);
-    let mut theta = body.initial_theta(beta);
-    let root_reference = body.root_world(&theta).0;
-    let mut pose_change = vec![0.0; 3 * body.joints.len()];
+    let body = LinearBody::new(model, beta, pose);
+    let theta = body.initial_theta(beta);
+    let fitting = Fitting {
+        model,
+        mean: &model.shape.prior_mean,
+        cov: &model.shape.prior_covariance,
+        root_reference: body.root_world(&theta).0,
+    };
+    let pose_change = vec![0.0; 3 * body.joints.len()];
     // Coarse to fine: the silhouettes on an image pyramid, halving the resolution per
     // level, then at full resolution; the photo terms (non-convex far from the
     // answer) join last. Each phase runs until it converges.
@@ -1012,21 +1169,29 @@ pub fn refine(
         let coarser = pyramid.last().map_or(images, |l| &l.0).halved()?;
         pyramid.push((coarser, 0.5f64.powi(level as i32)));
     }
-    let mut phases: Vec<(&Images, RefineOptions)> = pyramid
-        .iter()
-        .rev()
-        .map(|(level, scale)| {
-            // A pixel is `1/scale` full pixels: the same outline noise is `scale` px,
-            // and neighbouring residuals are that much less correlated.
-            let o = RefineOptions {
-                sigma_px: options.sigma_px * scale,
-                correlation: (options.correlation * scale).max(1.0),
-                truncate_px: options.truncate_px * scale,
-                ..silhouettes.clone()
-            };
-            (level, o)
-        })
-        .collect();
+    let mut phases: Vec<(&Images, RefineOptions)> = Vec::new();
+    if options.placement_truncate_px > 0.0 {
+        let placement = RefineOptions {
+            refine_pose: false,
+            refine_shape: false,
+            hold_height: true,
+            truncate_px: options.placement_truncate_px,
+            patience: 0,
+            ..silhouettes.clone()
+        };
+        phases.push((images, placement));
+    }
+    phases.extend(pyramid.iter().rev().map(|(level, scale)| {
+        // A pixel is `1/scale` full pixels: the same outline noise is `scale` px,
+        // and neighbouring residuals are that much less correlated.
+        let o = RefineOptions {
+            sigma_px: options.sigma_px * scale,
+            correlation: (options.correlation * scale).max(1.0),
+            truncate_px: options.truncate_px * scale,
+            ..silhouettes.clone()
+        };
+        (level, o)
+    }));
     if photo {
         phases.push((images, silhouettes));
     }
@@ -1042,108 +1207,18 @@ pub fn refine(
         options.clone()
     };
     phases.push((images, last));
-    let mut phase = 0;
-    let (mut images, mut current) = (phases[0].0, phases[0].1.clone());
-    let (mut corr, mut energy) = {
-        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
-            .with_root_reference(root_reference);
-        let corr = problem.correspondences(&theta);
-        let e = problem.terms(&theta, &corr).total();
-        (corr, e)
-    };
     let mut iterations = 0;
-    let mut phase_iterations = 0;
-    let mut patience_left = phases[0].1.patience;
-    let mut best: Option<State> = None;
-    loop {
-        let converged = phase_iterations >= options.iterations || {
-            iterations += 1;
-            phase_iterations += 1;
-            match Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
-                .with_root_reference(root_reference)
-                .step(&theta, &corr, energy)
-            {
-                None => true,
-                Some((next, _)) => {
-                    let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
-                    // Re-linearise at the new pose (a true rebuild) once a joint has
-                    // turned more than `relinearise_rad` from the body's pose, keeping
-                    // the body's centroid where the step put it; smaller turns stay
-                    // rigid rotations of the linearised body.
-                    let rebuilt = next[o..].iter().any(|w| w.abs() > current.relinearise_rad).then(|| {
-                        let predicted = body.world(&next);
-                        let b = LinearBody::new(model, &next[..k], &body.pose_after(&next));
-                        let mut t = b.initial_theta(&next[..k]);
-                        t[k..o].copy_from_slice(&next[k..o]);
-                        let now = b.world(&t);
-                        let shift = (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>())
-                            / now.len().max(1) as f64;
-                        for a in 0..3 {
-                            t[k + a] += shift[a];
-                        }
-                        (b, t)
-                    });
-                    let (next_corr, next_energy, next_theta) = {
-                        let (b, t) = match &rebuilt {
-                            Some((b, t)) => (b, t.clone()),
-                            None => (&body, next.clone()),
-                        };
-                        let problem = Problem::new(b, images, mean, cov, change.clone(), current.clone())?
-                            .with_root_reference(root_reference);
-                        let c = problem.correspondences(&t);
-                        let e = problem.terms(&t, &c).total();
-                        (c, e, t)
-                    };
-                    let worse = next_energy >= energy;
-                    if worse && patience_left == 0 {
-                        true
-                    } else {
-                        if worse {
-                            // The correspondences moved and the energy rose: go on from
-                            // there a few rounds, keeping the best state seen (restored
-                            // when the phase ends).
-                            patience_left -= 1;
-                            if best.is_none() {
-                                best = Some((body.clone(), theta.clone(), pose_change.clone(), corr.clone(), energy));
-                            }
-                        } else if best.as_ref().is_some_and(|b| next_energy < b.4) {
-                            best = None;
-                        }
-                        let relative = (energy - next_energy) / energy.max(1e-12);
-                        // A rebuilt body's joint parameters start again from zero.
-                        if let Some((b, _)) = rebuilt {
-                            body = b;
-                            pose_change = change;
-                        }
-                        theta = next_theta;
-                        corr = next_corr;
-                        energy = next_energy;
-                        !worse && relative < options.tolerance
-                    }
-                }
-            }
-        };
-        if !converged {
-            continue;
-        }
-        // The phase ends at its best state (the energy is recomputed for the next).
-        if let Some((b, t, p, c, e)) = best.take()
-            && e < energy
-        {
-            (body, theta, pose_change, corr) = (b, t, p, c);
-        }
-        patience_left = phases.get(phase + 1).map_or(0, |p| p.1.patience);
-        phase += 1;
-        let Some(next) = phases.get(phase) else { break };
-        phase_iterations = 0;
-        (images, current) = (next.0, next.1.clone());
-        let problem = Problem::new(&body, images, mean, cov, pose_change.clone(), current.clone())?
-            .with_root_reference(root_reference);
-        corr = problem.correspondences(&theta);
-        energy = problem.terms(&theta, &corr).total();
+    let mut state = (body, theta, pose_change);
+    let mut corr = Vec::new();
+    for (level, current) in &phases {
+        let ((b, t, p, c, _), steps) = fitting.descend(level, current, state)?;
+        iterations += steps;
+        state = (b, t, p);
+        corr = c;
     }
-    let problem =
-        Problem::new(&body, images, mean, cov, pose_change, options.clone())?.with_root_reference(root_reference);
+    let images = phases.last().map_or(images, |p| p.0);
+    let (body, theta, pose_change) = state;
+    let problem = fitting.problem(&body, images, &pose_change, options)?;
     let mesh = problem.mesh(&theta);
     let iou =
         images.views.iter().map(|v| (v.name.clone(), self::iou(&rasterise_mask(&mesh, &v.camera), &v.mask))).collect();
