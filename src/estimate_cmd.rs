@@ -107,6 +107,11 @@ pub struct Fitted {
     pub setting: String,
     pub regress_s: f64,
     pub refine_s: f64,
+    /// True when the views were regressed as their mirror image (a side camera at −x;
+    /// [`crate::learn_cmd::seen_mirrored`]).
+    pub mirrored: bool,
+    /// What the user should know about the start (cameras far from the training rig).
+    pub warnings: Vec<String>,
 }
 
 /// Regresses β and the pose from the views' masks with the best regressor of `set`
@@ -126,19 +131,15 @@ pub fn fit_views(
         .or_else(|| pick(&without_height))
         .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
     let t0 = std::time::Instant::now();
-    let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
-    let pairs: Vec<(&Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
-    let features = bodyshape_features::extract::mask_features(&pairs)
-        .with_context(|| format!("features of the {} mask", names.join(" and ")))?;
     let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
-    let (k, joints) = (model.components(), model.body.skeleton.len());
-    let starts = crate::learn_cmd::refinement_starts(
-        reg,
-        &setting.features(&features.values, &sub_rig, height_m.unwrap_or(0.0)),
-        k,
-        joints,
-        &crate::learn_cmd::ground_offset(&features),
-    );
+    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, views, height_m.unwrap_or(0.0))?;
+    let mut warnings = Vec::new();
+    for (name, degrees) in &regressed.off_rig {
+        warnings.push(format!(
+            "the {name} camera looks at the body from {degrees:.0}° away (about the vertical) from where the regressor was trained to see that view; its start may be poor"
+        ));
+    }
+    let (starts, mirrored) = (regressed.starts, regressed.mirrored);
     let (beta, pose) = starts[0].clone();
     let regress_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
@@ -164,6 +165,8 @@ pub fn fit_views(
             setting,
             regress_s,
             refine_s,
+            mirrored,
+            warnings,
         });
     }
     let images = Images::new(views.to_vec())?;
@@ -179,6 +182,8 @@ pub fn fit_views(
         setting,
         regress_s,
         refine_s: t1.elapsed().as_secs_f64(),
+        mirrored,
+        warnings,
     })
 }
 
@@ -567,8 +572,21 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             e
         }
     })?;
-    let Fitted { mut beta, mut pose, turn, mesh, iou, beta_covariance, regressor, setting, regress_s, refine_s } =
-        fitted;
+    let Fitted {
+        mut beta,
+        mut pose,
+        turn,
+        mesh,
+        iou,
+        beta_covariance,
+        regressor,
+        setting,
+        regress_s,
+        refine_s,
+        mirrored,
+        warnings: fit_warnings,
+    } = fitted;
+    warnings.extend(fit_warnings);
     pose.axis_angle[0].y += turn;
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
     let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };
@@ -629,6 +647,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "photo_terms": !args.no_refine && photo_views > 0,
         "regressor": regressor,
         "setting": setting,
+        "regressed_mirrored": mirrored,
     });
     result["timing_s"] =
         serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });

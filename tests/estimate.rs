@@ -254,6 +254,50 @@ fn estimate_generalises_to_another_camera_rig() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A studio whose side camera stands at −x and sees the body's right side (the
+/// default rig's side camera mirrored), where the regressors were trained with the
+/// left side in view: `estimate` regresses the mirror image and refines the views as
+/// photographed. Read unmirrored, the first of these bodies came out 17 mm too tall
+/// and 10% too large in volume (43 mm mean vertex error over 16 bodies, against
+/// 1.8 mm mirrored).
+#[test]
+fn estimate_reads_a_side_camera_on_the_right() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-right-side-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&dir.join("default"))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("default/000000/cameras.json")).expect("cameras"))
+            .expect("json");
+    let side = &mut rig["views"]["side"];
+    side["position"] = serde_json::json!([-4.0, 1.0, 0.0]);
+    side["rotation"] = serde_json::json!([[0, 0, 1], [0, -1, 0], [1, 0, 0]]);
+    let rig_path = dir.join("rig.json");
+    std::fs::write(&rig_path, serde_json::to_string_pretty(&rig).expect("json")).expect("write");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "3", "--seed", "4242", "--cameras", s(&rig_path), "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for i in 0..3 {
+        let out = dir.join(format!("estimate{i}"));
+        let (dh, dv, dw) = estimate_errors(&data.join(format!("{i:06}")), &rig_path, &out);
+        assert!(
+            dh < 0.005 && dv < 0.02 && dw < 0.015,
+            "sample {i}: height off by {:.1} mm, volume by {:.2}%, waist by {:.1} mm",
+            dh * 1e3,
+            dv * 100.0,
+            dw * 1e3
+        );
+        let result: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("result")).expect("json");
+        assert_eq!(result["fit"]["regressed_mirrored"], serde_json::json!(true), "{result}");
+        assert!(
+            result["warnings"].as_array().expect("warnings").iter().all(|w| !w.as_str().unwrap_or("").contains("away"))
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into
 /// `out`: its result.json (it must succeed).
 fn estimate_masks(dir: &Path, cameras: &Path, out: &Path) -> serde_json::Value {

@@ -85,6 +85,20 @@ impl Camera {
         Ok(())
     }
 
+    /// This camera in the mirror world (x ↦ −x, `M = diag(−1, 1, 1)`) with its image
+    /// flipped left to right ([`mirror_image_columns`]): `C' = M C`, `R' = F R M` with
+    /// `F = diag(−1, 1, 1)` (a proper rotation again), `cx' = width − cx`. A world
+    /// point X seen at (u, v) is seen by the mirrored camera at M X as (width − u, v).
+    pub fn mirrored(&self) -> Self {
+        let m = Matrix3::from_diagonal(&Vector3::new(-1.0, 1.0, 1.0));
+        Self {
+            cx: self.width as f64 - self.cx,
+            position: m * self.position,
+            rotation: m * self.rotation * m,
+            ..self.clone()
+        }
+    }
+
     /// JSON object of this view (the CONVENTIONS.md layout).
     pub fn to_json(&self) -> Value {
         let r = &self.rotation;
@@ -204,9 +218,36 @@ impl Rig {
     }
 }
 
+/// An image `[height × width]` (row-major, one value per pixel) flipped left to
+/// right: pixel (i, j) takes pixel (width − 1 − i, j), as the mirrored camera
+/// ([`Camera::mirrored`]) sees the mirror world.
+pub fn mirror_image_columns<T: Copy>(image: &[T], width: usize) -> Vec<T> {
+    image.chunks(width.max(1)).flat_map(|row| row.iter().rev().copied()).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mirrored_camera_sees_the_mirror_world_flipped() {
+        let m = Vector3::new(-1.0, 1.0, 1.0);
+        for (_, camera) in Rig::default_rig().views {
+            let mirrored = camera.mirrored();
+            assert_eq!(mirrored.validate(), Ok(()));
+            for x in [Vector3::new(0.1, 1.2, 0.3), Vector3::new(-0.25, 0.4, -0.1)] {
+                let (p, q) = (camera.project(&x), mirrored.project(&x.component_mul(&m)));
+                assert!((q.u - (camera.width as f64 - p.u)).abs() < 1e-9 && (q.v - p.v).abs() < 1e-9);
+                assert!((q.z - p.z).abs() < 1e-12);
+            }
+        }
+        // The default side camera (+x) mirrors to one at −x that looks along +x.
+        let side = Rig::default_rig().views[1].1.mirrored();
+        assert!((side.position - Vector3::new(-4.0, 1.0, 0.0)).norm() < 1e-12);
+        assert!((side.rotation.row(2) - Vector3::x().transpose()).norm() < 1e-12);
+        let image = [1, 2, 3, 4, 5, 6];
+        assert_eq!(mirror_image_columns(&image, 3), vec![3, 2, 1, 6, 5, 4]);
+    }
 
     #[test]
     fn default_rig_round_trips_and_projects() {

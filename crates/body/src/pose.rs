@@ -38,6 +38,45 @@ impl Pose {
         self.axis_angle[j] = (q * extra).scaled_axis();
     }
 
+    /// The mirror image of this pose in the body's sagittal plane (world x ↦ −x):
+    /// each `_l` joint takes its `_r` partner's rotation and back, a rotation `R`
+    /// becomes `M R M` with `M = diag(−1, 1, 1)` (axis-angle `(x, y, z) ↦ (x, −y, −z)`),
+    /// and the root moves to `x ↦ −x`. `rest_root`: the root's rest position (m,
+    /// world); for a body symmetric about x = 0 the result poses the mirrored body.
+    ///
+    /// Errors when a `_l` joint has no `_r` partner (or back).
+    pub fn mirrored(&self, skeleton: &Skeleton, rest_root: Vector3<f64>) -> Result<Self, String> {
+        let partners = sagittal_partners(skeleton)?;
+        let reflect = |r: &Vector3<f64>| Vector3::new(r.x, -r.y, -r.z);
+        let axis_angle = partners.iter().map(|&p| reflect(&self.axis_angle[p])).collect();
+        let t = self.root_translation;
+        // The posed root p = rest_root + t maps to −p.x; the mirrored rest root is the same point.
+        let root_translation = Vector3::new(-t.x - 2.0 * rest_root.x, t.y, t.z);
+        Ok(Self { axis_angle, root_translation })
+    }
+}
+
+/// For each joint, its mirror partner in the sagittal plane: `name_l` ↔ `name_r`,
+/// every other joint itself `[J]`.
+pub fn sagittal_partners(skeleton: &Skeleton) -> Result<Vec<usize>, String> {
+    skeleton
+        .names
+        .iter()
+        .enumerate()
+        .map(|(j, name)| {
+            let partner = if let Some(stem) = name.strip_suffix("_l") {
+                format!("{stem}_r")
+            } else if let Some(stem) = name.strip_suffix("_r") {
+                format!("{stem}_l")
+            } else {
+                return Ok(j);
+            };
+            skeleton.index(&partner).ok_or_else(|| format!("joint '{name}' has no mirror partner '{partner}'"))
+        })
+        .collect()
+}
+
+impl Pose {
     /// A named pose of [`POSE_NAMES`] for a body with rest joints `joints` (m).
     pub fn named(name: &str, skeleton: &Skeleton, joints: &[Vector3<f64>]) -> Result<Self, String> {
         let mut pose = Self::rest(skeleton.len());
@@ -123,4 +162,55 @@ pub fn upper_arm_angle_below_horizontal(shoulder: Vector3<f64>, elbow: Vector3<f
 pub fn twist(joints: &[Vector3<f64>], j: usize, child: usize, angle: f64) -> UnitQuaternion<f64> {
     let axis = nalgebra::Unit::new_normalize(joints[child] - joints[j]);
     UnitQuaternion::from_axis_angle(&axis, angle)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A symmetric two-legged skeleton: pelvis at (0, 1, 0), hips ±0.1 m, knees below.
+    fn legs() -> (Skeleton, Vec<Vector3<f64>>) {
+        let names = ["pelvis", "hip_l", "knee_l", "hip_r", "knee_r"].map(String::from).to_vec();
+        let parents = vec![None, Some(0), Some(1), Some(0), Some(3)];
+        let joints = vec![
+            Vector3::new(0.0, 1.0, 0.0),
+            Vector3::new(0.1, 0.95, 0.0),
+            Vector3::new(0.1, 0.5, 0.02),
+            Vector3::new(-0.1, 0.95, 0.0),
+            Vector3::new(-0.1, 0.5, 0.02),
+        ];
+        (Skeleton { names, parents }, joints)
+    }
+
+    #[test]
+    fn a_mirrored_pose_poses_the_mirror_image() {
+        let (skeleton, joints) = legs();
+        let pose = Pose {
+            axis_angle: vec![
+                Vector3::new(0.05, 0.3, -0.1),
+                Vector3::new(-0.4, 0.1, 0.2),
+                Vector3::new(0.6, 0.0, 0.05),
+                Vector3::new(0.1, -0.2, -0.3),
+                Vector3::new(0.2, 0.1, 0.0),
+            ],
+            root_translation: Vector3::new(0.07, 0.01, -0.2),
+        };
+        let mirrored = pose.mirrored(&skeleton, joints[0]).expect("every side joint has a partner");
+        // Each joint's frame origin and a point at `local` in its frame (m, world).
+        let posed = |p: &Pose, local: nalgebra::Point3<f64>| -> Vec<(Vector3<f64>, Vector3<f64>)> {
+            let frames = skeleton.posed_frames(&joints, &p.rotations(), p.root_translation);
+            frames.iter().map(|f| ((f * nalgebra::Point3::origin()).coords, (f * local).coords)).collect()
+        };
+        let a = posed(&pose, nalgebra::Point3::new(0.1, 0.05, 0.1));
+        // The mirror turns a frame's x axis around: the same point is at −x locally.
+        let b = posed(&mirrored, nalgebra::Point3::new(-0.1, 0.05, 0.1));
+        let reflect = |v: &Vector3<f64>| Vector3::new(-v.x, v.y, v.z);
+        for (j, p) in [0, 3, 4, 1, 2].into_iter().enumerate() {
+            assert!((b[p].0 - reflect(&a[j].0)).norm() < 1e-12, "joint {j}: {:?} against {:?}", b[p].0, a[j].0);
+            assert!((b[p].1 - reflect(&a[j].1)).norm() < 1e-12, "joint {j}'s axes");
+        }
+        assert_eq!(mirrored.mirrored(&skeleton, joints[0]).expect("partners"), pose);
+        let lonely = Skeleton { names: vec!["pelvis".into(), "hip_l".into()], parents: vec![None, Some(0)] };
+        assert!(sagittal_partners(&lonely).expect_err("hip_l alone").contains("hip_r"));
+    }
 }
