@@ -114,6 +114,79 @@ pub struct Fitted {
     pub warnings: Vec<String>,
 }
 
+/// The best regressor of `set` for these views (and a known height, if given; else
+/// the same views without it), and its setting.
+fn pick_regressor<'a>(
+    set: &'a crate::learn_cmd::RegressorSet,
+    views: &[View],
+    height_m: Option<f64>,
+) -> Result<(&'a bodyshape_learn::Regressor, Setting)> {
+    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
+    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
+    let pick = |s: &Setting| best_regressor(&set.entries, s);
+    let without_height = Setting { known_height: false, ..wanted.clone() };
+    let reg = pick(&wanted)
+        .or_else(|| pick(&without_height))
+        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
+    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
+    Ok((reg, setting))
+}
+
+/// Mean silhouette IoU over `views` of the regressor's first start, a measure of how
+/// well the regressor could read them.
+fn start_iou(
+    model: &bodyshape_scape::ScapeModel,
+    set: &crate::learn_cmd::RegressorSet,
+    views: &[View],
+    height_m: Option<f64>,
+) -> Result<f64> {
+    let (reg, setting) = pick_regressor(set, views, height_m)?;
+    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, views, height_m.unwrap_or(0.0))?;
+    let (beta, pose) = regressed.starts.first().context("the regressor gave no start")?;
+    let mesh = model.body(beta, pose).mesh;
+    let sum: f64 = views
+        .iter()
+        .map(|v| bodyshape_fit::refine::iou(&bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera), &v.mask))
+        .sum();
+    Ok(sum / views.len().max(1) as f64)
+}
+
+/// How much better (mean IoU of the start) the other side must read before an
+/// uncalibrated side picture is taken as showing the body's right side (the wrong
+/// reading's start scores 0.4–0.65 against 0.9–0.97, 16 bodies each way), and before a
+/// calibrated one is reported as probably misplaced.
+const OTHER_SIDE_MARGIN: f64 = 0.02;
+const MISPLACED_SIDE_MARGIN: f64 = 0.15;
+
+/// For views whose cameras were assumed or estimated, not calibrated: whether the
+/// "side" picture shows the body's right side (camera at −x) rather than the left one
+/// the rig assumes. Both readings are regressed ([`start_iou`]); the side camera is
+/// moved to the other side ([`Camera::opposite_side`]) when that reading's start fits
+/// the masks better by [`OTHER_SIDE_MARGIN`]. Returns both IoUs (as given, other side)
+/// when the other side reads better. `calibrated`: only report, never move, and only
+/// past [`MISPLACED_SIDE_MARGIN`].
+fn choose_side_reading(
+    model: &bodyshape_scape::ScapeModel,
+    set: &crate::learn_cmd::RegressorSet,
+    views: &mut [View],
+    height_m: Option<f64>,
+    calibrated: bool,
+) -> Result<Option<(f64, f64)>> {
+    let Some(k) = views.iter().position(|v| v.name == "side") else { return Ok(None) };
+    let assumed = start_iou(model, set, views, height_m)?;
+    let mut other: Vec<View> = views.to_vec();
+    other[k].camera = other[k].camera.opposite_side();
+    let opposite = start_iou(model, set, &other, height_m)?;
+    if calibrated {
+        return Ok((opposite > assumed + MISPLACED_SIDE_MARGIN).then_some((assumed, opposite)));
+    }
+    if opposite > assumed + OTHER_SIDE_MARGIN {
+        views[k].camera = other[k].camera.clone();
+        return Ok(Some((assumed, opposite)));
+    }
+    Ok(None)
+}
+
 /// Regresses β and the pose from the views' masks with the best regressor of `set`
 /// for these views (and a known height, if given), then refines when `refine_fit`.
 pub fn fit_views(
@@ -123,15 +196,8 @@ pub fn fit_views(
     height_m: Option<f64>,
     refine_fit: bool,
 ) -> Result<Fitted> {
-    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
-    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
-    let pick = |s: &Setting| best_regressor(&set.entries, s);
-    let without_height = Setting { known_height: false, ..wanted.clone() };
-    let reg = pick(&wanted)
-        .or_else(|| pick(&without_height))
-        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
+    let (reg, setting) = pick_regressor(set, views, height_m)?;
     let t0 = std::time::Instant::now();
-    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
     let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, views, height_m.unwrap_or(0.0))?;
     let mut warnings = Vec::new();
     for (name, degrees) in &regressed.off_rig {
@@ -564,6 +630,23 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let photo_views = views.iter().filter(|v| v.photo.is_some()).count();
     let (model, set) = args.models.load(body_model)?;
+    let mut rig = rig;
+    if args.cameras.is_none() {
+        if let Some((assumed, opposite)) = choose_side_reading(&model, &set, &mut views, args.height_m, false)? {
+            warnings.push(format!(
+                "the side picture shows the body's right side, not the left one the uncalibrated rig assumes (the regressor's start fits the masks with IoU {opposite:.2} read so, {assumed:.2} read as the left): its camera was taken at −x"
+            ));
+            for (name, camera) in &mut rig.views {
+                if let Some(v) = views.iter().find(|v| &v.name == name) {
+                    *camera = v.camera.clone();
+                }
+            }
+        }
+    } else if let Some((given, opposite)) = choose_side_reading(&model, &set, &mut views, args.height_m, true)? {
+        warnings.push(format!(
+            "{cameras_name}: the side picture reads much better seen from the other side of the body (the regressor's start fits the masks with IoU {opposite:.2} so, {given:.2} from the camera file's side camera): check that camera's position and rotation"
+        ));
+    }
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
     let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine).map_err(|e| {
         if any_segmented {

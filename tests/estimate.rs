@@ -259,7 +259,7 @@ fn estimate_generalises_to_another_camera_rig() {
 /// left side in view: `estimate` regresses the mirror image and refines the views as
 /// photographed. Read unmirrored, the first of these bodies came out 17 mm too tall
 /// and 10% too large in volume (43 mm mean vertex error over 16 bodies, against
-/// 1.8 mm mirrored).
+/// 1.8 mm mirrored). Uncalibrated, the side is read from the pictures.
 #[test]
 fn estimate_reads_a_side_camera_on_the_right() {
     let dir = std::env::temp_dir().join(format!("bodyshape-right-side-{}", std::process::id()));
@@ -295,6 +295,32 @@ fn estimate_reads_a_side_camera_on_the_right() {
             result["warnings"].as_array().expect("warnings").iter().all(|w| !w.as_str().unwrap_or("").contains("away"))
         );
     }
+    // Without a camera file (the default rig assumed, its side camera at +x) the
+    // side picture is read from the other side when that reading fits far better.
+    let sample = data.join("000000");
+    let (front, side) = (sample.join("mask_front.png"), sample.join("mask_side.png"));
+    let estimate = |cameras: Option<&Path>, out: &Path| {
+        let mut args = vec!["estimate", "--front", s(&front), "--side", s(&side), "--out", s(out)];
+        if let Some(c) = cameras {
+            args.extend(["--cameras", s(c)]);
+        }
+        let o = bodyshape(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        o
+    };
+    let out = dir.join("uncalibrated");
+    let o = estimate(None, &out);
+    assert!(stderr(&o).contains("shows the body's right side"), "{}", stderr(&o));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).expect("readable")).expect("json")
+    };
+    let (result, truth) = (read(&out.join("result.json")), read(&sample.join("truth.json")));
+    let dh =
+        (result["height_m"].as_f64().expect("height") - truth["measurements"]["height_m"].as_f64().expect("h")).abs();
+    assert!(dh < 0.005, "uncalibrated: height off by {:.1} mm", dh * 1e3);
+    // A camera file that puts the side camera on the wrong side is reported.
+    let o = estimate(Some(&dir.join("default/000000/cameras.json")), &dir.join("misplaced"));
+    assert!(stderr(&o).contains("check that camera's position"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -99,6 +99,14 @@ impl Camera {
         }
     }
 
+    /// The same camera standing on the other side of the world's x = 0 plane (the
+    /// body's sagittal plane), its image and intrinsics unchanged: `C' = M C`,
+    /// `R' = F R M` as [`Camera::mirrored`]. For a side camera at +x, one at −x: a side
+    /// picture of unknown side read the other way.
+    pub fn opposite_side(&self) -> Self {
+        Self { cx: self.cx, ..self.mirrored() }
+    }
+
     /// JSON object of this view (the CONVENTIONS.md layout).
     pub fn to_json(&self) -> Value {
         let r = &self.rotation;
@@ -245,6 +253,7 @@ mod tests {
         let side = Rig::default_rig().views[1].1.mirrored();
         assert!((side.position - Vector3::new(-4.0, 1.0, 0.0)).norm() < 1e-12);
         assert!((side.rotation.row(2) - Vector3::x().transpose()).norm() < 1e-12);
+        assert_eq!(side.opposite_side().position, Vector3::new(4.0, 1.0, 0.0));
         let image = [1, 2, 3, 4, 5, 6];
         assert_eq!(mirror_image_columns(&image, 3), vec![3, 2, 1, 6, 5, 4]);
     }
