@@ -20,7 +20,7 @@ pub struct EstimateArgs {
     /// Mask of the front view (PNG; > 127 is body), or its photo with --front-bg.
     #[arg(long)]
     pub front: PathBuf,
-    /// Mask of the side view (the body's left side, camera at +x), or its photo with
+    /// Mask of the side view (camera at +x sees the body's left side, at −x its right; either works), or its photo with
     /// --side-bg.
     #[arg(long)]
     pub side: Option<PathBuf>,
