@@ -87,13 +87,26 @@ pub fn tape_girth(mesh: &Mesh, plane: &Plane, keep: impl Fn(usize) -> bool, radi
 pub fn measure_body(mesh: &Mesh, model: &BodyModel, density_kg_per_l: f64) -> Result<Measurements, MeasureError> {
     let mut m = measure_any(mesh, density_kg_per_l)?;
     if mesh.vertices.len() != model.vertex_count() || mesh.triangles != model.template.triangles {
-        m.warnings.push(format!(
-            "mesh is not in the body model's topology ({} vertices, {} triangles; expected {} and {}): only height, volume and mass are measured",
+        let topology = format!(
+            "mesh is not in the body model's topology ({} vertices, {} triangles; expected {} and {})",
             mesh.vertices.len(),
             mesh.triangles.len(),
             model.vertex_count(),
             model.template.triangles.len()
-        ));
+        );
+        let fraction = template_waist_fraction(model);
+        match crate::shape_girths::shape_girths(mesh, fraction) {
+            Some(g) => {
+                (m.chest_circ_m, m.waist_circ_m, m.hip_circ_m) = (Some(g.chest_m), Some(g.waist_m), Some(g.hip_m));
+                m.warnings.push(format!(
+                    "{topology}: chest, waist and hip girths come from its shape alone (levels {:.3}, {:.3} and {:.3} m from the torso's profile, docs/measurements.md), the other girths and lengths need landmarks and are not measured",
+                    g.chest_level_m, g.waist_level_m, g.hip_level_m
+                ));
+            }
+            None => m.warnings.push(format!(
+                "{topology}, and no torso was found around its vertical axis (a body standing on its lowest point, y up, arms clear of the torso): only height, volume and mass are measured"
+            )),
+        }
         return Ok(m);
     }
     let v = mesh.vertices_f64();
@@ -175,6 +188,20 @@ pub fn measure_body(mesh: &Mesh, model: &BodyModel, density_kg_per_l: f64) -> Re
     m.shoulder_breadth_m = shoulder;
     m.arm_length_m = arm;
     Ok(m)
+}
+
+/// Where the template in the measurement pose (A-pose, DQS) has its waist landmark
+/// between its hip and chest levels ([`crate::shape_girths::waist_fraction`]); 0.68
+/// for the default body model, used too if the model's landmarks are missing.
+fn template_waist_fraction(model: &BodyModel) -> f64 {
+    let joints = model.joints(&model.template.vertices_f64());
+    bodyshape_body::Pose::named("a-pose", &model.skeleton, &joints)
+        .ok()
+        .and_then(|pose| {
+            let body = model.body(&bodyshape_body::Phenotype::default(), &pose, bodyshape_body::Skinning::Dqs);
+            crate::shape_girths::waist_fraction(model, &body.mesh.vertices_f64())
+        })
+        .unwrap_or(0.68)
 }
 
 /// Height, volume and mass of any closed mesh.
