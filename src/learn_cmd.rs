@@ -98,6 +98,11 @@ pub struct EvalArgs {
     /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
     #[arg(long)]
     pub camera_jitter: bool,
+    /// Camera file (CONVENTIONS.md) to render the held-out samples with instead of the
+    /// default rig; it must name the regressors' views. A rig whose side camera stands
+    /// at −x is refused here (`estimate` reads it mirrored).
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
     /// How far the held-out bodies' upper arms are raised from the body (°; one angle
     /// or LO,HI; 0: hanging down, 90: horizontal). The default is the measurement-pose
     /// family's; other angles measure how far regression and refinement generalise.
@@ -454,6 +459,35 @@ pub fn refinement_starts(
             split_targets(&t, components, joints)
         })
         .collect()
+}
+
+/// The held-out rig of `eval --cameras`: the camera file at `path`, which must name
+/// every view of the regressors in `set` and see the body as the training rig does
+/// (not mirrored, [`seen_mirrored`]; directions toward each camera from the origin).
+fn eval_rig(path: &Path, set: &[SetEntry]) -> Result<Rig> {
+    let text = crate::cli::read_json_text(path)?;
+    let rig = Rig::from_json_str(&text).with_context(|| format!("{}", path.display()))?;
+    for (setting, _) in set {
+        if let Some(missing) = setting.views.iter().find(|v| !rig.views.iter().any(|(n, _)| n == *v)) {
+            bail!(
+                "{}: no view named '{missing}', which the regressor setting {} needs",
+                path.display(),
+                setting.label()
+            );
+        }
+    }
+    let directions: Vec<(String, Vector3<f64>)> = rig
+        .views
+        .iter()
+        .filter_map(|(n, c)| Vector3::new(c.position.x, 0.0, c.position.z).try_normalize(1e-9).map(|d| (n.clone(), d)))
+        .collect();
+    if seen_mirrored(&directions) {
+        bail!(
+            "{}: its side camera stands on the body's right (−x), where the regressors were trained with the left side in view; `estimate` reads such a rig mirrored, `eval` does not yet",
+            path.display()
+        );
+    }
+    Ok(rig)
 }
 
 /// The regressor's starts for calibrated views, and how the views were read.
@@ -973,7 +1007,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             3 * joints + 3
         );
     }
-    let all = Rig::default_rig();
+    let all = match &args.cameras {
+        None => Rig::default_rig(),
+        Some(p) => eval_rig(p, &set)?,
+    };
     let config = SamplerConfig::default();
     let standard = |p: &SampleParams| -> Result<(bodyshape_body::Body, bodyshape_measure::Measurements)> {
         let b = sample::standard_body(&model, p);

@@ -288,6 +288,20 @@ fn train_and_eval_produce_the_table() {
     let bad = dir.join("bad.bsr.gz");
     std::fs::write(&bad, b"not a regressor").expect("write");
     assert_bad_input(&bodyshape(&["eval", "--n", "2", "--model", bad.to_str().expect("utf8")]), &["bad.bsr.gz"], None);
+    // Held-out rigs: one without the regressors' side view, one whose side camera is at −x.
+    let front_only = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
+    let right_side = front_only.replace(
+        "}}}",
+        r#"}, "side": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [-4, 1, 0], "rotation": [[0,0,1],[0,-1,0],[1,0,0]]}}}"#,
+    );
+    for (name, text, needle) in
+        [("front_only.json", front_only.to_string(), "no view named 'side'"), ("right.json", right_side, "right (−x)")]
+    {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        let o = bodyshape(&["eval", "--n", "2", "--model", model, "--cameras", path.to_str().expect("utf8")]);
+        assert_bad_input(&o, &[name, needle], None);
+    }
     assert_bad_input(
         &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
         &["--n"],

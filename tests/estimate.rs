@@ -231,17 +231,33 @@ fn other_rig(default: &serde_json::Value) -> serde_json::Value {
     rig
 }
 
+/// The default rig as `synth` writes it (into `dir`/default), as JSON.
+fn default_rig_json(dir: &Path) -> serde_json::Value {
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&dir.join("default"))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(&std::fs::read_to_string(dir.join("default/000000/cameras.json")).expect("cameras"))
+        .expect("json")
+}
+
+/// Asserts a sample's estimate is within 5 mm of its height, 2% of its volume and
+/// 15 mm of its waist (errors as [`estimate_errors`] returns them).
+fn assert_close_to_truth(sample: usize, (dh, dv, dw): (f64, f64, f64)) {
+    assert!(
+        dh < 0.005 && dv < 0.02 && dw < 0.015,
+        "sample {sample}: height off by {:.1} mm, volume by {:.2}%, waist by {:.1} mm",
+        dh * 1e3,
+        dv * 100.0,
+        dw * 1e3
+    );
+}
+
 #[test]
 fn estimate_generalises_to_another_camera_rig() {
     let dir = std::env::temp_dir().join(format!("bodyshape-rig-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     // The default rig as synth writes it, then moved.
-    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&dir.join("default"))]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let default: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("default/000000/cameras.json")).expect("cameras"))
-            .expect("json");
+    let default = default_rig_json(&dir);
     let rig_path = dir.join("rig.json");
     std::fs::write(&rig_path, serde_json::to_string_pretty(&other_rig(&default)).expect("json")).expect("write");
     let data = dir.join("data");
@@ -265,11 +281,7 @@ fn estimate_reads_a_side_camera_on_the_right() {
     let dir = std::env::temp_dir().join(format!("bodyshape-right-side-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
-    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&dir.join("default"))]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let mut rig: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("default/000000/cameras.json")).expect("cameras"))
-            .expect("json");
+    let mut rig = default_rig_json(&dir);
     let side = &mut rig["views"]["side"];
     side["position"] = serde_json::json!([-4.0, 1.0, 0.0]);
     side["rotation"] = serde_json::json!([[0, 0, 1], [0, -1, 0], [1, 0, 0]]);
@@ -280,14 +292,7 @@ fn estimate_reads_a_side_camera_on_the_right() {
     assert!(o.status.success(), "{}", stderr(&o));
     for i in 0..3 {
         let out = dir.join(format!("estimate{i}"));
-        let (dh, dv, dw) = estimate_errors(&data.join(format!("{i:06}")), &rig_path, &out);
-        assert!(
-            dh < 0.005 && dv < 0.02 && dw < 0.015,
-            "sample {i}: height off by {:.1} mm, volume by {:.2}%, waist by {:.1} mm",
-            dh * 1e3,
-            dv * 100.0,
-            dw * 1e3
-        );
+        assert_close_to_truth(i, estimate_errors(&data.join(format!("{i:06}")), &rig_path, &out));
         let result: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("result")).expect("json");
         assert_eq!(result["fit"]["regressed_mirrored"], serde_json::json!(true), "{result}");
@@ -371,13 +376,9 @@ fn estimate_handles_arms_hanging_down() {
     assert!(o.status.success(), "{}", stderr(&o));
     for i in 0..3 {
         let sample = data.join(format!("{i:06}"));
-        let (dh, dv, dw) = estimate_errors(&sample, &sample.join("cameras.json"), &dir.join(format!("estimate{i}")));
-        assert!(
-            dh < 0.005 && dv < 0.02 && dw < 0.015,
-            "sample {i}: height off by {:.1} mm, volume by {:.2}%, waist by {:.1} mm",
-            dh * 1e3,
-            dv * 100.0,
-            dw * 1e3
+        assert_close_to_truth(
+            i,
+            estimate_errors(&sample, &sample.join("cameras.json"), &dir.join(format!("estimate{i}"))),
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
