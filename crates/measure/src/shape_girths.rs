@@ -10,7 +10,8 @@
 //! `docs/measurements.md`, found from the torso's profile instead of landmarks:
 //! - chest: the level of the bust, the highest peak (over ±[`PEAK_WINDOW_M`]) of
 //!   the torso's front in [`CHEST_BAND`] of the stature — a belly below it may reach
-//!   farther forward;
+//!   farther forward — below the first level where arms join the torso
+//!   ([`ARMS_JOINED_WIDTH`]);
 //! - hip: the level of the most posterior torso point (the buttocks) in [`HIP_BAND`];
 //! - waist: the level between the two where the body model's waist landmark sits on
 //!   its template ([`waist_fraction`]), so that a body measures alike in either
@@ -32,6 +33,10 @@ pub const HIP_BAND: (f64, f64) = (0.44, 0.58);
 pub const SCAN_STEP_M: f64 = 0.002;
 /// The bust is a peak of the torso's front over this much above and below it (m).
 pub const PEAK_WINDOW_M: f64 = 0.02;
+/// A torso loop wider than this many times the hips' has arms joined to it (the
+/// measurement pose's chest is 0.73–1.01 times as wide as the hips over 30 drawn bodies, the T-pose's loop at
+/// the shoulders 4.3 times).
+pub const ARMS_JOINED_WIDTH: f64 = 1.3;
 
 /// Girths (m) and their levels (m above the floor) found from the body's shape.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -189,6 +194,12 @@ pub fn waist_fraction(model: &bodyshape_body::BodyModel, vertices: &[Vector3<f64
     (f.is_finite() && (0.0..=1.0).contains(&f)).then_some(f)
 }
 
+/// Side-to-side extent (m, x) of a section loop.
+fn width(polygon: &[Vector2<f64>]) -> f64 {
+    let (lo, hi) = polygon.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.x), a.1.max(p.x)));
+    hi - lo
+}
+
 /// Horizontal volume centroid (x, z in m) of a closed mesh.
 pub fn horizontal_centroid(mesh: &Mesh) -> Option<Vector2<f64>> {
     let (mut weighted, mut total) = (Vector3::zeros(), 0.0);
@@ -237,9 +248,17 @@ pub fn shape_girths(mesh: &Mesh, waist_fraction: f64) -> Option<ShapeGirths> {
     let profile = |levels: &[(f64, Vec<Vector2<f64>>)], sign: f64| -> Vec<f64> {
         levels.iter().map(|(_, l)| l.iter().map(|p| sign * p.y).fold(f64::NEG_INFINITY, f64::max)).collect()
     };
+    let hip_levels = scan(&slicer, &axis, floor, stature, HIP_BAND);
+    let back = profile(&hip_levels, -1.0);
+    let buttocks = (0..back.len()).max_by(|&a, &b| back[a].total_cmp(&back[b]))?;
+    let (hip_level_m, hip_m) = (hip_levels[buttocks].0, girth(&hip_levels[buttocks].1));
     // Bust: the highest level that is the front's maximum within ±PEAK_WINDOW_M (a belly
-    // lower down can reach farther forward); the band's maximum if there is none.
-    let chest_levels = scan(&slicer, &axis, floor, stature, CHEST_BAND);
+    // lower down can reach farther forward); the band's maximum if there is none. The
+    // band ends below the first level where arms join the torso loop (wider than
+    // ARMS_JOINED_WIDTH × the hips).
+    let widest = ARMS_JOINED_WIDTH * width(&hip_levels[buttocks].1);
+    let chest_levels: Vec<(f64, Vec<Vector2<f64>>)> =
+        scan(&slicer, &axis, floor, stature, CHEST_BAND).into_iter().take_while(|(_, l)| width(l) <= widest).collect();
     let front = profile(&chest_levels, 1.0);
     let window = (PEAK_WINDOW_M / SCAN_STEP_M).round() as usize;
     let is_peak = |k: usize| {
@@ -251,10 +270,6 @@ pub fn shape_girths(mesh: &Mesh, waist_fraction: f64) -> Option<ShapeGirths> {
         .find(|&k| is_peak(k))
         .or_else(|| (0..front.len()).max_by(|&a, &b| front[a].total_cmp(&front[b])))?;
     let (chest_level_m, chest_m) = (chest_levels[bust].0, girth(&chest_levels[bust].1));
-    let hip_levels = scan(&slicer, &axis, floor, stature, HIP_BAND);
-    let back = profile(&hip_levels, -1.0);
-    let buttocks = (0..back.len()).max_by(|&a, &b| back[a].total_cmp(&back[b]))?;
-    let (hip_level_m, hip_m) = (hip_levels[buttocks].0, girth(&hip_levels[buttocks].1));
     let waist_level_m = hip_level_m + waist_fraction * (chest_level_m - hip_level_m);
     let waist_m = girth(&torso_loop(&slicer, floor + waist_level_m, &axis)?);
     Some(ShapeGirths { chest_m, chest_level_m, waist_m, waist_level_m, hip_m, hip_level_m })
