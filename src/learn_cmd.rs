@@ -51,6 +51,10 @@ pub struct TrainArgs {
     /// distance ±0.3 m, height ±0.15 m, tilt ±3° — so the regressor sees other rigs).
     #[arg(long)]
     pub fixed_cameras: bool,
+    /// How far each training sample's cameras are jittered: distance (m), height (m),
+    /// tilt (°), each uniform in ±the amount.
+    #[arg(long, default_value = "0.3,0.15,3")]
+    pub camera_jitter_range: String,
     /// How far the training bodies' upper arms are raised from the body (°, LO,HI;
     /// 0: hanging down, 90: horizontal): wider than the measurement-pose family's
     /// 30–60, so that people photographed with their arms down, or out, are estimated
@@ -98,6 +102,9 @@ pub struct EvalArgs {
     /// Jitter each held-out sample's cameras (distance ±0.3 m, height ±0.15 m, tilt ±3°).
     #[arg(long)]
     pub camera_jitter: bool,
+    /// With --camera-jitter: distance (m), height (m), tilt (°), each uniform in ±the amount.
+    #[arg(long, default_value = "0.3,0.15,3")]
+    pub camera_jitter_range: String,
     /// Camera file (CONVENTIONS.md) to render the held-out samples with instead of the
     /// default rig; it must name the regressors' views. A rig whose side camera stands
     /// at −x is refused here (`estimate` reads it mirrored).
@@ -288,7 +295,7 @@ fn dataset(
     seed: u64,
     n: u64,
     noise: Option<MaskNoise>,
-    camera_jitter: bool,
+    camera_jitter: Option<sample::CameraJitter>,
     (arm_abduction_deg, leg_abduction_deg, one_leg_out): ((f64, f64), (f64, f64), bool),
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
@@ -296,7 +303,8 @@ fn dataset(
     let random_lighting = pictures == Pictures::Photos { random_lighting: true };
     let config = SamplerConfig {
         rig: rig.clone(),
-        camera_jitter,
+        camera_jitter: camera_jitter.is_some(),
+        jitter: camera_jitter.unwrap_or_default(),
         random_lighting,
         arm_abduction_deg,
         leg_abduction_deg,
@@ -459,6 +467,21 @@ pub fn refinement_starts(
             split_targets(&t, components, joints)
         })
         .collect()
+}
+
+/// `--camera-jitter-range D,H,T`: distance (m), height (m), tilt (°), each ≥ 0 and
+/// at most 2 m, 1 m and 20°.
+fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
+    let parts: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--camera-jitter-range {text}: expected three numbers D,H,T"))?;
+    let [d, h, t] = parts[..] else { bail!("--camera-jitter-range {text}: expected three numbers D,H,T") };
+    if !([d, h, t].iter().all(|x| x.is_finite() && *x >= 0.0) && d <= 2.0 && h <= 1.0 && t <= 20.0) {
+        bail!("--camera-jitter-range {text}: distance 0–2 m, height 0–1 m and tilt 0–20° are allowed");
+    }
+    Ok(sample::CameraJitter { distance_m: d, height_m: h, tilt_deg: t })
 }
 
 /// The held-out rig of `eval --cameras`: the camera file at `path`, which must name
@@ -815,7 +838,8 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
         false,
     );
-    let data = dataset(&model, &all, args.seed, args.n, noise, !args.fixed_cameras, limbs, Pictures::Masks)?;
+    let jitter = (!args.fixed_cameras).then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
+    let data = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, Pictures::Masks)?;
     let k = model.components();
     let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
     // Heights (m) of the standard-pose bodies, where a setting takes the known height.
@@ -1049,7 +1073,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             .and_then(|legs| crate::synth_cmd::check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
         args.one_leg_out,
     );
-    let test = dataset(&model, &all, args.seed, args.n, noise, args.camera_jitter, limbs, pictures)?;
+    let jitter = args.camera_jitter.then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
+    let test = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, pictures)?;
     let segmentation_failures = args.n as usize - test.len();
     if photo {
         eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);

@@ -189,6 +189,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
             .and_then(|legs| check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
         one_leg_out: args.one_leg_out,
         camera_jitter: args.camera_jitter,
+        jitter: sample::CameraJitter::default(),
         rig,
         random_lighting: args.random_lighting,
     };

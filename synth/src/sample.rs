@@ -47,6 +47,8 @@ pub struct SamplerConfig {
     /// other resting lightly (lifted ~1 cm at 10°). False: both legs.
     pub one_leg_out: bool,
     pub camera_jitter: bool,
+    /// How far `camera_jitter` moves each camera.
+    pub jitter: CameraJitter,
     pub rig: Rig,
     /// Photos lit by a random light and skin ([`lighting`]) instead of the default.
     pub random_lighting: bool,
@@ -61,6 +63,7 @@ impl Default for SamplerConfig {
             leg_abduction_deg: (0.0, 0.0),
             one_leg_out: false,
             camera_jitter: false,
+            jitter: CameraJitter::default(),
             rig: Rig::default_rig(),
             random_lighting: false,
         }
@@ -209,13 +212,32 @@ pub fn set_legs_apart(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, (lef
     }
 }
 
-/// A camera moved along its view axis (±0.3 m), up or down (±0.15 m) and tilted
-/// about its x axis (±3°).
-pub fn jitter_camera(camera: &Camera, rng: &mut impl Rng) -> Camera {
+/// How far [`jitter_camera`] moves a camera: each uniform in ±the given amount.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraJitter {
+    /// Along the camera's view axis (m).
+    pub distance_m: f64,
+    /// Up or down (m).
+    pub height_m: f64,
+    /// Tilt about the camera's x axis (°).
+    pub tilt_deg: f64,
+}
+
+impl Default for CameraJitter {
+    /// ±0.3 m, ±0.15 m, ±3°: the committed regressor's training rigs.
+    fn default() -> Self {
+        Self { distance_m: 0.3, height_m: 0.15, tilt_deg: 3.0 }
+    }
+}
+
+/// A camera moved along its view axis, up or down and tilted about its x axis, each
+/// uniform within `jitter`.
+pub fn jitter_camera(camera: &Camera, jitter: &CameraJitter, rng: &mut impl Rng) -> Camera {
     let mut c = camera.clone();
     let forward = c.rotation.row(2).transpose();
-    c.position += forward * uniform(rng, -0.3, 0.3) + Vector3::y() * uniform(rng, -0.15, 0.15);
-    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), uniform(rng, -3.0, 3.0) * PI / 180.0).into_inner();
+    let (d, h, t) = (jitter.distance_m, jitter.height_m, jitter.tilt_deg);
+    c.position += forward * uniform(rng, -d, d) + Vector3::y() * uniform(rng, -h, h);
+    let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), uniform(rng, -t, t) * PI / 180.0).into_inner();
     c.rotation = tilt * c.rotation;
     c
 }
@@ -249,7 +271,9 @@ pub fn draw_with_body(model: &ScapeModel, config: &SamplerConfig, seed: u64, ind
         measurement_pose(model, &joints, config.arm_abduction_deg, &mut rng)
     };
     let rig = if config.camera_jitter {
-        Rig { views: config.rig.views.iter().map(|(n, c)| (n.clone(), jitter_camera(c, &mut rng))).collect() }
+        Rig {
+            views: config.rig.views.iter().map(|(n, c)| (n.clone(), jitter_camera(c, &config.jitter, &mut rng))).collect(),
+        }
     } else {
         config.rig.clone()
     };
