@@ -1443,4 +1443,14 @@ mod tests {
         assert!(!seen_mirrored(&[d("front", 0.0, 1.0)]));
         assert!(!seen_mirrored(&[d("back", 0.0, -1.0)]));
     }
+
+    #[test]
+    fn camera_jitter_ranges_parse_and_refuse_nonsense() {
+        let j = parse_camera_jitter("1.4, 0.35,6").expect("three numbers");
+        assert_eq!(j, sample::CameraJitter { distance_m: 1.4, height_m: 0.35, tilt_deg: 6.0 });
+        assert_eq!(parse_camera_jitter("0.3,0.15,3").expect("the default"), sample::CameraJitter::default());
+        for bad in ["1,2", "1,2,3,4", "a,b,c", "-1,0,0", "3,0,0", "0,0,nan", "0,0,45"] {
+            assert!(parse_camera_jitter(bad).is_err(), "{bad}");
+        }
+    }
 }

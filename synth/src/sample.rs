@@ -272,7 +272,12 @@ pub fn draw_with_body(model: &ScapeModel, config: &SamplerConfig, seed: u64, ind
     };
     let rig = if config.camera_jitter {
         Rig {
-            views: config.rig.views.iter().map(|(n, c)| (n.clone(), jitter_camera(c, &config.jitter, &mut rng))).collect(),
+            views: config
+                .rig
+                .views
+                .iter()
+                .map(|(n, c)| (n.clone(), jitter_camera(c, &config.jitter, &mut rng)))
+                .collect(),
         }
     } else {
         config.rig.clone()
