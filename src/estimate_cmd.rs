@@ -253,13 +253,25 @@ pub fn fit_views(
     })
 }
 
-/// Reads the mask at `path` for `camera` and keeps its one person
-/// ([`bodyshape_features::contour::body_mask`]); errors name the file.
-pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
+/// Reads the mask at `path` for `camera` ([`bodyshape_features::image_input::mask_grey`])
+/// and keeps its one person ([`bodyshape_features::contour::body_mask`]); errors name
+/// the file. Also returns what the user should be told about how it was read.
+pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, Option<String>)> {
     let name = path.display();
-    let img = read_image(path, view, camera)?.to_luma8();
-    let (w, h) = img.dimensions();
-    bodyshape_features::contour::body_mask(img.as_raw(), w, h).with_context(|| format!("{name} ({view} mask)"))
+    let img = read_image(path, view, camera)?;
+    let (grey, reading) = bodyshape_features::image_input::mask_grey(&img);
+    let mask = bodyshape_features::contour::body_mask(&grey, camera.width, camera.height)
+        .with_context(|| format!("{name} ({view} mask)"))?;
+    Ok((mask, reading.note().map(|n| format!("{name}: {n}"))))
+}
+
+/// Where [`read_mask_or_segment`]'s mask came from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MaskSource {
+    /// The file is a mask; with what the user should be told about reading it.
+    Mask(Option<String>),
+    /// The file is a photo and the person was segmented from it.
+    Segmented,
 }
 
 /// How much nearer the camera the lowest point of a standing person's silhouette (the
@@ -334,12 +346,12 @@ pub fn person_box(camera: &Camera) -> (usize, usize, usize, usize) {
 }
 
 /// The mask at `path`, or, when the file is a photo, the person segmented from it
-/// ([`bodyshape_features::segment::segment_person`]); the flag says which.
-pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, bool)> {
+/// ([`bodyshape_features::segment::segment_person`]); the source says which.
+pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, MaskSource)> {
     let img = read_image(path, view, camera)?;
-    let grey = img.to_luma8();
-    let (w, h) = grey.dimensions();
-    match bodyshape_features::contour::body_mask(grey.as_raw(), w, h) {
+    let (grey, reading) = bodyshape_features::image_input::mask_grey(&img);
+    let (w, h) = (camera.width, camera.height);
+    match bodyshape_features::contour::body_mask(&grey, w, h) {
         Err(bodyshape_features::contour::MaskError::NotAMask { .. }) => {
             let rgb = img.to_rgb8();
             let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, Some(person_box(camera)))
@@ -347,9 +359,12 @@ pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
                 format!("{} ({view} photo, segmented automatically; a background plate may help)", path.display())
             })?;
-            Ok((mask, true))
+            Ok((mask, MaskSource::Segmented))
         }
-        other => Ok((other.with_context(|| format!("{} ({view} mask)", path.display()))?, false)),
+        other => {
+            let mask = other.with_context(|| format!("{} ({view} mask)", path.display()))?;
+            Ok((mask, MaskSource::Mask(reading.note().map(|n| format!("{}: {n}", path.display())))))
+        }
     }
 }
 
@@ -601,7 +616,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         let (mask, is_photo) = match plate {
             Some(plate) => (mask_from_photo(path, plate, name, &camera)?, true),
             None => {
-                let (mask, segmented) = read_mask_or_segment(path, name, &camera)?;
+                let (mask, source) = read_mask_or_segment(path, name, &camera)?;
+                let segmented = source == MaskSource::Segmented;
+                if let MaskSource::Mask(Some(note)) = source {
+                    warnings.push(note);
+                }
                 if segmented {
                     warnings.push(format!(
                         "{} is a photo: the person was segmented automatically (the background flooded from the image border); check mask_{name}.png, or give a background plate with --{name}-bg",

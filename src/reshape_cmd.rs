@@ -136,7 +136,13 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         .with_context(|| format!("{} has no view named '{}'", args.cameras.display(), args.view))?;
     let photo = read_photo(&args.photo, &args.view, &camera)?;
     let mask = match &args.mask {
-        Some(mask_path) => read_mask(mask_path, &args.view, &camera)?,
+        Some(mask_path) => {
+            let (mask, note) = read_mask(mask_path, &args.view, &camera)?;
+            if let Some(note) = note {
+                eprintln!("note: {note}");
+            }
+            mask
+        }
         None => {
             let (w, h) = (camera.width, camera.height);
             let raw = bodyshape_features::segment::segment_person(

@@ -99,6 +99,53 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
         "growing the masks by a pixel moved the volume by {dv:.2} L; result.json says {per_pixel:.2} L per pixel"
     );
 
+    // Masks in the other common encodings read as the same masks: 0/1 values (with a
+    // warning) and an alpha channel over white (transparency is background).
+    let regress_only = |front: &Path, side: &Path, out: &Path| {
+        let cams = demo.join("cameras.json");
+        let o = bodyshape(&[
+            "estimate",
+            "--front",
+            s(front),
+            "--side",
+            s(side),
+            "--cameras",
+            s(&cams),
+            "--out",
+            s(out),
+            "--no-refine",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result.json")).expect("json");
+        r
+    };
+    let plain = regress_only(&demo.join("mask_front.png"), &demo.join("mask_side.png"), &dir.join("plain"));
+    let encoded = dir.join("encoded");
+    std::fs::create_dir_all(&encoded).expect("scratch");
+    for view in ["front", "side"] {
+        let m = image::open(demo.join(format!("mask_{view}.png"))).expect("mask").to_luma8();
+        let zero_one =
+            image::GrayImage::from_fn(m.width(), m.height(), |i, j| image::Luma([(m.get_pixel(i, j)[0] > 127) as u8]));
+        zero_one.save(encoded.join(format!("01_{view}.png"))).expect("png");
+        let alpha =
+            image::RgbaImage::from_fn(m.width(), m.height(), |i, j| image::Rgba([255, 255, 255, m.get_pixel(i, j)[0]]));
+        alpha.save(encoded.join(format!("alpha_{view}.png"))).expect("png");
+    }
+    for kind in ["01", "alpha"] {
+        let out = encoded.join(format!("out_{kind}"));
+        let r =
+            regress_only(&encoded.join(format!("{kind}_front.png")), &encoded.join(format!("{kind}_side.png")), &out);
+        assert_eq!(r["height_m"], plain["height_m"], "{kind} mask");
+        assert_eq!(r["shape"], plain["shape"], "{kind} mask");
+        let warned = r["warnings"]
+            .as_array()
+            .expect("warnings")
+            .iter()
+            .any(|w| w.as_str().is_some_and(|w| w.contains("0/1 mask")));
+        assert_eq!(warned, kind == "01", "{kind}: {}", r["warnings"]);
+    }
+
     let (front, side, cams) = (demo.join("mask_front.png"), demo.join("mask_side.png"), demo.join("cameras.json"));
     let out = dir.join("out");
     let run = |front: &Path, cams: &Path, out: &Path| {

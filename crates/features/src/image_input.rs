@@ -43,12 +43,59 @@ pub fn decode_checked(bytes: &[u8], width: u32, height: u32) -> Result<image::Dy
     r.decode().map_err(unreadable)
 }
 
-/// The user's mask in `bytes` (> 127 is body) after the mask checks of
-/// [`crate::contour::body_mask`].
+/// How [`mask_grey`] read a picture's pixels as a mask's grey levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaskReading {
+    /// Luminance, as CONVENTIONS.md says (> 127 is body).
+    Luminance,
+    /// Luminance times alpha: an image with transparency composited over black, so
+    /// a white-on-transparent mask and an alpha-only mask both read as body.
+    Alpha,
+    /// Every pixel 0 or 1: read as 0 and 255 (1 is body), the other common
+    /// convention.
+    ZeroOne,
+}
+
+impl MaskReading {
+    /// What a user should be told about this reading, if anything.
+    pub fn note(self) -> Option<&'static str> {
+        match self {
+            MaskReading::ZeroOne => {
+                Some("its pixels are all 0 or 1: read as a 0/1 mask, 1 being body (masks are > 127 for body)")
+            }
+            MaskReading::Luminance | MaskReading::Alpha => None,
+        }
+    }
+}
+
+/// A mask picture's grey levels, `width × height` row-major, one byte a pixel (> 127 is
+/// body): luminance; composited over black by its alpha where it has transparency;
+/// and scaled by 255 when every pixel is 0 or 1.
+pub fn mask_grey(img: &image::DynamicImage) -> (Vec<u8>, MaskReading) {
+    let (mut grey, mut reading) = if img.color().has_alpha() {
+        let la = img.to_luma_alpha8();
+        if la.pixels().any(|p| p.0[1] < 255) {
+            let grey = la.pixels().map(|p| ((p.0[0] as u32 * p.0[1] as u32 + 127) / 255) as u8).collect();
+            (grey, MaskReading::Alpha)
+        } else {
+            (la.pixels().map(|p| p.0[0]).collect(), MaskReading::Luminance)
+        }
+    } else {
+        (img.to_luma8().into_raw(), MaskReading::Luminance)
+    };
+    if grey.iter().all(|&g| g <= 1) && grey.contains(&1) {
+        grey.iter_mut().for_each(|g| *g *= 255);
+        reading = MaskReading::ZeroOne;
+    }
+    (grey, reading)
+}
+
+/// The user's mask in `bytes` (> 127 is body, read by [`mask_grey`]) after the mask
+/// checks of [`crate::contour::body_mask`].
 pub fn mask_from_bytes(bytes: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
     let img = decode_checked(bytes, width, height).map_err(|e| e.to_string())?;
-    let grey = img.to_luma8();
-    crate::contour::body_mask(grey.as_raw(), width, height).map_err(|e| e.to_string())
+    let (grey, _) = mask_grey(&img);
+    crate::contour::body_mask(&grey, width, height).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -68,5 +115,33 @@ mod tests {
             Err(ImageInputError::WrongSize { got_w: 5, got_h: 3, want_w: 4, want_h: 4 })
         );
         assert_eq!(decode_checked(&png, 5, 3).expect("decodes").width(), 5);
+    }
+
+    #[test]
+    fn masks_read_through_alpha_and_as_zero_one() {
+        let body = |i: u32, j: u32| (1..3).contains(&i) && (1..3).contains(&j);
+        let alpha_only =
+            image::RgbaImage::from_fn(4, 4, |i, j| image::Rgba([255, 255, 255, if body(i, j) { 255 } else { 0 }]));
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(alpha_only));
+        assert_eq!(reading, MaskReading::Alpha);
+        assert_eq!(grey.iter().filter(|&&g| g > 127).count(), 4);
+        assert!(
+            grey.chunks(4)
+                .enumerate()
+                .all(|(j, row)| row.iter().enumerate().all(|(i, &g)| (g > 127) == body(i as u32, j as u32)))
+        );
+        let opaque = image::RgbaImage::from_fn(4, 4, |i, j| {
+            let v = if body(i, j) { 255 } else { 0 };
+            image::Rgba([v, v, v, 255])
+        });
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(opaque));
+        assert_eq!((reading, grey.iter().filter(|&&g| g > 127).count()), (MaskReading::Luminance, 4));
+        let zero_one = image::GrayImage::from_fn(4, 4, |i, j| image::Luma([body(i, j) as u8]));
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageLuma8(zero_one));
+        assert_eq!(reading, MaskReading::ZeroOne);
+        assert_eq!(grey.iter().filter(|&&g| g == 255).count(), 4);
+        assert!(reading.note().is_some());
+        let empty = image::GrayImage::new(4, 4);
+        assert_eq!(mask_grey(&image::DynamicImage::ImageLuma8(empty)).1, MaskReading::Luminance);
     }
 }
