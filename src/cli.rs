@@ -318,6 +318,7 @@ pub fn read_mesh(path: &Path) -> Result<bodyshape_geometry::Mesh> {
 
 fn cmd_measure(model: &BodyModel, path: &Path, density: f64, json: bool) -> Result<()> {
     let mesh = read_mesh(path)?;
+    bodyshape_measure::check_standing_body(&mesh).with_context(|| format!("{}", path.display()))?;
     let m = measure_body(&mesh, model, density).with_context(|| format!("{}", path.display()))?;
     print_measurements(&m, json)
 }
@@ -383,8 +384,10 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
     let estimate_dir = out.join("estimate");
     crate::estimate_cmd::run(
         crate::estimate_cmd::EstimateArgs {
-            front: out.join("photo_front.png"),
+            front: Some(out.join("photo_front.png")),
             side: Some(out.join("photo_side.png")),
+            views: Vec::new(),
+            view_bgs: Vec::new(),
             front_bg: Some(out.join("plate_front.png")),
             focal_px: None,
             side_bg: Some(out.join("plate_side.png")),

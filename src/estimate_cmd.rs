@@ -13,13 +13,15 @@ use bodyshape_fit::{Images, RefineOptions, View, refine_best};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_synth::sample::{self, SampleParams};
 use bodyshape_synth::{Camera, Rig};
+use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 pub struct EstimateArgs {
     /// Mask of the front view (PNG; > 127 is body), or its photo with --front-bg.
+    /// Needed unless --view names the views.
     #[arg(long)]
-    pub front: PathBuf,
+    pub front: Option<PathBuf>,
     /// Mask of the side view (camera at +x sees the body's left side, at −x its right; either works), or its photo with
     /// --side-bg.
     #[arg(long)]
@@ -31,8 +33,17 @@ pub struct EstimateArgs {
     /// Background plate of the side view (as --front-bg).
     #[arg(long)]
     pub side_bg: Option<PathBuf>,
-    /// Camera file (CONVENTIONS.md) naming the views "front" and "side"; default:
-    /// the default rig (said in the result's warnings).
+    /// Another view of the camera file, NAME=PATH: its mask, or its photo with
+    /// --view-bg NAME=PLATE; repeatable, needs --cameras. A view the regressors were not
+    /// trained on (a back or three-quarter camera) joins the refinement only; one that
+    /// looks at the body as the front or side camera does (within 30°) is read as that.
+    #[arg(long = "view", value_name = "NAME=PATH")]
+    pub views: Vec<String>,
+    /// Background plate of a --view photo, NAME=PLATE (as --front-bg).
+    #[arg(long = "view-bg", value_name = "NAME=PLATE")]
+    pub view_bgs: Vec<String>,
+    /// Camera file (CONVENTIONS.md) naming the views "front" and "side" (and those of
+    /// --view); default: the default rig (said in the result's warnings).
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// Focal length (px) of uncalibrated phone pictures (instead of --cameras): the
@@ -125,23 +136,94 @@ fn pick_regressor<'a>(
     let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
     let pick = |s: &Setting| best_regressor(&set.entries, s);
     let without_height = Setting { known_height: false, ..wanted.clone() };
-    let reg = pick(&wanted)
-        .or_else(|| pick(&without_height))
-        .with_context(|| format!("the regressor file has no regressor for the views {}", names.join("+")))?;
+    let reg = pick(&wanted).or_else(|| pick(&without_height)).with_context(|| {
+        let mut trained: Vec<String> = Vec::new();
+        for (s, _) in &set.entries {
+            let views = s.views.join("+");
+            if !trained.contains(&views) {
+                trained.push(views);
+            }
+        }
+        let hint = if names.iter().any(|n| n == "front") { "" } else { "; give the front view too (--front)" };
+        format!(
+            "the regressor file has no regressor for the {} view{} (it reads {}){hint}",
+            names.join("+"),
+            if names.len() > 1 { "s" } else { "" },
+            trained.join(", ")
+        )
+    })?;
     let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
     Ok((reg, setting))
 }
 
-/// Mean silhouette IoU over `views` of the regressor's first start, a measure of how
-/// well the regressor could read them.
+/// Largest angle (about the vertical) between a camera's view of the body and a view
+/// the regressors were trained on for [`regression_views`] to read it as that view.
+const READABLE_VIEW_DEG: f64 = 30.0;
+
+/// The regressors' names of the views they were trained on, in their settings' order.
+const TRAINED_VIEWS: [&str; 2] = ["front", "side"];
+
+/// Horizontal unit direction (world) from the body toward `camera`: against its
+/// optical axis (the third row of R), the vertical dropped. None for a camera looking
+/// straight down or up.
+fn toward_camera(camera: &Camera) -> Option<Vector3<f64>> {
+    let axis = camera.rotation.row(2).transpose();
+    Vector3::new(-axis.x, 0.0, -axis.z).try_normalize(1e-9)
+}
+
+/// The views the regressors read, each named as the trained view it stands for
+/// ([`TRAINED_VIEWS`], in that order): a view so named keeps its name; any other view
+/// whose camera looks at the body within [`READABLE_VIEW_DEG`] of a trained view not
+/// yet taken (a side view from either side: [`crate::learn_cmd::seen_mirrored`])
+/// stands for it. The rest (a back or three-quarter camera) join refinement only. Also
+/// returns a note for each view read under another name.
+pub fn regression_views(views: &[View]) -> (Vec<View>, Vec<String>) {
+    let is_trained = |name: &str| TRAINED_VIEWS.contains(&name);
+    let mut out: Vec<View> = views.iter().filter(|v| is_trained(&v.name)).cloned().collect();
+    let mut notes = Vec::new();
+    for v in views.iter().filter(|v| !is_trained(&v.name)) {
+        let Some(d) = toward_camera(&v.camera) else { continue };
+        let role = TRAINED_VIEWS.iter().find(|name| {
+            let Some(t) = crate::learn_cmd::trained_direction(name) else { return false };
+            let cos = d.dot(&t).max(d.dot(&Vector3::new(-t.x, t.y, t.z)));
+            !out.iter().any(|o| o.name == **name) && cos >= READABLE_VIEW_DEG.to_radians().cos()
+        });
+        if let Some(role) = role {
+            notes.push(format!(
+                "the {} view was regressed as the {role} view (its camera sees the body as that one does)",
+                v.name
+            ));
+            out.push(View { name: role.to_string(), ..v.clone() });
+        }
+    }
+    out.sort_by_key(|v| TRAINED_VIEWS.iter().position(|t| *t == v.name));
+    (out, notes)
+}
+
+/// [`regression_views`], or an error when the regressors can read none of `views`.
+fn readable_views(views: &[View]) -> Result<(Vec<View>, Vec<String>)> {
+    let (reading, notes) = regression_views(views);
+    if reading.is_empty() {
+        let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+        bail!(
+            "none of the views ({}) sees the body as the regressors were trained to (from the front, a camera toward +z, or from the side, toward +x or −x, within {READABLE_VIEW_DEG}° about the vertical): at least one must, the others then join the refinement",
+            names.join(", ")
+        );
+    }
+    Ok((reading, notes))
+}
+
+/// Mean silhouette IoU over the views the regressor reads ([`regression_views`]) of
+/// its first start, a measure of how well it could read them.
 fn start_iou(
     model: &bodyshape_scape::ScapeModel,
     set: &crate::learn_cmd::RegressorSet,
     views: &[View],
     height_m: Option<f64>,
 ) -> Result<f64> {
-    let (reg, setting) = pick_regressor(set, views, height_m)?;
-    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, views, height_m.unwrap_or(0.0))?;
+    let (views, _) = readable_views(views)?;
+    let (reg, setting) = pick_regressor(set, &views, height_m)?;
+    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, &views, height_m.unwrap_or(0.0))?;
     let (beta, pose) = regressed.starts.first().context("the regressor gave no start")?;
     let mesh = model.body(beta, pose).mesh;
     let sum: f64 = views
@@ -196,10 +278,25 @@ pub fn fit_views(
     height_m: Option<f64>,
     refine_fit: bool,
 ) -> Result<Fitted> {
-    let (reg, setting) = pick_regressor(set, views, height_m)?;
+    let (reading, notes) = readable_views(views)?;
+    let (reg, setting) = pick_regressor(set, &reading, height_m)?;
     let t0 = std::time::Instant::now();
-    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, views, height_m.unwrap_or(0.0))?;
-    let mut warnings = Vec::new();
+    let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, &reading, height_m.unwrap_or(0.0))?;
+    let mut warnings = notes;
+    if reading.len() < views.len() {
+        let extra: Vec<&str> = views
+            .iter()
+            .filter(|v| !TRAINED_VIEWS.contains(&v.name.as_str()) && !reading.iter().any(|r| r.camera == v.camera))
+            .map(|v| v.name.as_str())
+            .collect();
+        if !extra.is_empty() {
+            warnings.push(format!(
+                "the {} view{} joined the refinement only: the regressors were trained on front and side views",
+                extra.join(" and "),
+                if extra.len() > 1 { "s" } else { "" }
+            ));
+        }
+    }
     for (name, degrees) in &regressed.off_rig {
         warnings.push(format!(
             "the {name} camera looks at the body from {degrees:.0}° away (about the vertical) from where the regressor was trained to see that view; its start may be poor"
@@ -549,17 +646,67 @@ pub fn check_density_and_height(density: f64, height_m: Option<f64>) -> Result<(
     Ok(())
 }
 
+/// The pictures to fit, as (view name, picture, background plate): --front, --side and
+/// each --view NAME=PATH with its --view-bg NAME=PLATE, checked.
+fn view_inputs(args: &EstimateArgs) -> Result<Vec<(String, PathBuf, Option<PathBuf>)>> {
+    let mut inputs = Vec::new();
+    if let Some(f) = &args.front {
+        inputs.push(("front".to_string(), f.clone(), args.front_bg.clone()));
+    } else if args.front_bg.is_some() {
+        bail!("--front-bg needs --front (the front photo)");
+    }
+    if let Some(s) = &args.side {
+        inputs.push(("side".to_string(), s.clone(), args.side_bg.clone()));
+    } else if args.side_bg.is_some() {
+        bail!("--side-bg needs --side (the side photo)");
+    }
+    let split = |flag: &str, arg: &str| -> Result<(String, PathBuf)> {
+        let Some((name, path)) = arg.split_once('=') else {
+            bail!("{flag} {arg}: expected NAME=PATH (a view of the camera file, then its picture)")
+        };
+        let valid = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !valid {
+            bail!("{flag} {arg}: the view name '{name}' must be letters, digits, '_' or '-'");
+        }
+        if path.is_empty() {
+            bail!("{flag} {arg}: no picture after '='");
+        }
+        Ok((name.to_string(), PathBuf::from(path)))
+    };
+    let mut plates: Vec<(String, PathBuf)> =
+        args.view_bgs.iter().map(|a| split("--view-bg", a)).collect::<Result<_>>()?;
+    for arg in &args.views {
+        let (name, path) = split("--view", arg)?;
+        if name == "front" || name == "side" {
+            bail!("--view {arg}: give the {name} view with --{name}");
+        }
+        if inputs.iter().any(|(n, _, _)| *n == name) {
+            bail!("--view {arg}: the view '{name}' is given twice");
+        }
+        let plate = plates.iter().position(|(n, _)| *n == name).map(|k| plates.remove(k).1);
+        inputs.push((name, path, plate));
+    }
+    if let Some((name, _)) = plates.first() {
+        bail!("--view-bg {name}=…: no --view {name}=… photo for that plate");
+    }
+    if inputs.is_empty() {
+        bail!("no pictures: give --front (and --side), or --view NAME=PATH for views of the camera file");
+    }
+    if !args.views.is_empty() && args.cameras.is_none() {
+        bail!("--view needs --cameras: a camera file that calibrates the views it names");
+    }
+    Ok(inputs)
+}
+
 pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let started = std::time::Instant::now();
     check_density_and_height(args.density, args.height_m)?;
     check_out(&args.out, args.overwrite)?;
     let mut warnings: Vec<String> = Vec::new();
-    let mut inputs: Vec<(&str, &Path, Option<&Path>)> = vec![("front", args.front.as_path(), args.front_bg.as_deref())];
-    if let Some(s) = &args.side {
-        inputs.push(("side", s.as_path(), args.side_bg.as_deref()));
-    } else if args.side_bg.is_some() {
-        bail!("--side-bg needs --side (the side photo)");
-    }
+    let named_inputs = view_inputs(&args)?;
+    let inputs: Vec<(&str, &Path, Option<&Path>)> =
+        named_inputs.iter().map(|(n, p, b)| (n.as_str(), p.as_path(), b.as_deref())).collect();
+    let first_picture = inputs[0].1;
     let rig = match (&args.cameras, args.focal_px) {
         (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
         (Some(p), None) => {
@@ -581,21 +728,21 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             estimated_rig(f, h, &inputs)?
         }
         (None, None) => {
-            let exif = std::fs::read(&args.front)
+            let exif = std::fs::read(first_picture)
                 .ok()
                 .and_then(|b| bodyshape_synth::exif::focal_tags(&b))
-                .and_then(|t| image::image_dimensions(&args.front).ok().and_then(|(w, h)| t.focal_px(w, h)));
+                .and_then(|t| image::image_dimensions(first_picture).ok().and_then(|(w, h)| t.focal_px(w, h)));
             match (exif, args.height_m) {
                 (Some(f), Some(h)) => {
                     warnings.push(format!(
                         "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: level cameras with the principal point at the image centre",
-                        args.front.display()
+                        first_picture.display()
                     ));
                     estimated_rig(f, h, &inputs)?
                 }
                 (Some(f), None) => bail!(
                     "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
-                    args.front.display()
+                    first_picture.display()
                 ),
                 (None, _) => {
                     warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());

@@ -526,7 +526,7 @@ pub struct Regressed {
 
 /// Horizontal unit direction (world) from the body toward the camera of view `name`
 /// in the rig the regressors were trained on (the default rig, the body at the origin).
-fn trained_direction(name: &str) -> Option<Vector3<f64>> {
+pub fn trained_direction(name: &str) -> Option<Vector3<f64>> {
     let rig = Rig::default_rig();
     let c = rig.views.iter().find(|v| v.0 == name)?.1.position;
     Vector3::new(c.x, 0.0, c.z).try_normalize(1e-9)

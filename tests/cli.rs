@@ -116,6 +116,19 @@ fn measure_rejects_bad_meshes_naming_the_file() {
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert!((m["volume_l"].as_f64().expect("v") - 1000.0 / 6.0).abs() < 1e-6);
     assert!(m["warnings"][0].as_str().expect("warning").contains("topology"));
+    // Closed, but not a body standing y up in meters: lying along z (a z-up file), in
+    // millimetres, a speck. The same shape scaled to a person's size in meters measures.
+    let tet_sized = |name: &str, (x, y, z): (f64, f64, f64)| {
+        write(name, &format!("v 0 0 0\nv {x} 0 0\nv 0 {y} 0\nv 0 0 {z}\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"))
+    };
+    let upright = tet_sized("upright.obj", (0.4, 1.7, 0.3));
+    assert!(bodyshape(&["measure", &s(&upright)]).status.success());
+    let z_up = tet_sized("z_up.obj", (0.4, 0.3, 1.7));
+    assert_bad_input(&bodyshape(&["measure", &s(&z_up)]), &["z_up.obj", "along z", "(x, z, −y)"], None);
+    let mm = tet_sized("mm.obj", (400.0, 1700.0, 300.0));
+    assert_bad_input(&bodyshape(&["measure", &s(&mm)]), &["mm.obj", "millimetres", "1000"], None);
+    let speck = tet_sized("speck.obj", (0.04, 0.17, 0.03));
+    assert_bad_input(&bodyshape(&["measure", &s(&speck)]), &["speck.obj", "not a person in meters"], None);
 }
 
 #[test]

@@ -376,6 +376,91 @@ fn estimate_reads_a_side_camera_on_the_right() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Views of any name: a studio with a front camera, a side camera named "left" and a
+/// back camera. The left view is regressed as the side view (its camera sees the body
+/// as the side camera does) and the back view joins the refinement; a front view and
+/// a back view alone (no side) measured 3.5 mm vertex error over 12 clean bodies,
+/// against 11.7 mm from the front view alone (README, "Commands").
+#[test]
+fn estimate_takes_views_of_any_name() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-named-views-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let mut rig = default_rig_json(&dir);
+    let views = rig["views"].as_object_mut().expect("views");
+    let side = views.remove("side").expect("side");
+    views.insert("left".into(), side);
+    let mut back = views["front"].clone();
+    back["position"] = serde_json::json!([0.0, 1.0, -4.0]);
+    back["rotation"] = serde_json::json!([[-1, 0, 0], [0, -1, 0], [0, 0, 1]]);
+    views.insert("back".into(), back);
+    let rig_path = dir.join("rig.json");
+    std::fs::write(&rig_path, serde_json::to_string_pretty(&rig).expect("json")).expect("write");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "4243", "--cameras", s(&rig_path), "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sample = data.join("000000");
+    let mask = |v: &str| format!("{v}={}", s(&sample.join(format!("mask_{v}.png"))));
+    let front = sample.join("mask_front.png");
+    let out = dir.join("estimate");
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&front),
+        "--view",
+        &mask("left"),
+        "--view",
+        &mask("back"),
+        "--cameras",
+        s(&rig_path),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).expect("readable")).expect("json")
+    };
+    let (result, truth) = (read(&out.join("result.json")), read(&sample.join("truth.json")));
+    for view in ["front", "left", "back"] {
+        let iou = result["fit"]["silhouette_iou"][view].as_f64().expect("iou");
+        assert!(iou > 0.97, "{view} IoU {iou}");
+        assert!(out.join(format!("overlay_{view}.png")).is_file(), "overlay_{view}.png");
+    }
+    let warnings = result["warnings"].to_string();
+    assert!(warnings.contains("left view was regressed as the side view"), "{warnings}");
+    assert!(warnings.contains("back view joined the refinement only"), "{warnings}");
+    let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
+    let m = &truth["measurements"];
+    assert_close_to_truth(
+        0,
+        (
+            (q(&result, "height_m") - q(m, "height_m")).abs(),
+            (q(&result, "volume_l") / q(m, "volume_l") - 1.0).abs(),
+            (q(&result, "waist_circ_m") - q(m, "waist_circ_m")).abs(),
+        ),
+    );
+    // What cannot be fitted is refused, naming the problem.
+    let refuse = |args: &[&str], needles: &[&str]| {
+        let bad_out = dir.join("refused");
+        let mut all = vec!["estimate"];
+        all.extend_from_slice(args);
+        all.extend(["--out", s(&bad_out)]);
+        assert_bad_input(&bodyshape(&all), needles, &bad_out);
+    };
+    let rig_arg = s(&rig_path);
+    refuse(&["--view", &mask("back"), "--cameras", rig_arg], &["none of the views (back)", "from the front"]);
+    refuse(&["--front", s(&front), "--view", "back", "--cameras", rig_arg], &["--view back", "NAME=PATH"]);
+    refuse(&["--front", s(&front), "--view", &mask("back")], &["--view needs --cameras"]);
+    refuse(&["--front", s(&front), "--view", &mask("front"), "--cameras", rig_arg], &["with --front"]);
+    refuse(&["--front", s(&front), "--view", "up=x.png", "--cameras", rig_arg], &["has no view named 'up'"]);
+    refuse(
+        &["--front", s(&front), "--view", &mask("back"), "--view", &mask("back"), "--cameras", rig_arg],
+        &["'back' is given twice"],
+    );
+    refuse(&["--front", s(&front), "--view-bg", "back=x.png", "--cameras", rig_arg], &["no --view back"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into
 /// `out`: its result.json (it must succeed).
 fn estimate_masks(dir: &Path, cameras: &Path, out: &Path) -> serde_json::Value {

@@ -15,4 +15,6 @@ pub mod result;
 pub mod shape_girths;
 
 pub use girth::{Plane, convex_hull, hull_area, perimeter, section_points};
-pub use measurements::{DEFAULT_DENSITY_KG_PER_L, MeasureError, Measurements, measure_body, volume};
+pub use measurements::{
+    BodyFrameError, DEFAULT_DENSITY_KG_PER_L, MeasureError, Measurements, check_standing_body, measure_body, volume,
+};

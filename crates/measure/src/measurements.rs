@@ -22,6 +22,59 @@ pub enum MeasureError {
     Density(f64),
 }
 
+/// Why a mesh is not a standing body in this project's frame (CONVENTIONS.md: meters,
+/// y up), though it may be a closed mesh.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum BodyFrameError {
+    #[error(
+        "the mesh is {height:.3} units tall along y but {length:.3} along {axis}: bodyshape reads bodies standing y up (CONVENTIONS.md); {fix}"
+    )]
+    NotUpright { height: f64, length: f64, axis: char, fix: &'static str },
+    #[error(
+        "the mesh is {height:.0} units tall: it looks like it is in {unit}; bodyshape reads meters (divide the coordinates by {divisor})"
+    )]
+    Units { height: f64, unit: &'static str, divisor: u32 },
+    #[error("the mesh is {height:.3} m tall: not a person in meters ({MIN_BODY_HEIGHT_M}–{MAX_BODY_HEIGHT_M} m)")]
+    Implausible { height: f64 },
+}
+
+/// Statures (m) [`check_standing_body`] accepts: a toddler to past the tallest adult.
+pub const MIN_BODY_HEIGHT_M: f64 = 0.5;
+pub const MAX_BODY_HEIGHT_M: f64 = 2.8;
+
+/// How much longer than its height (y extent) a mesh may be along x or z and still
+/// be taken as standing: a T-pose's arm span is about its height, a sitting body's
+/// depth under it; a z-up body is 3–5× longer along z than along y.
+const UPRIGHT_RATIO_MAX: f64 = 1.5;
+
+/// Checks that `mesh` (vertices `[V]`) is a body standing y up in meters, as the
+/// measurement definitions assume: not lying along x or z (a z-up or x-up file) and
+/// between [`MIN_BODY_HEIGHT_M`] and [`MAX_BODY_HEIGHT_M`] tall, else the likely units.
+pub fn check_standing_body(mesh: &Mesh) -> Result<(), BodyFrameError> {
+    let (lo, hi) = mesh.bounds();
+    let extent = hi - lo;
+    let height = extent.y;
+    let (length, axis) = if extent.x >= extent.z { (extent.x, 'x') } else { (extent.z, 'z') };
+    if length > UPRIGHT_RATIO_MAX * height {
+        let fix = if axis == 'z' {
+            "a z-up mesh reads as (x, y, z) → (x, z, −y)"
+        } else {
+            "an x-up mesh reads as (x, y, z) → (−y, x, z)"
+        };
+        return Err(BodyFrameError::NotUpright { height, length, axis, fix });
+    }
+    if height > 100.0 * MAX_BODY_HEIGHT_M {
+        return Err(BodyFrameError::Units { height, unit: "millimetres", divisor: 1000 });
+    }
+    if height > 10.0 * MAX_BODY_HEIGHT_M {
+        return Err(BodyFrameError::Units { height, unit: "centimetres", divisor: 100 });
+    }
+    if !(MIN_BODY_HEIGHT_M..=MAX_BODY_HEIGHT_M).contains(&height) {
+        return Err(BodyFrameError::Implausible { height });
+    }
+    Ok(())
+}
+
 /// Enclosed volume (m³) of a closed, outward-oriented mesh (divergence theorem).
 pub fn volume(mesh: &Mesh) -> Result<f64, MeasureError> {
     check_closed(mesh)?;
