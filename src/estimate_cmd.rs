@@ -156,48 +156,101 @@ fn pick_regressor<'a>(
     Ok((reg, setting))
 }
 
-/// Largest angle (about the vertical) between a camera's view of the body and a view
-/// the regressors were trained on for [`regression_views`] to read it as that view.
-const READABLE_VIEW_DEG: f64 = 30.0;
+/// Largest angle (about the vertical) between the direction from the body to a view's
+/// camera and a trained view's direction for [`regression_views`] to read the view as
+/// that one. The regressors learned cameras at those directions (jittered in distance,
+/// height and tilt, not round the body); on 12 clean bodies a side camera 2° round
+/// regressed as the side view gave 1.84 mm posed vertex error (2.32 left to the
+/// refinement), 5° round 2.49 (2.47), 10° round 2.26 mm (1.82), 20° round 2.74
+/// (1.80); 45° round, left to the refinement, 1.98 (README, "Commands").
+const READABLE_VIEW_DEG: f64 = 5.0;
+
+/// Beyond [`READABLE_VIEW_DEG`], the angle within which a front view is still read
+/// rather than none (with the side view in the same range): the regressors then read
+/// views they were not trained on, and say so (more than 30° round is warned of).
+const LOOSE_READABLE_VIEW_DEG: f64 = 30.0;
 
 /// The regressors' names of the views they were trained on, in their settings' order.
 const TRAINED_VIEWS: [&str; 2] = ["front", "side"];
 
-/// Horizontal unit direction (world) from the body toward `camera`: against its
-/// optical axis (the third row of R), the vertical dropped. None for a camera looking
-/// straight down or up.
-fn toward_camera(camera: &Camera) -> Option<Vector3<f64>> {
-    let axis = camera.rotation.row(2).transpose();
+/// Horizontal unit direction (world) from the body toward the camera of `view`: from
+/// the ground point below its silhouette ([`bodyshape_features::rectify::ground_point`]),
+/// else against the camera's optical axis. None for a camera looking straight down.
+fn toward_camera(view: &View) -> Option<Vector3<f64>> {
+    let (w, h) = (view.camera.width, view.camera.height);
+    let ground = bodyshape_features::contour::outer_contour(&view.mask, w, h)
+        .ok()
+        .and_then(|c| bodyshape_features::rectify::ground_point(&c, &view.camera).ok());
+    if let Some(g) = ground {
+        return Some(g.toward_camera);
+    }
+    let axis = view.camera.rotation.row(2).transpose();
     Vector3::new(-axis.x, 0.0, -axis.z).try_normalize(1e-9)
 }
 
+/// Angle (°, about the vertical) between `view`'s camera as seen from the body and the
+/// trained view `name`'s direction, the side either way
+/// ([`crate::learn_cmd::seen_mirrored`]).
+fn angle_from_trained(view: &View, name: &str) -> f64 {
+    let (Some(d), Some(t)) = (toward_camera(view), crate::learn_cmd::trained_direction(name)) else {
+        return 180.0;
+    };
+    d.dot(&t).max(d.dot(&Vector3::new(-t.x, t.y, t.z))).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
 /// The views the regressors read, each named as the trained view it stands for
-/// ([`TRAINED_VIEWS`], in that order): a view so named keeps its name; any other view
-/// whose camera looks at the body within [`READABLE_VIEW_DEG`] of a trained view not
-/// yet taken (a side view from either side: [`crate::learn_cmd::seen_mirrored`])
-/// stands for it. The rest (a back or three-quarter camera) join refinement only. Also
-/// returns a note for each view read under another name.
+/// ([`TRAINED_VIEWS`], in that order): for each trained view the view of `views` whose
+/// camera the body sees nearest its direction (one so named first). Front and side
+/// are both read when both lie within [`READABLE_VIEW_DEG`]; else the front alone when
+/// it does; else both, or the front alone, within [`LOOSE_READABLE_VIEW_DEG`]; else
+/// the views named as trained views, whatever their cameras (the regression warns).
+/// The other views (a back or three-quarter camera, a side camera well round) join the
+/// refinement only. Also returns a note for each view read under another name or left
+/// to the refinement.
 pub fn regression_views(views: &[View]) -> (Vec<View>, Vec<String>) {
-    let is_trained = |name: &str| TRAINED_VIEWS.contains(&name);
-    let mut out: Vec<View> = views.iter().filter(|v| is_trained(&v.name)).cloned().collect();
+    let nearest = |name: &str| -> Option<(usize, f64)> {
+        views
+            .iter()
+            .enumerate()
+            .map(|(k, v)| (k, angle_from_trained(v, name) - if v.name == name { 1e-9 } else { 0.0 }))
+            .filter(|(_, a)| *a <= LOOSE_READABLE_VIEW_DEG)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let (front, side) = (nearest("front"), nearest("side"));
+    let within = |c: Option<(usize, f64)>, limit: f64| c.filter(|(_, a)| *a <= limit).map(|(k, _)| k);
+    let chosen: Vec<(usize, &str)> = match (within(front, READABLE_VIEW_DEG), within(side, READABLE_VIEW_DEG)) {
+        (Some(f), Some(s)) => vec![(f, "front"), (s, "side")],
+        (Some(f), None) => vec![(f, "front")],
+        _ => match (within(front, LOOSE_READABLE_VIEW_DEG), within(side, LOOSE_READABLE_VIEW_DEG)) {
+            (Some(f), Some(s)) => vec![(f, "front"), (s, "side")],
+            (Some(f), None) => vec![(f, "front")],
+            _ => {
+                let named = views.iter().filter(|v| TRAINED_VIEWS.contains(&v.name.as_str())).cloned().collect();
+                return (named, Vec::new());
+            }
+        },
+    };
     let mut notes = Vec::new();
-    for v in views.iter().filter(|v| !is_trained(&v.name)) {
-        let Some(d) = toward_camera(&v.camera) else { continue };
-        let role = TRAINED_VIEWS.iter().find(|name| {
-            let Some(t) = crate::learn_cmd::trained_direction(name) else { return false };
-            let cos = d.dot(&t).max(d.dot(&Vector3::new(-t.x, t.y, t.z)));
-            !out.iter().any(|o| o.name == **name) && cos >= READABLE_VIEW_DEG.to_radians().cos()
-        });
-        if let Some(role) = role {
-            notes.push(format!(
+    for (k, v) in views.iter().enumerate() {
+        match chosen.iter().find(|(c, _)| *c == k) {
+            Some((_, role)) if v.name != *role => notes.push(format!(
                 "the {} view was regressed as the {role} view (its camera sees the body as that one does)",
                 v.name
-            ));
-            out.push(View { name: role.to_string(), ..v.clone() });
+            )),
+            Some(_) => {}
+            None if TRAINED_VIEWS.contains(&v.name.as_str()) => notes.push(format!(
+                "the {0} camera sees the body {1:.0}° round (about the vertical) from where the regressors' {0} view was trained: the {0} view joined the refinement only",
+                v.name,
+                angle_from_trained(v, &v.name)
+            )),
+            None => notes.push(format!(
+                "the {} view joined the refinement only: the regressors were trained on front and side views",
+                v.name
+            )),
         }
     }
-    out.sort_by_key(|v| TRAINED_VIEWS.iter().position(|t| *t == v.name));
-    (out, notes)
+    let reading = chosen.iter().map(|(k, role)| View { name: role.to_string(), ..views[*k].clone() }).collect();
+    (reading, notes)
 }
 
 /// [`regression_views`], or an error when the regressors can read none of `views`.
@@ -206,7 +259,7 @@ fn readable_views(views: &[View]) -> Result<(Vec<View>, Vec<String>)> {
     if reading.is_empty() {
         let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
         bail!(
-            "none of the views ({}) sees the body as the regressors were trained to (from the front, a camera toward +z, or from the side, toward +x or −x, within {READABLE_VIEW_DEG}° about the vertical): at least one must, the others then join the refinement",
+            "none of the views ({}) sees the body as the regressors were trained to (from the front, a camera toward +z, or from the side, toward +x or −x, within {LOOSE_READABLE_VIEW_DEG}° about the vertical): at least one must, the others then join the refinement",
             names.join(", ")
         );
     }
@@ -283,20 +336,6 @@ pub fn fit_views(
     let t0 = std::time::Instant::now();
     let regressed = crate::learn_cmd::regression_starts(model, reg, &setting, &reading, height_m.unwrap_or(0.0))?;
     let mut warnings = notes;
-    if reading.len() < views.len() {
-        let extra: Vec<&str> = views
-            .iter()
-            .filter(|v| !TRAINED_VIEWS.contains(&v.name.as_str()) && !reading.iter().any(|r| r.camera == v.camera))
-            .map(|v| v.name.as_str())
-            .collect();
-        if !extra.is_empty() {
-            warnings.push(format!(
-                "the {} view{} joined the refinement only: the regressors were trained on front and side views",
-                extra.join(" and "),
-                if extra.len() > 1 { "s" } else { "" }
-            ));
-        }
-    }
     for (name, degrees) in &regressed.off_rig {
         warnings.push(format!(
             "the {name} camera looks at the body from {degrees:.0}° away (about the vertical) from where the regressor was trained to see that view; its start may be poor"
@@ -931,4 +970,47 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         eprintln!("warning: {w}");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A view named `name` whose camera stands `degrees` round the vertical from the
+    /// default front camera (toward +x), level, looking at the origin; its mask empty,
+    /// so its direction comes from the optical axis.
+    fn view_round(name: &str, degrees: f64) -> View {
+        let front = Rig::default_rig().views[0].1.clone();
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), degrees.to_radians());
+        let camera =
+            Camera { position: turn * front.position, rotation: front.rotation * turn.inverse().into_inner(), ..front };
+        let mask = vec![0; (camera.width * camera.height) as usize];
+        View { name: name.into(), camera, mask, photo: None }
+    }
+
+    fn read(views: &[View]) -> Vec<String> {
+        regression_views(views).0.iter().map(|v| v.name.clone()).collect()
+    }
+
+    #[test]
+    fn views_are_read_by_where_their_cameras_stand() {
+        assert!((angle_from_trained(&view_round("x", 90.0), "side")).abs() < 1e-6);
+        assert!((angle_from_trained(&view_round("x", -90.0), "side")).abs() < 1e-6, "the side from either side");
+        assert!((angle_from_trained(&view_round("x", 20.0), "front") - 20.0).abs() < 1e-6);
+        // Named views where they were trained; another name read by where it stands.
+        assert_eq!(read(&[view_round("front", 0.0), view_round("side", 90.0)]), ["front", "side"]);
+        let (reading, notes) = regression_views(&[view_round("left", 88.0), view_round("front", 0.0)]);
+        assert_eq!(reading.iter().map(|v| v.name.as_str()).collect::<Vec<_>>(), ["front", "side"]);
+        assert!(notes[0].contains("left view was regressed as the side view"), "{notes:?}");
+        // A "side" camera 45° round, a back camera: the refinement's only.
+        let (reading, notes) =
+            regression_views(&[view_round("front", 0.0), view_round("side", 45.0), view_round("back", 180.0)]);
+        assert_eq!(reading.len(), 1);
+        assert!(notes.iter().any(|n| n.contains("45° round") && n.contains("refinement only")), "{notes:?}");
+        assert!(notes.iter().any(|n| n.contains("back view joined the refinement only")), "{notes:?}");
+        // Nothing close: both within 30° read; nothing within 30°: the named views.
+        assert_eq!(read(&[view_round("front", 12.0), view_round("side", 100.0)]), ["front", "side"]);
+        assert_eq!(read(&[view_round("front", 40.0)]), ["front"]);
+        assert!(read(&[view_round("back", 180.0)]).is_empty());
+    }
 }
