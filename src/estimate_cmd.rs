@@ -36,7 +36,8 @@ pub struct EstimateArgs {
     /// Another view of the camera file, NAME=PATH: its mask, or its photo with
     /// --view-bg NAME=PLATE; repeatable, needs --cameras. A view the regressors were not
     /// trained on (a back or three-quarter camera) joins the refinement only; one that
-    /// looks at the body as the front or side camera does (within 30°) is read as that.
+    /// stands where the front or side camera stood in training (within 5° round the
+    /// body) is regressed as that view.
     #[arg(long = "view", value_name = "NAME=PATH")]
     pub views: Vec<String>,
     /// Background plate of a --view photo, NAME=PLATE (as --front-bg).
