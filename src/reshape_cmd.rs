@@ -187,6 +187,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             "smoothness": r.field.smoothness,
         },
         "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
+        "warnings": fitted.warnings,
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -203,6 +204,9 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             a.waist_m,
             r.field.min_jacobian
         );
+    }
+    for w in &fitted.warnings {
+        eprintln!("warning: {w}");
     }
     if iou < 0.95 {
         eprintln!(
