@@ -398,6 +398,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             overwrite: true,
             no_refine: false,
             photo_terms: false,
+            allow_poor_fit: false,
             models: Default::default(),
         },
         None,

@@ -73,6 +73,10 @@ pub struct EstimateArgs {
     /// on synthetic photos only (README).
     #[arg(long)]
     pub photo_terms: bool,
+    /// Write the result even when the fitted body matches a mask with IoU under 0.8
+    /// (refused by default: the measurements would be wrong).
+    #[arg(long)]
+    pub allow_poor_fit: bool,
     #[command(flatten)]
     pub models: ModelFiles,
 }
@@ -198,6 +202,12 @@ fn angle_from_trained(view: &View, name: &str) -> f64 {
     };
     d.dot(&t).max(d.dot(&Vector3::new(-t.x, t.y, t.z))).clamp(-1.0, 1.0).acos().to_degrees()
 }
+
+/// Fitted silhouette IoU under which `estimate` refuses to write a result: the fit has
+/// failed. Held-out fits score 0.95 and more on noisy masks (0.92 on photos); bodies in
+/// poses far from a measurement pose (`synth --wide-poses`: kneeling, lunging) score
+/// 0.00–0.78, with heights up to 0.9 m off (12 bodies, session 16).
+const FAILED_FIT_IOU: f64 = 0.8;
 
 /// The views the regressors read, each named as the trained view it stands for
 /// ([`TRAINED_VIEWS`], in that order): for each trained view the view of `views` whose
@@ -894,6 +904,15 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         warnings.push("no shape uncertainty (regression only, or a singular fit): mass_sd_kg is absent".into());
     }
     let volume_per_pixel_l = volume_per_mask_pixel_l(&standard.mesh, &mesh, &views);
+    let worst = iou.iter().min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((view, v)) = worst.filter(|(_, v)| *v < FAILED_FIT_IOU && !args.allow_poor_fit) {
+        let picture =
+            inputs.iter().find(|(n, _, _)| n == view).map_or(String::new(), |(_, p, _)| format!("{}: ", p.display()));
+        bail!(
+            "{picture}the fitted body matches the {view} mask with IoU {v:.3} only (under {FAILED_FIT_IOU}), so its measurements would be wrong and none were written: the person must stand as in a measurement photo (upright, facing the front camera, arms away from the body, legs straight) and the camera file must match the pictures (--allow-poor-fit writes the result anyway){}",
+            if warnings.is_empty() { String::new() } else { format!("; also: {}", warnings.join("; ")) }
+        );
+    }
     for (view, v) in &iou {
         if *v < 0.95 {
             warnings.push(format!("the fitted silhouette matches the {view} mask poorly (IoU {v:.3})"));

@@ -370,9 +370,22 @@ fn estimate_reads_a_side_camera_on_the_right() {
     let dh =
         (result["height_m"].as_f64().expect("height") - truth["measurements"]["height_m"].as_f64().expect("h")).abs();
     assert!(dh < 0.005, "uncalibrated: height off by {:.1} mm", dh * 1e3);
-    // A camera file that puts the side camera on the wrong side is reported.
-    let o = estimate(Some(&dir.join("default/000000/cameras.json")), &dir.join("misplaced"));
-    assert!(stderr(&o).contains("check that camera's position"), "{}", stderr(&o));
+    // A camera file that puts the side camera on the wrong side fits badly (IoU
+    // 0.68): refused, and the error says which camera to check.
+    let misplaced = dir.join("misplaced");
+    let wrong_rig = dir.join("default/000000/cameras.json");
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&front),
+        "--side",
+        s(&side),
+        "--cameras",
+        s(&wrong_rig),
+        "--out",
+        s(&misplaced),
+    ]);
+    assert_bad_input(&o, &["mask_side.png", "check that camera's position"], &misplaced);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -458,6 +471,32 @@ fn estimate_takes_views_of_any_name() {
         &["'back' is given twice"],
     );
     refuse(&["--front", s(&front), "--view-bg", "back=x.png", "--cameras", rig_arg], &["no --view back"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A person far from a measurement pose (`synth --wide-poses`: this one kneels and
+/// turns) cannot be fitted: the fit matches the side mask with IoU 0.000, the height
+/// comes out 0.9 m short. `estimate` refuses to write such a result, naming the
+/// picture, unless --allow-poor-fit.
+#[test]
+fn estimate_refuses_a_failed_fit() {
+    let dir = std::env::temp_dir().join(format!("bodyshape-failed-fit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sample = data.join("000001");
+    let (front, side, cams) =
+        (sample.join("mask_front.png"), sample.join("mask_side.png"), sample.join("cameras.json"));
+    let out = dir.join("estimate");
+    let args = ["estimate", "--front", s(&front), "--side", s(&side), "--cameras", s(&cams), "--out", s(&out)];
+    assert_bad_input(&bodyshape(&args), &["mask_side.png", "IoU 0.0", "measurement photo", "--allow-poor-fit"], &out);
+    let mut anyway = args.to_vec();
+    anyway.push("--allow-poor-fit");
+    let o = bodyshape(&anyway);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("matches the side mask poorly"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
