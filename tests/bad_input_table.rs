@@ -60,6 +60,16 @@ fn bad_input_table_matches_the_readme() {
         .expect("write");
     std::fs::write(dir.join("model.bsm.gz"), b"not a model").expect("write");
 
+    std::fs::write(
+        dir.join("z_up.obj"),
+        "v 0 0 0\nv 0.4 0 0\nv 0 0.3 0\nv 0 0 1.7\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .expect("write");
+    // A person kneeling and turning (far from a measurement pose): the fit fails.
+    let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", &p("wide")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let wide = |f: &str| p(&format!("wide/000001/{f}"));
+
     let out = p("out");
     let cases: Vec<(&str, Vec<String>)> = vec![
         ("mask is not an image", vec!["estimate".into(), "--front".into(), p("junk.png"), "--out".into(), out.clone()]),
@@ -98,7 +108,22 @@ fn bad_input_table_matches_the_readme() {
                 out.clone(),
             ],
         ),
+        (
+            "a pose far from a measurement photo's (the fit fails)",
+            vec![
+                "estimate".into(),
+                "--front".into(),
+                wide("mask_front.png"),
+                "--side".into(),
+                wide("mask_side.png"),
+                "--cameras".into(),
+                wide("cameras.json"),
+                "--out".into(),
+                out.clone(),
+            ],
+        ),
         ("mesh that is not a closed body", vec!["measure".into(), p("open.obj")]),
+        ("mesh lying along z (a z-up file)", vec!["measure".into(), p("z_up.obj")]),
         ("NaN in a mesh file", vec!["measure".into(), p("nan.obj")]),
         (
             "malformed result.json",
