@@ -17,28 +17,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from check_raster_opencv import project, read_obj
+
 SHIFT = 4
 
 
-def read_obj(path):
-    v, f = [], []
-    for line in open(path):
-        w = line.split()
-        if not w:
-            continue
-        if w[0] == "v":
-            v.append([float(x) for x in w[1:4]])
-        elif w[0] == "f":
-            f.append([int(x.split("/")[0]) - 1 for x in w[1:4]])
-    return np.array(v), np.array(f)
-
-
 def render(v, f, cam, n):
-    r = np.array(cam["rotation"], float)
-    c = np.array(cam["position"], float)
-    p = (v - c) @ r.T
-    u = cam["fx"] * p[:, 0] / p[:, 2] + cam["cx"]
-    w = cam["fy"] * p[:, 1] / p[:, 2] + cam["cy"]
+    u, w = project(cam, v)
     # Pixel (i, j) of the N× image covers [i, i+1)/N; OpenCV puts its centre at i.
     pts = np.stack([(u * n - 0.5) * (1 << SHIFT), (w * n - 0.5) * (1 << SHIFT)], axis=1).round().astype(np.int32)
     img = np.zeros((cam["height"] * n, cam["width"] * n), np.uint8)

@@ -2,12 +2,11 @@
 //! bad inputs, and `bodyshape weight-change` between estimates — each a one-line error naming the file and the problem, exit code 2,
 //! and no output folder.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn bodyshape(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_bodyshape")).args(args).output().expect("runs")
-}
+use common::{bodyshape, scratch};
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -34,9 +33,7 @@ fn write_mask(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) {
 
 #[test]
 fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-estimate-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch");
+    let dir = scratch("estimate");
     let demo = dir.join("demo");
     let o = bodyshape(&["demo", "--out", s(&demo)]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -253,7 +250,6 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     assert!(ev["mass_change_mae_kg"].as_f64().is_some_and(f64::is_finite), "{ev}");
     let true_change = ev["pairs"][0]["true_kg"].as_f64().expect("pair").abs();
     assert!((2.0..20.0).contains(&true_change), "{ev}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Another studio: cameras farther (5 m), higher (1.3 m), tilted down 3° and with a
@@ -300,9 +296,7 @@ fn assert_close_to_truth(sample: usize, (dh, dv, dw): (f64, f64, f64)) {
 
 #[test]
 fn estimate_generalises_to_another_camera_rig() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-rig-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("rig");
     // The default rig as synth writes it, then moved.
     let default = default_rig_json(&dir);
     let rig_path = dir.join("rig.json");
@@ -314,7 +308,6 @@ fn estimate_generalises_to_another_camera_rig() {
         let (dh, dv, _) = estimate_errors(&data.join(format!("{i:06}")), &rig_path, &dir.join(format!("estimate{i}")));
         assert!(dh < 0.01 && dv < 0.03, "sample {i}: height off by {:.1} mm, volume by {:.1}%", dh * 1e3, dv * 100.0);
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A studio whose side camera stands at −x and sees the body's right side (the
@@ -325,9 +318,7 @@ fn estimate_generalises_to_another_camera_rig() {
 /// 1.8 mm mirrored). Uncalibrated, the side is read from the pictures.
 #[test]
 fn estimate_reads_a_side_camera_on_the_right() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-right-side-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("right-side");
     let mut rig = default_rig_json(&dir);
     let side = &mut rig["views"]["side"];
     side["position"] = serde_json::json!([-4.0, 1.0, 0.0]);
@@ -386,7 +377,6 @@ fn estimate_reads_a_side_camera_on_the_right() {
         s(&misplaced),
     ]);
     assert_bad_input(&o, &["mask_side.png", "check that camera's position"], &misplaced);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Views of any name: a studio with a front camera, a side camera named "left" and a
@@ -396,9 +386,7 @@ fn estimate_reads_a_side_camera_on_the_right() {
 /// against 11.7 mm from the front view alone (README, "Commands").
 #[test]
 fn estimate_takes_views_of_any_name() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-named-views-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("named-views");
     let mut rig = default_rig_json(&dir);
     let views = rig["views"].as_object_mut().expect("views");
     let side = views.remove("side").expect("side");
@@ -471,7 +459,6 @@ fn estimate_takes_views_of_any_name() {
         &["'back' is given twice"],
     );
     refuse(&["--front", s(&front), "--view-bg", "back=x.png", "--cameras", rig_arg], &["no --view back"]);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A person far from a measurement pose (`synth --wide-poses`: this one kneels and
@@ -480,9 +467,7 @@ fn estimate_takes_views_of_any_name() {
 /// picture, unless --allow-poor-fit.
 #[test]
 fn estimate_refuses_a_failed_fit() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-failed-fit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("failed-fit");
     let data = dir.join("data");
     let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", s(&data)]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -497,7 +482,6 @@ fn estimate_refuses_a_failed_fit() {
     let o = bodyshape(&anyway);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("matches the side mask poorly"), "{}", stderr(&o));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into
@@ -540,8 +524,7 @@ fn estimate_errors(sample: &Path, cameras: &Path, out: &Path) -> (f64, f64, f64)
 /// too large in volume (the torso filling the outline where the arms lie).
 #[test]
 fn estimate_handles_arms_hanging_down() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-arms-down-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch("arms-down");
     let data = dir.join("data");
     let o = bodyshape(&["synth", "--n", "3", "--seed", "11", "--arm-abduction", "10", "--out", s(&data)]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -552,14 +535,11 @@ fn estimate_handles_arms_hanging_down() {
             estimate_errors(&sample, &sample.join("cameras.json"), &dir.join(format!("estimate{i}"))),
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-plates-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("plates");
     let o = bodyshape(&["synth", "--n", "1", "--seed", "12", "--render", "mask,photo", "--out", s(&dir.join("d"))]);
     assert!(o.status.success(), "{}", stderr(&o));
     let d = dir.join("d/000000");
@@ -659,7 +639,6 @@ fn estimate_from_photos_and_background_plates_refuses_bad_plates() {
     assert!(dv < 0.03, "volume off by {:.1}% with an estimated camera", dv * 100.0);
     let z = r["cameras"]["views"]["front"]["position"][2].as_f64().expect("camera z");
     assert!((z - 4.0).abs() < 0.15, "camera distance estimated as {z} m (4 m)");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `jpeg` with an EXIF APP1 segment (little-endian TIFF) saying FocalLengthIn35mmFilm
@@ -693,9 +672,7 @@ fn with_exif_focal_35mm(jpeg: &[u8], f35: u16) -> Vec<u8> {
 
 #[test]
 fn phone_picture_jpeg_with_exif_focal_length() {
-    let dir = std::env::temp_dir().join(format!("bodyshape-exif-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("exif");
     let o = bodyshape(&[
         "synth",
         "--n",
@@ -737,5 +714,4 @@ fn phone_picture_jpeg_with_exif_focal_length() {
     // (measured 5.8% here; 1.1% from the exact mask with the true camera).
     let dv = (r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0).abs();
     assert!(dv < 0.08, "volume off by {:.1}% ({})", dv * 100.0, dir.display());
-    let _ = std::fs::remove_dir_all(&dir);
 }
