@@ -3,10 +3,12 @@
 # of the macro ranges (`bodyshape body`, A-pose), rendered by OpenCV
 # (scripts/render_opencv_masks.py) for the default rig, then `estimate`d. Prints one
 # line per body: the truth's height and volume, and the estimate's errors.
-#   scripts/check_external_bodies.sh [SUPERSAMPLE]   (8: coverage ≥ ½; 1: OpenCV's plain fill)
+#   scripts/check_external_bodies.sh [SUPERSAMPLE [ESTIMATE FLAGS...]]
+#   (8: coverage ≥ ½; 1: OpenCV's plain fill; e.g. `1 --fit-mask-offset`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n=${1:-8}
+shift || true
 venv=target/opencv-venv
 if ! "$venv/bin/python" -c "import cv2, numpy" >/dev/null 2>&1; then
   python3 -m venv "$venv"
@@ -25,7 +27,7 @@ for ph in gender=1,weight=1,muscle=0 gender=0,weight=1,muscle=0 gender=1,weight=
   "$bs" body --phenotype "$ph" --pose a-pose --out "$d.obj" >/dev/null 2>&1
   "$venv/bin/python" scripts/render_opencv_masks.py "$d.obj" "$rig" "$d" --place --supersample "$n"
   "$bs" measure "$d/placed.obj" --json >"$d/truth.json"
-  if ! "$bs" estimate --front "$d/mask_front.png" --side "$d/mask_side.png" --cameras "$rig" --out "$d/est" \
+  if ! "$bs" estimate --front "$d/mask_front.png" --side "$d/mask_side.png" --cameras "$rig" --out "$d/est" "$@" \
     >/dev/null 2>"$d/err"; then
     echo "$ph: $(tail -1 "$d/err")"
     continue
@@ -37,6 +39,7 @@ mm = lambda k: (r[k] - t[k]) * 1e3
 iou = " ".join(f"{v:.3f}" for v in r["fit"]["silhouette_iou"].values())
 print(f"{ph:38s} height {t['height_m']:.3f} m {mm('height_m'):+5.1f} mm, volume {t['volume_l']:5.1f} L "
       f"{(r['volume_l'] / t['volume_l'] - 1) * 100:+5.2f}%, chest {mm('chest_circ_m'):+5.1f}, "
-      f"waist {mm('waist_circ_m'):+5.1f}, hip {mm('hip_circ_m'):+5.1f} mm; IoU {iou}")
+      f"waist {mm('waist_circ_m'):+5.1f}, hip {mm('hip_circ_m'):+5.1f} mm; IoU {iou}"
+      + (f"; mask offset {r['fit']['mask_offset_px']:+.2f} px" if "mask_offset_px" in r["fit"] else ""))
 PY
 done

@@ -173,8 +173,10 @@ pub fn run(
         let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
+        let options = bodyshape_fit::RefineOptions::default();
+        let fit_front = || crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, Some(&options));
         let t = time(n.min(5), || {
-            if let Ok(fitted) = crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, true)
+            if let Ok(fitted) = fit_front()
                 && let Ok(r) =
                     crate::reshape_cmd::reshape_fitted(&scape, &fitted, &front, &photo, &masks[0].1, change, density)
             {
@@ -182,7 +184,7 @@ pub fn run(
             }
         });
         regression.insert("reshape_photo_front".into(), summary(t));
-        if let Ok(fitted) = crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, true)
+        if let Ok(fitted) = fit_front()
             && let Ok(edit) = bodyshape_reshape::edit_shape(&scape, &fitted.beta, change, density)
         {
             let t = time(n.min(20), || {

@@ -77,6 +77,13 @@ pub struct EstimateArgs {
     /// (refused by default: the measurements would be wrong).
     #[arg(long)]
     pub allow_poor_fit: bool,
+    /// Fit how far the masks' outlines lie outside the body's (one offset in pixels
+    /// for every view) and take it out of the measurements: for masks from a renderer
+    /// that fills every pixel a triangle touches (OpenCV's fillPoly) or a segmenter
+    /// that over- or under-segments evenly. Not for masks that lose thin parts
+    /// (fingers): those read as an offset too. Written as `fit.mask_offset_px`.
+    #[arg(long, conflicts_with = "no_refine")]
+    pub fit_mask_offset: bool,
     #[command(flatten)]
     pub models: ModelFiles,
 }
@@ -123,6 +130,9 @@ pub struct Fitted {
     pub setting: String,
     pub regress_s: f64,
     pub refine_s: f64,
+    /// The fitted outline offset (px; [`RefineOptions::outline_offset_sigma_px`]),
+    /// when it was fitted.
+    pub outline_offset_px: Option<f64>,
     /// True when the views were regressed as their mirror image (a side camera at −x;
     /// [`crate::learn_cmd::seen_mirrored`]).
     pub mirrored: bool,
@@ -208,6 +218,16 @@ fn angle_from_trained(view: &View, name: &str) -> f64 {
 /// poses far from a measurement pose (`synth --wide-poses`: kneeling, lunging) score
 /// 0.00–0.78, with heights up to 0.9 m off (12 bodies, session 16).
 const FAILED_FIT_IOU: f64 = 0.8;
+
+/// Standard deviation (px) of the prior on the outline offset of `--fit-mask-offset`.
+/// The outline's thousands of points decide the offset: 0.3, 0.5 and 1 px found the
+/// same offsets on validation seed 5 (40 two-view cases: 0.80–0.81 px on masks grown
+/// by one pixel).
+pub const MASK_OFFSET_SIGMA_PX: f64 = 1.0;
+
+/// A fitted outline offset from which `estimate` says what it means (px): noisy
+/// unbiased masks fit within ±0.1 px (validation seed 5).
+const NOTABLE_MASK_OFFSET_PX: f64 = 0.2;
 
 /// The views the regressors read, each named as the trained view it stands for
 /// ([`TRAINED_VIEWS`], in that order): for each trained view the view of `views` whose
@@ -334,13 +354,14 @@ fn choose_side_reading(
 }
 
 /// Regresses β and the pose from the views' masks with the best regressor of `set`
-/// for these views (and a known height, if given), then refines when `refine_fit`.
+/// for these views (and a known height, if given), then refines with `refine`'s
+/// settings (None: regression only).
 pub fn fit_views(
     model: &bodyshape_scape::ScapeModel,
     set: &crate::learn_cmd::RegressorSet,
     views: &[View],
     height_m: Option<f64>,
-    refine_fit: bool,
+    refine: Option<&RefineOptions>,
 ) -> Result<Fitted> {
     let (reading, notes) = readable_views(views)?;
     let (reg, setting) = pick_regressor(set, &reading, height_m)?;
@@ -357,7 +378,7 @@ pub fn fit_views(
     let regress_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let (regressor, setting) = (reg.method.name().to_string(), setting.label());
-    if !refine_fit {
+    let Some(options) = refine else {
         let mesh = model.body(&beta, &pose).mesh;
         let iou = views
             .iter()
@@ -378,12 +399,13 @@ pub fn fit_views(
             setting,
             regress_s,
             refine_s,
+            outline_offset_px: None,
             mirrored,
             warnings,
         });
-    }
+    };
     let images = Images::new(views.to_vec())?;
-    let fit = refine_best(model, &images, &starts, &RefineOptions::default())?;
+    let fit = refine_best(model, &images, &starts, options)?;
     Ok(Fitted {
         beta: fit.beta,
         pose: fit.pose,
@@ -395,6 +417,7 @@ pub fn fit_views(
         setting,
         regress_s,
         refine_s: t1.elapsed().as_secs_f64(),
+        outline_offset_px: options.outline_offset_sigma_px.map(|_| fit.outline_offset_px),
         mirrored,
         warnings,
     })
@@ -864,7 +887,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         ));
     }
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
-    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine).map_err(|e| {
+    let options = RefineOptions {
+        outline_offset_sigma_px: args.fit_mask_offset.then_some(MASK_OFFSET_SIGMA_PX),
+        ..RefineOptions::default()
+    };
+    let fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options)).map_err(|e| {
         if any_segmented {
             e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
         } else {
@@ -882,10 +909,23 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         setting,
         regress_s,
         refine_s,
+        outline_offset_px,
         mirrored,
         warnings: fit_warnings,
     } = fitted;
     warnings.extend(fit_warnings);
+    if let Some(d) = outline_offset_px.filter(|d| d.abs() >= NOTABLE_MASK_OFFSET_PX) {
+        warnings.push(format!(
+            "the masks' outlines lie {:.2} px {} the fitted body's (--fit-mask-offset took that out of the measurements): {}",
+            d.abs(),
+            if d > 0.0 { "outside" } else { "inside" },
+            if d > 0.0 {
+                "their renderer or segmenter marks pixels the body only touches"
+            } else {
+                "their renderer or segmenter leaves out pixels the body covers, or lost thin parts such as fingers (then rerun without --fit-mask-offset)"
+            }
+        ));
+    }
     pose.axis_angle[0].y += turn;
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
     let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };
@@ -957,6 +997,9 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "setting": setting,
         "regressed_mirrored": mirrored,
     });
+    if let Some(d) = outline_offset_px {
+        result["fit"]["mask_offset_px"] = serde_json::json!(d);
+    }
     result["timing_s"] =
         serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });
     result["warnings"] = serde_json::json!(warnings);

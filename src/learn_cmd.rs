@@ -146,6 +146,10 @@ pub struct EvalArgs {
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1)]
     pub pyramid_levels: usize,
+    /// With --refine: fit the masks' outline offset too, as `estimate --fit-mask-offset`
+    /// does (the row's `outline_offset_px` says what it found).
+    #[arg(long, requires = "refine")]
+    pub fit_mask_offset: bool,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -1158,8 +1162,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
                 // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
                 // ceiling), with --refine-perturbed whether a start 2σ off converged, and the
-                // fitted IoU per view against the true body's noise-free silhouette.
-                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>);
+                // fitted IoU per view against the true body's noise-free silhouette, and the
+                // fitted outline offset (px).
+                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>, f64);
                 let refined: Vec<Refined> = (0..test.len())
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
@@ -1199,7 +1204,13 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             })
                             .collect();
                         let images = Images::new(views)?;
-                        let options = RefineOptions { pyramid_levels: args.pyramid_levels, ..RefineOptions::default() };
+                        let options = RefineOptions {
+                            pyramid_levels: args.pyramid_levels,
+                            outline_offset_sigma_px: args
+                                .fit_mask_offset
+                                .then_some(crate::estimate_cmd::MASK_OFFSET_SIGMA_PX),
+                            ..RefineOptions::default()
+                        };
                         let fit = refine_best(model, &images, &starts, &options)?;
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
                             let p =
@@ -1242,7 +1253,14 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         } else {
                             None
                         };
-                        Ok((errors, fit.iou.iter().map(|v| v.1).collect(), truth_iou, converged, clean_iou))
+                        Ok((
+                            errors,
+                            fit.iou.iter().map(|v| v.1).collect(),
+                            truth_iou,
+                            converged,
+                            clean_iou,
+                            fit.outline_offset_px,
+                        ))
                     })
                     .collect::<Result<_>>()?;
                 let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
@@ -1257,7 +1275,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": noise.is_some(),
                     "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
-                    "photo_terms": photo && !args.no_photo_terms,
+                    "photo_terms": photo && !args.no_photo_terms, "fit_mask_offset": args.fit_mask_offset,
                     "random_lighting": photo && args.random_lighting,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
@@ -1265,6 +1283,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 }
                 // Signed: a biased mask shows as a biased volume, which the MAE hides.
                 row["volume_signed_pct"] = stats(col(11));
+                // The outline offset the fits found (px; 0 when it is not fitted).
+                row["outline_offset_px"] = stats(refined.iter().map(|r| r.5).collect());
                 row["iou"] = serde_json::json!({
                     "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
                     "min": ious.iter().copied().fold(f64::INFINITY, f64::min),

@@ -6,7 +6,7 @@
 use crate::estimate_cmd::{Fitted, ModelFiles, fit_views, read_mask};
 use crate::learn_cmd::RegressorSet;
 use anyhow::{Context, Result, bail};
-use bodyshape_fit::View;
+use bodyshape_fit::{RefineOptions, View};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
 use bodyshape_reshape::{Change, EditError, WarpOptions, body_in_photo, displacement_field, edit_shape};
@@ -161,7 +161,8 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     };
     let (model, set) = args.models.load(body_model)?;
     let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
-    let fitted = fit_views(&model, &set, &views, args.height_m, !args.no_refine)?;
+    let fitted =
+        fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&RefineOptions::default()))?;
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
     let out_png = png_bytes(&r.photo, w, h)?;
@@ -323,7 +324,7 @@ pub fn evaluate_photo(
     };
     let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let t = std::time::Instant::now();
-    let fitted = fit_views(model, set, &views, None, how.refine)?;
+    let fitted = fit_views(model, set, &views, None, how.refine.then_some(&RefineOptions::default()))?;
     let fit_s = t.elapsed().as_secs_f64();
     let beta_true = params.beta.clone().context("PCA sample without β")?;
     let (w, h) = (camera.width, camera.height);

@@ -487,19 +487,64 @@ fn estimate_refuses_a_failed_fit() {
 /// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into
 /// `out`: its result.json (it must succeed).
 fn estimate_masks(dir: &Path, cameras: &Path, out: &Path) -> serde_json::Value {
-    let o = bodyshape(&[
-        "estimate",
-        "--front",
-        s(&dir.join("mask_front.png")),
-        "--side",
-        s(&dir.join("mask_side.png")),
-        "--cameras",
-        s(cameras),
-        "--out",
-        s(out),
-    ]);
+    estimate_masks_with(dir, cameras, out, &[]).0
+}
+
+/// [`estimate_masks`] with `extra` flags; also its standard error.
+fn estimate_masks_with(dir: &Path, cameras: &Path, out: &Path, extra: &[&str]) -> (serde_json::Value, String) {
+    let (front, side) = (dir.join("mask_front.png"), dir.join("mask_side.png"));
+    let mut args = vec!["estimate", "--front", s(&front), "--side", s(&side), "--cameras", s(cameras), "--out", s(out)];
+    args.extend_from_slice(extra);
+    let o = bodyshape(&args);
     assert!(o.status.success(), "{}", stderr(&o));
-    serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("readable")).expect("json")
+    let result = serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).expect("readable"));
+    (result.expect("json"), stderr(&o))
+}
+
+/// Masks whose outline lies a pixel outside the body's (grown by one pixel, as a
+/// renderer that fills every pixel a triangle touches, or an over-segmenting
+/// segmenter, makes them) enlarge the estimate by ~8% of its volume; with
+/// `--fit-mask-offset` the offset is fitted and taken out.
+#[test]
+fn estimate_fits_the_offset_of_grown_masks() {
+    let dir = scratch("mask-offset");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (sample, grown) = (data.join("000000"), dir.join("grown"));
+    std::fs::create_dir_all(&grown).expect("dir");
+    for view in ["front", "side"] {
+        let name = format!("mask_{view}.png");
+        let mask = image::open(sample.join(&name)).expect("mask").to_luma8();
+        let body =
+            |x: i64, y: i64| x >= 0 && y >= 0 && mask.get_pixel_checked(x as u32, y as u32).is_some_and(|p| p[0] > 127);
+        let dilated = image::GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
+            let (x, y) = (x as i64, y as i64);
+            let near = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(dx, dy)| body(x + dx, y + dy));
+            image::Luma([if near { 255 } else { 0 }])
+        });
+        dilated.save(grown.join(&name)).expect("write");
+    }
+    let cameras = sample.join("cameras.json");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("readable")).expect("json");
+    let volume = |r: &serde_json::Value| {
+        r["volume_l"].as_f64().expect("volume") / truth["measurements"]["volume_l"].as_f64().expect("volume") - 1.0
+    };
+    let plain = estimate_masks(&grown, &cameras, &dir.join("plain"));
+    let (fitted, warnings) = estimate_masks_with(&grown, &cameras, &dir.join("fitted"), &["--fit-mask-offset"]);
+    let offset = fitted["fit"]["mask_offset_px"].as_f64().expect("mask_offset_px");
+    eprintln!(
+        "grown masks: volume {:+.2}%, with the offset ({offset:.2} px) {:+.2}%",
+        volume(&plain) * 100.0,
+        volume(&fitted) * 100.0
+    );
+    assert!(volume(&plain) > 0.04, "grown masks, volume {:+.3}", volume(&plain));
+    // A 4-neighbour dilation moves an outline 0.7–1 px, not evenly: some is left.
+    assert!(volume(&fitted).abs() < 0.3 * volume(&plain), "with the offset, volume {:+.3}", volume(&fitted));
+    assert!((0.5..1.1).contains(&offset), "offset {offset} px");
+    assert!(warnings.contains("px outside the fitted body's"), "{warnings}");
+    assert!(plain["fit"].get("mask_offset_px").is_none(), "no offset unless asked for");
 }
 
 /// `estimate` on a synth sample's two masks seen by `cameras`, into `out`: its

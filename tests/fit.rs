@@ -9,6 +9,7 @@ use bodyshape_synth::raster::rasterise_mask;
 use bodyshape_synth::render::{Background, Layer, Lighting, render};
 use bodyshape_synth::sample::{self, SamplerConfig};
 use nalgebra::Vector3;
+use rand::SeedableRng;
 
 /// Sample `index` of seed 77: its params, the noise-free masks of its body, the
 /// linearised body of its pose and θ that reproduces the rendered body.
@@ -86,6 +87,61 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
         &theta,
         &[0, 1, 5, k, k + 1, k + 2, k + 3, o, o + 1, o + 14, o + 19, o + 26],
     );
+}
+
+#[test]
+fn the_outline_offset_is_fitted_and_its_gradient_is_right() {
+    // The masks grown by one pixel all round (a renderer that fills every pixel a
+    // triangle touches moves the outline ~½ px out); the start is a perturbed truth.
+    let model = common::scape();
+    let (params, clean, body, truth, world) = setup(1);
+    let grow = bodyshape_synth::noise::MaskNoise { boundary_px: 0, max_holes: 0, bias_px: 1, ..Default::default() };
+    let views: Vec<View> = clean
+        .views
+        .iter()
+        .map(|v| {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+            let mask = bodyshape_synth::noise::perturb_mask(&v.mask, v.camera.width, v.camera.height, &grow, &mut rng);
+            View { mask, ..v.clone() }
+        })
+        .collect();
+    let grown = Images::new(views).expect("masks");
+    let with_offset = RefineOptions { outline_offset_sigma_px: Some(1.0), ..RefineOptions::default() };
+    // The gradient with the offset's slot after the body's parameters.
+    let p = Problem::new(
+        &body,
+        &grown,
+        &model.shape.prior_mean,
+        &model.shape.prior_covariance,
+        vec![],
+        with_offset.clone(),
+    )
+    .expect("problem");
+    let mut theta = truth.clone();
+    theta[2] += 0.2;
+    theta.push(0.4);
+    let k = body.components();
+    assert_gradient_matches_differences(&p, &theta, &[0, 2, k, k + 3, body.parameters()]);
+    // A body fitted with the offset comes back to the truth; without, it is fattened.
+    let (beta, pose) = perturbed(&params);
+    let fit = refine(model, &grown, &beta, &pose, &with_offset).expect("refines");
+    let plain = refine(model, &grown, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let (after, fattened) =
+        (mean_vertex_error(&fit.mesh.vertices_f64(), &world), mean_vertex_error(&plain.mesh.vertices_f64(), &world));
+    eprintln!(
+        "grown masks: offset {:.3} px, {after} m, IoU {:?}; without the offset {fattened} m",
+        fit.outline_offset_px, fit.iou
+    );
+    assert!((0.6..1.1).contains(&fit.outline_offset_px), "offset {} px", fit.outline_offset_px);
+    assert!(after < 3e-3 && fattened > 1.5 * after, "with the offset {after} m, without {fattened} m");
+    assert_eq!(plain.outline_offset_px, 0.0, "no offset unless asked for");
+    // The IoU is of the fitted silhouette moved out by the offset.
+    for (view, iou) in &fit.iou {
+        assert!(*iou > 0.98, "{view}: IoU {iou} against the grown mask");
+    }
+    // On the true masks the fitted offset stays near zero.
+    let exact = refine(model, &clean, &beta, &pose, &with_offset).expect("refines");
+    assert!(exact.outline_offset_px.abs() < 0.1, "offset on exact masks {} px", exact.outline_offset_px);
 }
 
 /// The analytic gradient at θ against central differences of the energy, for the

@@ -22,7 +22,13 @@
 //!     silhouettes gives `r = I(q_i(θ)) − a − gᵀ n_i(θ) − b_i`, with `b_i` the
 //!     rendered model's own residual at θ_c (so it vanishes at the truth).
 //!
-//! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad)] of a [`LinearBody`].
+//! - optionally ([`RefineOptions::outline_offset_sigma_px`]) an outline offset δ
+//!   (px) shared by the views, for masks whose outline lies evenly off the body's:
+//!   the rim residuals read `S_I(q_i) − b_i − δ`, the outline pairs add `+ δ`, and
+//!   `½ (δ/σ_δ)²` is its prior.
+//!
+//! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad), δ (px)] of a
+//! [`LinearBody`] (δ after the body's parameters; a θ without it reads δ = 0).
 //! For fixed rim sets and correspondences the energy is smooth and its gradient
 //! analytic (projection Jacobians × `∂X/∂θ`). [`refine`] re-linearises the body (a
 //! true SCAPE rebuild at the new pose) once a step has turned a joint more than
@@ -132,6 +138,14 @@ pub struct RefineOptions {
     /// alone: 2.27 mm, 2.73 s); both far below the masks' 2.6 mm.
     pub photo_patience: usize,
     pub photo_relinearise_rad: f64,
+    /// Fit one outline offset `δ` (px, > 0: the masks' outlines lie outside the
+    /// body's) shared by every view, with a Gaussian prior of this standard deviation
+    /// (px); None: the masks are taken as exact. A renderer that fills every pixel a
+    /// triangle touches, or a segmenter that over-segments, moves the whole outline
+    /// out; thin parts (fingers, wrists, ankles) widen by the same pixels as the
+    /// trunk, which no body's shape does, so the fit can tell the offset from fat.
+    /// Held in the placement phase and on coarser pyramid levels.
+    pub outline_offset_sigma_px: Option<f64>,
 }
 
 impl Default for RefineOptions {
@@ -162,6 +176,7 @@ impl Default for RefineOptions {
             relinearise_rad: 0.25f64.to_radians(),
             photo_patience: 1,
             photo_relinearise_rad: 1f64.to_radians(),
+            outline_offset_sigma_px: None,
         }
     }
 }
@@ -302,6 +317,8 @@ pub struct Terms {
     pub placement: f64,
     pub edges: f64,
     pub shading: f64,
+    /// The outline offset's prior `½ (δ/σ_δ)²`.
+    pub outline_offset: f64,
 }
 
 impl Terms {
@@ -314,6 +331,7 @@ impl Terms {
             + self.placement
             + self.edges
             + self.shading
+            + self.outline_offset
     }
 
     /// The energy less the terms that measure a change from the start (the joint
@@ -342,9 +360,14 @@ pub struct Fit {
     /// The fitted body in the world frame (m), the template's triangles.
     pub mesh: Mesh,
     pub terms: Terms,
-    /// Silhouette IoU per view (name, IoU).
+    /// Silhouette IoU per view (name, IoU), the fitted silhouette's outline moved by
+    /// the fitted outline offset.
     pub iou: Vec<(String, f64)>,
     pub iterations: usize,
+    /// The fitted outline offset `δ` (px; 0 unless
+    /// [`RefineOptions::outline_offset_sigma_px`]): how far the masks' outlines lie
+    /// outside the fitted body's.
+    pub outline_offset_px: f64,
     /// Laplace approximation of β's uncertainty: the β block of the inverse
     /// Gauss–Newton Hessian at the fit `[K × K]` row-major (empty if singular).
     pub beta_covariance: Vec<f64>,
@@ -386,6 +409,19 @@ pub fn iou(a: &[u8], b: &[u8]) -> f64 {
         union += usize::from(x || y);
     }
     if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+}
+
+/// `mask` (`width × height`, > 127 is body) with its outline moved `offset` px out
+/// (< 0: in): body where the mask's signed distance at the pixel centre exceeds
+/// −`offset`. Unchanged for a zero offset or an empty mask.
+fn outline_moved(mask: Vec<u8>, width: u32, height: u32, offset: f64) -> Vec<u8> {
+    if offset == 0.0 {
+        return mask;
+    }
+    match SignedDistance::of_mask(&mask, width, height) {
+        Ok(field) => field.values.iter().map(|&d| if f64::from(d) > -offset { 255 } else { 0 }).collect(),
+        Err(_) => mask,
+    }
 }
 
 /// Truncation of a residual: the value (clamped) and whether it is still live.
@@ -448,6 +484,30 @@ impl<'a> Problem<'a> {
         } else {
             self.options.refine_pose
         }
+    }
+
+    /// Index of the outline offset `δ` in θ: after the body's parameters.
+    fn offset_index(&self) -> usize {
+        self.body.parameters()
+    }
+
+    /// The outline offset `δ` (px) θ holds, 0 when it is not fitted (or θ has no slot).
+    fn outline_offset(&self, theta: &[f64]) -> f64 {
+        match self.options.outline_offset_sigma_px {
+            Some(_) => theta.get(self.offset_index()).copied().unwrap_or(0.0),
+            None => 0.0,
+        }
+    }
+
+    /// Jacobian row `[P + 1]` of a silhouette residual: `body` over the body's
+    /// parameters and `d_offset` on `δ` when the offset is fitted (a shape parameter:
+    /// held when β is).
+    fn with_offset_column(&self, mut body: Vec<f64>, d_offset: f64) -> Vec<f64> {
+        if self.options.outline_offset_sigma_px.is_some() && self.options.refine_shape {
+            body.resize(self.offset_index() + 1, 0.0);
+            body[self.offset_index()] = d_offset;
+        }
+        body
     }
 
     fn pose_weight(&self) -> f64 {
@@ -706,6 +766,10 @@ impl<'a> Problem<'a> {
         let mut t = Terms::default();
         let normals = self.normals_if_shading(&world, corr);
         let (we, ws) = self.photo_weights();
+        let offset = self.outline_offset(theta);
+        if let Some(sigma) = self.options.outline_offset_sigma_px {
+            t.outline_offset = 0.5 * (offset / sigma).powi(2);
+        }
         for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
             if let Some(photo) = &terms.photo {
                 for &(i, b) in &c.edges {
@@ -726,12 +790,12 @@ impl<'a> Problem<'a> {
             for &(i, bias) in &c.rim {
                 let p = view.camera.project(&world[i]);
                 let (s, _) = terms.field.sample(p.u, p.v);
-                t.model_to_image += 0.5 * w * truncated(s - bias, limit).0.powi(2);
+                t.model_to_image += 0.5 * w * truncated(s - bias - offset, limit).0.powi(2);
             }
             for &(j, i, s_model, q0) in &c.pairs {
                 let p = view.camera.project(&world[i]);
                 let o = &terms.outline[j];
-                let r = s_model + o.normal.dot(&(Vector2::new(p.u, p.v) - q0));
+                let r = s_model + o.normal.dot(&(Vector2::new(p.u, p.v) - q0)) + offset;
                 t.image_to_model += 0.5 * w * truncated(r, limit).0.powi(2);
             }
         }
@@ -765,6 +829,7 @@ impl<'a> Problem<'a> {
         let mut rows = Vec::new();
         let normals = self.normals_if_shading(&world, corr);
         let (we, ws) = self.photo_weights();
+        let offset = self.outline_offset(theta);
         let vertex_triangles =
             if normals.is_empty() { Vec::new() } else { vertex_triangles(&self.body.triangles, world.len()) };
         // Jacobians of the rim vertices, the photo terms' vertices and, for the shading
@@ -837,15 +902,15 @@ impl<'a> Problem<'a> {
             rows.par_extend(c.rim.par_iter().map(|&(i, bias)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
                 let (s, grad) = terms.field.sample(uv.x, uv.y);
-                let (r, live) = truncated(s - bias, limit);
-                let jac = if live { row(i, &grad) } else { vec![0.0; theta.len()] };
+                let (r, live) = truncated(s - bias - offset, limit);
+                let jac = if live { self.with_offset_column(row(i, &grad), -sw) } else { vec![0.0; theta.len()] };
                 (sw * r, jac)
             }));
             rows.par_extend(c.pairs.par_iter().map(|&(j, i, s_model, q0)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
                 let o = &terms.outline[j];
-                let (r, live) = truncated(s_model + o.normal.dot(&(uv - q0)), limit);
-                let jac = if live { row(i, &o.normal) } else { vec![0.0; theta.len()] };
+                let (r, live) = truncated(s_model + o.normal.dot(&(uv - q0)) + offset, limit);
+                let jac = if live { self.with_offset_column(row(i, &o.normal), sw) } else { vec![0.0; theta.len()] };
                 (sw * r, jac)
             }));
         }
@@ -857,6 +922,9 @@ impl<'a> Problem<'a> {
         }
         if let Some(placement) = self.placement_residuals(theta) {
             rows.extend(placement);
+        }
+        if let Some(sigma) = self.options.outline_offset_sigma_px {
+            rows.push((offset / sigma, self.with_offset_column(Vec::new(), 1.0 / sigma)));
         }
         rows
     }
@@ -1051,6 +1119,8 @@ impl Fitting<'_> {
         for a in 0..3 {
             t[k + a] += shift[a];
         }
+        // The outline offset carries over.
+        t.extend_from_slice(&next[body.parameters()..]);
         (b, t)
     }
 
@@ -1086,8 +1156,10 @@ impl Fitting<'_> {
             // Re-linearise at the new pose once a joint has turned more than
             // `relinearise_rad` from the body's pose; smaller turns stay rigid
             // rotations of the linearised body.
-            let rebuilt =
-                next[o..].iter().any(|w| w.abs() > current.relinearise_rad).then(|| self.relinearised(&body, &next));
+            let rebuilt = next[o..body.parameters()]
+                .iter()
+                .any(|w| w.abs() > current.relinearise_rad)
+                .then(|| self.relinearised(&body, &next));
             let (next_corr, next_energy, next_theta) = {
                 let (b, t) = match &rebuilt {
                     Some((b, t)) => (b, t.clone()),
@@ -1150,7 +1222,8 @@ pub fn refine(
 ) -> Result<Fit, FitError> {
     let k = model.components();
     let body = LinearBody::new(model, beta, pose);
-    let theta = body.initial_theta(beta);
+    // θ with the outline offset's slot (0 px).
+    let theta: Vec<f64> = body.initial_theta(beta).into_iter().chain([0.0]).collect();
     let fitting = Fitting {
         model,
         mean: &model.shape.prior_mean,
@@ -1177,6 +1250,7 @@ pub fn refine(
             hold_height: true,
             truncate_px: options.placement_truncate_px,
             patience: 0,
+            outline_offset_sigma_px: None,
             ..silhouettes.clone()
         };
         phases.push((images, placement));
@@ -1188,6 +1262,7 @@ pub fn refine(
             sigma_px: options.sigma_px * scale,
             correlation: (options.correlation * scale).max(1.0),
             truncate_px: options.truncate_px * scale,
+            outline_offset_sigma_px: None,
             ..silhouettes.clone()
         };
         (level, o)
@@ -1220,8 +1295,15 @@ pub fn refine(
     let (body, theta, pose_change) = state;
     let problem = fitting.problem(&body, images, &pose_change, options)?;
     let mesh = problem.mesh(&theta);
-    let iou =
-        images.views.iter().map(|v| (v.name.clone(), self::iou(&rasterise_mask(&mesh, &v.camera), &v.mask))).collect();
+    let offset = problem.outline_offset(&theta);
+    let iou = images
+        .views
+        .iter()
+        .map(|v| {
+            let fitted = outline_moved(rasterise_mask(&mesh, &v.camera), v.camera.width, v.camera.height, offset);
+            (v.name.clone(), self::iou(&fitted, &v.mask))
+        })
+        .collect();
     let (h, _) = problem.normal_equations(&theta, &corr);
     let n = h.nrows();
     let mut regularised = h.clone();
@@ -1246,6 +1328,7 @@ pub fn refine(
         mesh,
         iou,
         iterations,
+        outline_offset_px: offset,
         beta_covariance,
     })
 }
