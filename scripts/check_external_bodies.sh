@@ -4,7 +4,7 @@
 # (scripts/render_opencv_masks.py) for the default rig, then `estimate`d. Prints one
 # line per body: the truth's height and volume, and the estimate's errors.
 #   scripts/check_external_bodies.sh [SUPERSAMPLE [ESTIMATE FLAGS...]]
-#   (8: coverage ≥ ½; 1: OpenCV's plain fill; e.g. `1 --fit-mask-offset`)
+#   (8: coverage ≥ ½; 1: OpenCV's plain fill; e.g. `8 --mask-offset off`)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n=${1:-8}
@@ -40,6 +40,7 @@ iou = " ".join(f"{v:.3f}" for v in r["fit"]["silhouette_iou"].values())
 print(f"{ph:38s} height {t['height_m']:.3f} m {mm('height_m'):+5.1f} mm, volume {t['volume_l']:5.1f} L "
       f"{(r['volume_l'] / t['volume_l'] - 1) * 100:+5.2f}%, chest {mm('chest_circ_m'):+5.1f}, "
       f"waist {mm('waist_circ_m'):+5.1f}, hip {mm('hip_circ_m'):+5.1f} mm; IoU {iou}"
-      + (f"; mask offset {r['fit']['mask_offset_px']:+.2f} px" if "mask_offset_px" in r["fit"] else ""))
+      + (f"; mask offset {r['fit']['mask_offset_px']:+.2f} px" if "mask_offset_px" in r["fit"] else "")
+      + (f" (read {r['fit']['mask_offset_seen_px']:+.2f})" if "mask_offset_seen_px" in r["fit"] else ""))
 PY
 done

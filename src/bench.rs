@@ -133,7 +133,10 @@ pub fn run(
                 .collect();
             let (k, joints) = (scape.components(), scape.body.skeleton.len());
             // Features, regression and refinement against `fit_views`; β[0] to the sink.
+            // As `estimate` refines: mask files checked for an outline offset, photos not.
             let estimate = |fit_views: &[bodyshape_fit::View]| -> f64 {
+                let from_photos = fit_views.iter().any(|v| v.photo.is_some());
+                let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(from_photos);
                 let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return 0.0 };
                 let starts = crate::learn_cmd::refinement_starts(
                     reg,
@@ -143,8 +146,7 @@ pub fn run(
                     &crate::learn_cmd::ground_offset(&f),
                 );
                 let Ok(images) = bodyshape_fit::Images::new(fit_views.to_vec()) else { return 0.0 };
-                bodyshape_fit::refine_best(&scape, &images, &starts, &bodyshape_fit::RefineOptions::default())
-                    .map_or(0.0, |fit| fit.beta[0])
+                bodyshape_fit::refine_best(&scape, &images, &starts, &options).map_or(0.0, |fit| fit.beta[0])
             };
             let t = time(n.min(5), || sink += estimate(&fit_views));
             regression.insert("estimate_two_views".into(), summary(t));

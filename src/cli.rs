@@ -399,7 +399,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             no_refine: false,
             photo_terms: false,
             allow_poor_fit: false,
-            fit_mask_offset: false,
+            mask_offset: crate::estimate_cmd::MaskOffset::Auto,
             models: Default::default(),
         },
         None,

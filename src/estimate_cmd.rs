@@ -77,13 +77,15 @@ pub struct EstimateArgs {
     /// (refused by default: the measurements would be wrong).
     #[arg(long)]
     pub allow_poor_fit: bool,
-    /// Fit how far the masks' outlines lie outside the body's (one offset in pixels
-    /// for every view) and take it out of the measurements: for masks from a renderer
-    /// that fills every pixel a triangle touches (OpenCV's fillPoly) or a segmenter
-    /// that over- or under-segments evenly. Not for masks that lose thin parts
-    /// (fingers): those read as an offset too. Written as `fit.mask_offset_px`.
-    #[arg(long, conflicts_with = "no_refine")]
-    pub fit_mask_offset: bool,
+    /// How far the masks' outlines lie outside the body's (one offset in pixels for
+    /// every view), as from a renderer that fills every pixel a triangle touches
+    /// (OpenCV's fillPoly) or a segmenter that over- or under-segments evenly: `auto`
+    /// fits the masks as exact, then the offset from that answer, and takes it out of
+    /// the measurements where it reads 0.3 px or more (mask files only: masks segmented
+    /// here from photos are taken as exact); `fit` fits it with the body throughout;
+    /// `off` takes the masks as exact. Written as `fit.mask_offset_px`.
+    #[arg(long, value_enum, default_value_t = MaskOffset::Auto)]
+    pub mask_offset: MaskOffset,
     #[command(flatten)]
     pub models: ModelFiles,
 }
@@ -130,9 +132,10 @@ pub struct Fitted {
     pub setting: String,
     pub regress_s: f64,
     pub refine_s: f64,
-    /// The fitted outline offset (px; [`RefineOptions::outline_offset_sigma_px`]),
-    /// when it was fitted.
-    pub outline_offset_px: Option<f64>,
+    /// The outline offset taken out of the masks (px, 0 when none was) and, where it
+    /// was checked for ([`RefineOptions::outline_offset_keep_from_px`]), the offset
+    /// the check found; None when the masks were taken as exact.
+    pub outline_offset_px: Option<(f64, Option<f64>)>,
     /// True when the views were regressed as their mirror image (a side camera at −x;
     /// [`crate::learn_cmd::seen_mirrored`]).
     pub mirrored: bool,
@@ -219,7 +222,42 @@ fn angle_from_trained(view: &View, name: &str) -> f64 {
 /// 0.00–0.78, with heights up to 0.9 m off (12 bodies, session 16).
 const FAILED_FIT_IOU: f64 = 0.8;
 
-/// Standard deviation (px) of the prior on the outline offset of `--fit-mask-offset`.
+/// How the masks' outline offset is treated (`--mask-offset`;
+/// [`RefineOptions::outline_offset_sigma_px`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MaskOffset {
+    /// The masks are taken as exact.
+    Off,
+    /// The offset is fitted with the body in every phase.
+    Fit,
+    /// The masks are fitted as exact, then the offset from that answer, kept where it
+    /// reaches [`MASK_OFFSET_KEEP_FROM_PX`]; masks segmented from photos here are
+    /// taken as exact (the segmentation loses fingers, which reads as an offset).
+    Auto,
+}
+
+impl MaskOffset {
+    /// The refinement settings for this treatment, for masks segmented from photos
+    /// (`from_photos`) or given as mask files.
+    pub fn refine_options(self, from_photos: bool) -> RefineOptions {
+        let (sigma, keep_from) = match self {
+            Self::Off => (None, None),
+            Self::Fit => (Some(MASK_OFFSET_SIGMA_PX), None),
+            Self::Auto if from_photos => (None, None),
+            Self::Auto => (Some(MASK_OFFSET_SIGMA_PX), Some(MASK_OFFSET_KEEP_FROM_PX)),
+        };
+        RefineOptions { outline_offset_sigma_px: sigma, outline_offset_keep_from_px: keep_from, ..Default::default() }
+    }
+}
+
+/// The offset (px) from which `--mask-offset auto` takes it out, as one Gauss–Newton
+/// step from the exact-mask fit reads it ([`RefineOptions::outline_offset_keep_from_px`]).
+/// Validation seed 5 (40 two-view cases): noisy exact masks read −0.17 to +0.09 px,
+/// masks grown by a pixel +0.46 to +0.67, shrunk −0.75 to −0.41 (the full fit then
+/// finds ±0.8).
+pub const MASK_OFFSET_KEEP_FROM_PX: f64 = 0.3;
+
+/// Standard deviation (px) of the prior on the masks' outline offset.
 /// The outline's thousands of points decide the offset: 0.3, 0.5 and 1 px found the
 /// same offsets on validation seed 5 (40 two-view cases: 0.80–0.81 px on masks grown
 /// by one pixel).
@@ -417,7 +455,7 @@ pub fn fit_views(
         setting,
         regress_s,
         refine_s: t1.elapsed().as_secs_f64(),
-        outline_offset_px: options.outline_offset_sigma_px.map(|_| fit.outline_offset_px),
+        outline_offset_px: options.outline_offset_sigma_px.map(|_| (fit.outline_offset_px, fit.outline_offset_seen_px)),
         mirrored,
         warnings,
     })
@@ -826,6 +864,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     };
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
     let mut views: Vec<View> = Vec::new();
+    let mut from_photos = false;
     for (name, path, plate) in &inputs {
         let camera = rig
             .views
@@ -865,6 +904,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             }
             _ => None,
         };
+        from_photos |= is_photo;
         views.push(View { name: name.to_string(), camera, mask, photo });
     }
     let photo_views = views.iter().filter(|v| v.photo.is_some()).count();
@@ -887,10 +927,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         ));
     }
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
-    let options = RefineOptions {
-        outline_offset_sigma_px: args.fit_mask_offset.then_some(MASK_OFFSET_SIGMA_PX),
-        ..RefineOptions::default()
-    };
+    let options = args.mask_offset.refine_options(from_photos);
     let fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options)).map_err(|e| {
         if any_segmented {
             e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
@@ -914,15 +951,15 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         warnings: fit_warnings,
     } = fitted;
     warnings.extend(fit_warnings);
-    if let Some(d) = outline_offset_px.filter(|d| d.abs() >= NOTABLE_MASK_OFFSET_PX) {
+    if let Some(d) = outline_offset_px.map(|o| o.0).filter(|d| d.abs() >= NOTABLE_MASK_OFFSET_PX) {
         warnings.push(format!(
-            "the masks' outlines lie {:.2} px {} the fitted body's (--fit-mask-offset took that out of the measurements): {}",
+            "the masks' outlines lie {:.2} px {} the fitted body's (taken out of the measurements; --mask-offset off keeps them as they are): {}",
             d.abs(),
             if d > 0.0 { "outside" } else { "inside" },
             if d > 0.0 {
-                "their renderer or segmenter marks pixels the body only touches"
+                "as from a renderer that marks every pixel a triangle touches (OpenCV's fillPoly) or a segmenter that over-segments"
             } else {
-                "their renderer or segmenter leaves out pixels the body covers, or lost thin parts such as fingers (then rerun without --fit-mask-offset)"
+                "as from a segmenter that under-segments, or masks that lost thin parts such as fingers (then rerun with --mask-offset off)"
             }
         ));
     }
@@ -997,8 +1034,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "setting": setting,
         "regressed_mirrored": mirrored,
     });
-    if let Some(d) = outline_offset_px {
-        result["fit"]["mask_offset_px"] = serde_json::json!(d);
+    if let Some((kept, seen)) = outline_offset_px {
+        result["fit"]["mask_offset_px"] = serde_json::json!(kept);
+        if let Some(seen) = seen {
+            result["fit"]["mask_offset_seen_px"] = serde_json::json!(seen);
+        }
     }
     result["timing_s"] =
         serde_json::json!({ "regress": regress_s, "refine": refine_s, "total": started.elapsed().as_secs_f64() });

@@ -146,10 +146,12 @@ pub struct EvalArgs {
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1)]
     pub pyramid_levels: usize,
-    /// With --refine: fit the masks' outline offset too, as `estimate --fit-mask-offset`
-    /// does (the row's `outline_offset_px` says what it found).
-    #[arg(long, requires = "refine")]
-    pub fit_mask_offset: bool,
+    /// With --refine: how the masks' outline offset is treated, as `estimate
+    /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
+    /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
+    /// check found.
+    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto)]
+    pub mask_offset: crate::estimate_cmd::MaskOffset,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -1164,7 +1166,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 // ceiling), with --refine-perturbed whether a start 2σ off converged, and the
                 // fitted IoU per view against the true body's noise-free silhouette, and the
                 // fitted outline offset (px).
-                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>, f64);
+                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>, (f64, Option<f64>));
                 let refined: Vec<Refined> = (0..test.len())
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
@@ -1206,10 +1208,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let images = Images::new(views)?;
                         let options = RefineOptions {
                             pyramid_levels: args.pyramid_levels,
-                            outline_offset_sigma_px: args
-                                .fit_mask_offset
-                                .then_some(crate::estimate_cmd::MASK_OFFSET_SIGMA_PX),
-                            ..RefineOptions::default()
+                            ..args.mask_offset.refine_options(photo)
                         };
                         let fit = refine_best(model, &images, &starts, &options)?;
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
@@ -1259,7 +1258,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             truth_iou,
                             converged,
                             clean_iou,
-                            fit.outline_offset_px,
+                            (fit.outline_offset_px, fit.outline_offset_seen_px),
                         ))
                     })
                     .collect::<Result<_>>()?;
@@ -1275,7 +1274,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": noise.is_some(),
                     "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
-                    "photo_terms": photo && !args.no_photo_terms, "fit_mask_offset": args.fit_mask_offset,
+                    "photo_terms": photo && !args.no_photo_terms, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
@@ -1284,7 +1283,18 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 // Signed: a biased mask shows as a biased volume, which the MAE hides.
                 row["volume_signed_pct"] = stats(col(11));
                 // The outline offset the fits found (px; 0 when it is not fitted).
-                row["outline_offset_px"] = stats(refined.iter().map(|r| r.5).collect());
+                row["outline_offset_px"] = stats(refined.iter().map(|r| r.5.0).collect());
+                let seen: Vec<f64> = refined.iter().filter_map(|r| r.5.1).collect();
+                if !seen.is_empty() {
+                    let mut row_seen = stats(seen.clone());
+                    row_seen["max_abs"] = serde_json::json!(seen.iter().fold(0.0f64, |m, d| m.max(d.abs())));
+                    // Per case, in sample order.
+                    row_seen["cases"] = serde_json::json!(seen);
+                    row_seen["kept_fraction"] = serde_json::json!(
+                        refined.iter().filter(|r| r.5.0 != 0.0).count() as f64 / refined.len() as f64
+                    );
+                    row["outline_offset_seen_px"] = row_seen;
+                }
                 row["iou"] = serde_json::json!({
                     "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
                     "min": ious.iter().copied().fold(f64::INFINITY, f64::min),

@@ -154,7 +154,7 @@ fn estimated_mass(
     params: &bodyshape_synth::sample::SampleParams,
     seed: u64,
 ) -> Result<f64> {
-    use bodyshape_fit::{Images, RefineOptions, View, refine_best};
+    use bodyshape_fit::{Images, View, refine_best};
     let noise = bodyshape_synth::noise::MaskNoise::default();
     let masks = crate::learn_cmd::sample_masks(model, params, seed, Some(&noise));
     let views: Vec<View> = params
@@ -174,7 +174,9 @@ fn estimated_mass(
         joints,
         &crate::learn_cmd::ground_offset(&features),
     );
-    let fit = refine_best(model, &Images::new(views)?, &starts, &RefineOptions::default())?;
+    // As `estimate` refines mask files.
+    let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(false);
+    let fit = refine_best(model, &Images::new(views)?, &starts, &options)?;
     let p = bodyshape_synth::sample::SampleParams { beta: Some(fit.beta), ..params.clone() };
     let mesh = bodyshape_synth::sample::standard_body(model, &p).mesh;
     Ok(bodyshape_geometry::mesh::signed_volume(&mesh) * 1e3 * bodyshape_measure::DEFAULT_DENSITY_KG_PER_L)

@@ -268,16 +268,28 @@ fn train_and_eval_produce_the_table() {
         let (before, after) = (c["regression_vertex_mm"].as_f64(), c["refined_vertex_mm"].as_f64());
         assert!(before.zip(after).is_some_and(|(b, a)| a >= b), "{c}");
     }
-    // A segmenter's bias: masks grown by 2 px give a larger refined body than masks
-    // shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say which it was.
-    let refined_volume = |bias: &str| -> f64 {
-        let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--mask-bias", bias]);
+    // A segmenter's bias: taken as exact, masks grown by 2 px give a larger refined
+    // body than masks shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say
+    // which it was; by default the offset is found and taken out.
+    let refined_row = |bias: &str, offset: &str| -> serde_json::Value {
+        let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--mask-bias", bias, "--mask-offset", offset]);
         let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
         assert_eq!(row["mask_bias_px"].as_i64(), bias.parse::<i64>().ok(), "{row}");
-        row["volume_signed_pct"]["mean"].as_f64().expect("signed volume")
+        assert_eq!(row["mask_offset"].as_str(), Some(offset), "{row}");
+        row
     };
-    let (grown, shrunk) = (refined_volume("2"), refined_volume("-2"));
-    assert!(grown > shrunk + 10.0, "volume {grown:+.1}% from grown masks, {shrunk:+.1}% from shrunk ones");
+    let volume = |row: &serde_json::Value| row["volume_signed_pct"]["mean"].as_f64().expect("signed volume");
+    let offset = |row: &serde_json::Value| row["outline_offset_px"]["mean"].as_f64().expect("offset");
+    let (grown, shrunk) = (refined_row("2", "off"), refined_row("-2", "off"));
+    let (g, s) = (volume(&grown), volume(&shrunk));
+    assert!(g > s + 10.0, "volume {g:+.1}% from grown masks, {s:+.1}% from shrunk ones");
+    let (grown, shrunk) = (refined_row("2", "auto"), refined_row("-2", "auto"));
+    assert!(offset(&grown) > 1.0 && offset(&shrunk) < -1.0, "offsets {} and {} px", offset(&grown), offset(&shrunk));
+    let (ga, sa) = (volume(&grown), volume(&shrunk));
+    assert!(
+        (ga - sa).abs() < 0.5 * (g - s),
+        "with the offset taken out {ga:+.1}% and {sa:+.1}%, as exact {g:+.1}% and {s:+.1}%"
+    );
     for (extra, needle) in [
         (&["--clean", "--mask-bias", "1"][..], "--clean"),
         (&["--mask-noise", "9"][..], "--mask-noise"),

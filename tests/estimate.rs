@@ -69,8 +69,10 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     };
     let dh = (result["height_m"].as_f64().expect("h") - truth["height_m"].as_f64().expect("h")).abs();
     assert!(dh < 0.01, "height off by {dh} m");
-    // `volume_per_mask_pixel_l` says what a segmentation one pixel too large costs:
-    // the demo's masks grown by one pixel (4-neighbours) move the volume by about that.
+    // `volume_per_mask_pixel_l` says what a segmentation one pixel too large costs
+    // taken as exact: the demo's masks grown by one pixel (4-neighbours) move the
+    // volume by about that with `--mask-offset off` (by default the offset is taken
+    // out: `estimate_takes_out_the_offset_of_grown_masks`).
     let per_pixel = result["volume_per_mask_pixel_l"].as_f64().expect("volume_per_mask_pixel_l");
     let grown = dir.join("grown");
     std::fs::create_dir_all(&grown).expect("scratch");
@@ -89,7 +91,8 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
             if near { 255 } else { 0 }
         });
     }
-    let grown_result = estimate_masks(&grown, &demo.join("cameras.json"), &grown.join("estimate"));
+    let (grown_result, _) =
+        estimate_masks_with(&grown, &demo.join("cameras.json"), &grown.join("estimate"), &["--mask-offset", "off"]);
     let dv = grown_result["volume_l"].as_f64().expect("volume") - result["volume_l"].as_f64().expect("volume");
     assert!(
         dv > 0.6 * per_pixel && dv < 1.2 * per_pixel,
@@ -503,10 +506,11 @@ fn estimate_masks_with(dir: &Path, cameras: &Path, out: &Path, extra: &[&str]) -
 
 /// Masks whose outline lies a pixel outside the body's (grown by one pixel, as a
 /// renderer that fills every pixel a triangle touches, or an over-segmenting
-/// segmenter, makes them) enlarge the estimate by ~8% of its volume; with
-/// `--fit-mask-offset` the offset is fitted and taken out.
+/// segmenter, makes them) enlarge the estimate by ~8% of its volume unless the
+/// offset is taken out: by default (`--mask-offset auto`) it is checked for and taken
+/// out from 0.5 px, `fit` fits it throughout, `off` takes the masks as exact.
 #[test]
-fn estimate_fits_the_offset_of_grown_masks() {
+fn estimate_takes_out_the_offset_of_grown_masks() {
     let dir = scratch("mask-offset");
     let data = dir.join("data");
     let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&data)]);
@@ -531,20 +535,31 @@ fn estimate_fits_the_offset_of_grown_masks() {
     let volume = |r: &serde_json::Value| {
         r["volume_l"].as_f64().expect("volume") / truth["measurements"]["volume_l"].as_f64().expect("volume") - 1.0
     };
-    let plain = estimate_masks(&grown, &cameras, &dir.join("plain"));
-    let (fitted, warnings) = estimate_masks_with(&grown, &cameras, &dir.join("fitted"), &["--fit-mask-offset"]);
-    let offset = fitted["fit"]["mask_offset_px"].as_f64().expect("mask_offset_px");
+    let offset = |r: &serde_json::Value| r["fit"]["mask_offset_px"].as_f64().expect("mask_offset_px");
+    let (plain, _) = estimate_masks_with(&grown, &cameras, &dir.join("plain"), &["--mask-offset", "off"]);
+    let (auto, warnings) = estimate_masks_with(&grown, &cameras, &dir.join("auto"), &[]);
+    let (fitted, _) = estimate_masks_with(&grown, &cameras, &dir.join("fitted"), &["--mask-offset", "fit"]);
     eprintln!(
-        "grown masks: volume {:+.2}%, with the offset ({offset:.2} px) {:+.2}%",
+        "grown masks: volume {:+.2}%; offset checked ({:.2} px) {:+.2}%, fitted ({:.2} px) {:+.2}%",
         volume(&plain) * 100.0,
+        offset(&auto),
+        volume(&auto) * 100.0,
+        offset(&fitted),
         volume(&fitted) * 100.0
     );
     assert!(volume(&plain) > 0.04, "grown masks, volume {:+.3}", volume(&plain));
+    assert!(plain["fit"].get("mask_offset_px").is_none(), "masks taken as exact");
     // A 4-neighbour dilation moves an outline 0.7–1 px, not evenly: some is left.
-    assert!(volume(&fitted).abs() < 0.3 * volume(&plain), "with the offset, volume {:+.3}", volume(&fitted));
-    assert!((0.5..1.1).contains(&offset), "offset {offset} px");
+    for (how, r) in [("checked", &auto), ("fitted", &fitted)] {
+        assert!(volume(r).abs() < 0.3 * volume(&plain), "offset {how}: volume {:+.3}", volume(r));
+        assert!((0.5..1.1).contains(&offset(r)), "offset {how}: {} px", offset(r));
+    }
     assert!(warnings.contains("px outside the fitted body's"), "{warnings}");
-    assert!(plain["fit"].get("mask_offset_px").is_none(), "no offset unless asked for");
+    // The exact masks: checked, and taken as they are.
+    let exact = estimate_masks(&sample, &cameras, &dir.join("exact"));
+    assert_eq!(offset(&exact), 0.0, "no offset taken out of exact masks");
+    let seen = exact["fit"]["mask_offset_seen_px"].as_f64().expect("mask_offset_seen_px");
+    assert!(seen.abs() < 0.2, "exact masks read an offset of {seen} px");
 }
 
 /// `estimate` on a synth sample's two masks seen by `cameras`, into `out`: its

@@ -142,6 +142,21 @@ fn the_outline_offset_is_fitted_and_its_gradient_is_right() {
     // On the true masks the fitted offset stays near zero.
     let exact = refine(model, &clean, &beta, &pose, &with_offset).expect("refines");
     assert!(exact.outline_offset_px.abs() < 0.1, "offset on exact masks {} px", exact.outline_offset_px);
+    // Checked for after a fit to the masks as exact: read on the grown masks and
+    // fitted again with it; not taken out of the true masks.
+    let checked = RefineOptions { outline_offset_keep_from_px: Some(0.3), ..with_offset };
+    let on_grown = refine(model, &grown, &beta, &pose, &checked).expect("refines");
+    let on_exact = refine(model, &clean, &beta, &pose, &checked).expect("refines");
+    let read = |f: &bodyshape_fit::Fit| f.outline_offset_seen_px.expect("checked");
+    eprintln!("checked: grown masks read {:.3} px, exact {:.3} px", read(&on_grown), read(&on_exact));
+    assert!(
+        read(&on_grown) > 0.4 && (0.6..1.1).contains(&on_grown.outline_offset_px),
+        "read {} px, fitted {} px",
+        read(&on_grown),
+        on_grown.outline_offset_px
+    );
+    assert!(read(&on_exact).abs() < 0.15 && on_exact.outline_offset_px == 0.0, "{}", read(&on_exact));
+    assert!((mean_vertex_error(&on_grown.mesh.vertices_f64(), &world) - after).abs() < 1e-4, "as fitted throughout");
 }
 
 /// The analytic gradient at θ against central differences of the energy, for the

@@ -146,6 +146,12 @@ pub struct RefineOptions {
     /// trunk, which no body's shape does, so the fit can tell the offset from fat.
     /// Held in the placement phase and on coarser pyramid levels.
     pub outline_offset_sigma_px: Option<f64>,
+    /// With `outline_offset_sigma_px`: fit the masks as exact first, then read δ by
+    /// one Gauss–Newton step from that answer (every parameter free), and only where
+    /// |δ| reaches this (px) fit again with δ in every phase; None: δ is fitted in
+    /// every phase. Exact masks then cost one step (noisy ones read |δ| < 0.2 px),
+    /// masks biased by a pixel are still corrected.
+    pub outline_offset_keep_from_px: Option<f64>,
 }
 
 impl Default for RefineOptions {
@@ -177,6 +183,7 @@ impl Default for RefineOptions {
             photo_patience: 1,
             photo_relinearise_rad: 1f64.to_radians(),
             outline_offset_sigma_px: None,
+            outline_offset_keep_from_px: None,
         }
     }
 }
@@ -368,6 +375,9 @@ pub struct Fit {
     /// [`RefineOptions::outline_offset_sigma_px`]): how far the masks' outlines lie
     /// outside the fitted body's.
     pub outline_offset_px: f64,
+    /// With [`RefineOptions::outline_offset_keep_from_px`], the offset the check
+    /// read, kept or not.
+    pub outline_offset_seen_px: Option<f64>,
     /// Laplace approximation of β's uncertainty: the β block of the inverse
     /// Gauss–Newton Hessian at the fit `[K × K]` row-major (empty if singular).
     pub beta_covariance: Vec<f64>,
@@ -966,6 +976,20 @@ impl<'a> Problem<'a> {
         (h, g)
     }
 
+    /// The outline offset (px) one Gauss–Newton step from θ (fixed correspondences)
+    /// moves to, every other parameter free to follow: the offset the images ask
+    /// for at a fit made with the masks taken as exact. 0 when the system is singular.
+    fn offset_step(&self, theta: &[f64], corr: &[Correspondences]) -> f64 {
+        let mut theta = theta.to_vec();
+        theta.resize(self.offset_index() + 1, 0.0);
+        let (mut h, g) = self.normal_equations(&theta, corr);
+        for c in 0..h.nrows() {
+            // Parameters that nothing constrains (joints held fixed) stay put.
+            h[(c, c)] += 1e-9 + if h[(c, c)] == 0.0 { 1.0 } else { 0.0 };
+        }
+        h.cholesky().map_or(0.0, |chol| theta[self.offset_index()] - chol.solve(&g)[self.offset_index()])
+    }
+
     /// One damped Gauss–Newton step from θ for fixed correspondences: the best of a
     /// few damping factors, or None when none lowers the energy.
     fn step(&self, theta: &[f64], corr: &[Correspondences], energy: f64) -> Option<(Vec<f64>, f64)> {
@@ -1236,6 +1260,16 @@ pub fn refine(
     // answer) join last. Each phase runs until it converges.
     let photo =
         images.views.iter().any(|v| v.photo.is_some()) && (options.edge_weight > 0.0 || options.shading_weight > 0.0);
+    // With a threshold for keeping the offset, the phases take the masks as exact and
+    // a last phase fits the offset from their answer.
+    let exact_masks;
+    let (options, offset_check) = match (options.outline_offset_sigma_px, options.outline_offset_keep_from_px) {
+        (Some(_), Some(keep_from)) => {
+            exact_masks = RefineOptions { outline_offset_sigma_px: None, ..options.clone() };
+            (&exact_masks, Some((options, keep_from)))
+        }
+        _ => (options, None),
+    };
     let silhouettes = RefineOptions { edge_weight: 0.0, shading_weight: 0.0, ..options.clone() };
     let mut pyramid: Vec<(Images, f64)> = Vec::new();
     for level in 1..options.pyramid_levels.max(1) {
@@ -1281,7 +1315,7 @@ pub fn refine(
     } else {
         options.clone()
     };
-    phases.push((images, last));
+    phases.push((images, last.clone()));
     let mut iterations = 0;
     let mut state = (body, theta, pose_change);
     let mut corr = Vec::new();
@@ -1290,6 +1324,24 @@ pub fn refine(
         iterations += steps;
         state = (b, t, p);
         corr = c;
+    }
+    let mut outline_offset_seen_px = None;
+    if let Some((with_offset, keep_from)) = offset_check {
+        // One Gauss–Newton step from the answer with the offset free reads it (with
+        // the shape, pose and placement free to follow); where it is large enough to
+        // keep, the whole fit runs again with it.
+        let check = RefineOptions { outline_offset_sigma_px: with_offset.outline_offset_sigma_px, ..last.clone() };
+        let (body, theta, pose_change) = &state;
+        let problem = fitting.problem(body, images, pose_change, &check)?;
+        let seen = problem.offset_step(theta, &corr);
+        outline_offset_seen_px = Some(seen);
+        if seen.abs() >= keep_from {
+            let throughout = RefineOptions { outline_offset_keep_from_px: None, ..with_offset.clone() };
+            let mut fit = refine(model, images, beta, pose, &throughout)?;
+            fit.iterations += iterations;
+            fit.outline_offset_seen_px = outline_offset_seen_px;
+            return Ok(fit);
+        }
     }
     let images = phases.last().map_or(images, |p| p.0);
     let (body, theta, pose_change) = state;
@@ -1329,6 +1381,7 @@ pub fn refine(
         iou,
         iterations,
         outline_offset_px: offset,
+        outline_offset_seen_px,
         beta_covariance,
     })
 }
