@@ -263,8 +263,9 @@ pub const MASK_OFFSET_KEEP_FROM_PX: f64 = 0.3;
 /// by one pixel).
 pub const MASK_OFFSET_SIGMA_PX: f64 = 1.0;
 
-/// A fitted outline offset from which `estimate` says what it means (px): noisy
-/// unbiased masks fit within ±0.1 px (validation seed 5).
+/// An outline offset taken out from which `estimate` says what it means (px): with
+/// `--mask-offset fit` noisy exact masks fit within ±0.1 px (validation seed 5);
+/// `auto` takes out none under [`MASK_OFFSET_KEEP_FROM_PX`].
 const NOTABLE_MASK_OFFSET_PX: f64 = 0.2;
 
 /// The views the regressors read, each named as the trained view it stands for

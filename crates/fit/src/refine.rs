@@ -1261,7 +1261,7 @@ pub fn refine(
     let photo =
         images.views.iter().any(|v| v.photo.is_some()) && (options.edge_weight > 0.0 || options.shading_weight > 0.0);
     // With a threshold for keeping the offset, the phases take the masks as exact and
-    // a last phase fits the offset from their answer.
+    // a Gauss–Newton step from their answer reads the offset (below).
     let exact_masks;
     let (options, offset_check) = match (options.outline_offset_sigma_px, options.outline_offset_keep_from_px) {
         (Some(_), Some(keep_from)) => {
