@@ -31,6 +31,23 @@ fn write_mask(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) {
     img.save(path).expect("png");
 }
 
+/// `from`'s mask_front.png and mask_side.png grown by one pixel (4-neighbours, which
+/// moves an outline 0.7–1 px), written under the same names into `to` (created).
+fn write_grown_masks(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("scratch");
+    for view in ["front", "side"] {
+        let name = format!("mask_{view}.png");
+        let mask = image::open(from.join(&name)).expect("mask").to_luma8();
+        let body =
+            |x: i64, y: i64| x >= 0 && y >= 0 && mask.get_pixel_checked(x as u32, y as u32).is_some_and(|p| p[0] > 127);
+        write_mask(&to.join(&name), mask.width(), mask.height(), |x, y| {
+            let (x, y) = (x as i64, y as i64);
+            let near = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(dx, dy)| body(x + dx, y + dy));
+            if near { 255 } else { 0 }
+        });
+    }
+}
+
 #[test]
 fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     let dir = scratch("estimate");
@@ -75,22 +92,7 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     // out: `estimate_takes_out_the_offset_of_grown_masks`).
     let per_pixel = result["volume_per_mask_pixel_l"].as_f64().expect("volume_per_mask_pixel_l");
     let grown = dir.join("grown");
-    std::fs::create_dir_all(&grown).expect("scratch");
-    for view in ["front", "side"] {
-        let m = image::open(demo.join(format!("mask_{view}.png"))).expect("mask").to_luma8();
-        let body = |i: i64, j: i64| {
-            i >= 0
-                && j >= 0
-                && i < m.width() as i64
-                && j < m.height() as i64
-                && m.get_pixel(i as u32, j as u32)[0] > 127
-        };
-        write_mask(&grown.join(format!("mask_{view}.png")), m.width(), m.height(), |i, j| {
-            let (i, j) = (i as i64, j as i64);
-            let near = body(i, j) || body(i - 1, j) || body(i + 1, j) || body(i, j - 1) || body(i, j + 1);
-            if near { 255 } else { 0 }
-        });
-    }
+    write_grown_masks(&demo, &grown);
     let (grown_result, _) =
         estimate_masks_with(&grown, &demo.join("cameras.json"), &grown.join("estimate"), &["--mask-offset", "off"]);
     let dv = grown_result["volume_l"].as_f64().expect("volume") - result["volume_l"].as_f64().expect("volume");
@@ -516,19 +518,7 @@ fn estimate_takes_out_the_offset_of_grown_masks() {
     let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--out", s(&data)]);
     assert!(o.status.success(), "{}", stderr(&o));
     let (sample, grown) = (data.join("000000"), dir.join("grown"));
-    std::fs::create_dir_all(&grown).expect("dir");
-    for view in ["front", "side"] {
-        let name = format!("mask_{view}.png");
-        let mask = image::open(sample.join(&name)).expect("mask").to_luma8();
-        let body =
-            |x: i64, y: i64| x >= 0 && y >= 0 && mask.get_pixel_checked(x as u32, y as u32).is_some_and(|p| p[0] > 127);
-        let dilated = image::GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
-            let (x, y) = (x as i64, y as i64);
-            let near = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(dx, dy)| body(x + dx, y + dy));
-            image::Luma([if near { 255 } else { 0 }])
-        });
-        dilated.save(grown.join(&name)).expect("write");
-    }
+    write_grown_masks(&sample, &grown);
     let cameras = sample.join("cameras.json");
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("readable")).expect("json");
