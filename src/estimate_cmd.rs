@@ -71,7 +71,7 @@ pub struct EstimateArgs {
     /// masks alone. Off by default: the shading term assumes one skin albedo under
     /// one directional light, which clothes and real lighting break; it is measured
     /// on synthetic photos only (README).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "no_refine")]
     pub photo_terms: bool,
     /// Write the result even when the fitted body matches a mask with IoU under 0.8
     /// (refused by default: the measurements would be wrong).
@@ -84,7 +84,7 @@ pub struct EstimateArgs {
     /// the measurements where it reads 0.3 px or more (mask files only: masks segmented
     /// here from photos are taken as exact); `fit` fits it with the body throughout;
     /// `off` takes the masks as exact. Written as `fit.mask_offset_px`.
-    #[arg(long, value_enum, default_value_t = MaskOffset::Auto)]
+    #[arg(long, value_enum, default_value_t = MaskOffset::Auto, conflicts_with = "no_refine")]
     pub mask_offset: MaskOffset,
     #[command(flatten)]
     pub models: ModelFiles,
@@ -231,8 +231,8 @@ pub enum MaskOffset {
     /// The offset is fitted with the body in every phase.
     Fit,
     /// The masks are fitted as exact, then the offset from that answer, kept where it
-    /// reaches [`MASK_OFFSET_KEEP_FROM_PX`]; masks segmented from photos here are
-    /// taken as exact (the segmentation loses fingers, which reads as an offset).
+    /// reads 0.3 px or more; masks segmented from photos
+    /// here are taken as exact (the segmentation loses fingers, which reads as an offset).
     Auto,
 }
 

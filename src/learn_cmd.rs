@@ -133,24 +133,24 @@ pub struct EvalArgs {
     pub refine: bool,
     /// With --refine, also start each case's refinement from a β 2σ (Mahalanobis)
     /// off the truth and report the fraction that ends within 5 mm vertex error.
-    #[arg(long)]
+    #[arg(long, requires = "refine")]
     pub refine_perturbed: bool,
     /// With --input photo and --refine: fit the photos through their masks only,
     /// without the edge and shading terms.
-    #[arg(long)]
+    #[arg(long, requires = "refine")]
     pub no_photo_terms: bool,
     /// With --input photo: light each sample by a random light and skin tone
     /// (`synth::sample::lighting`) instead of the default light.
     #[arg(long)]
     pub random_lighting: bool,
     /// With --refine: levels of the image pyramid (1: full resolution only).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
     /// With --refine: how the masks' outline offset is treated, as `estimate
     /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
     /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
     /// check found.
-    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto)]
+    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, requires = "refine")]
     pub mask_offset: crate::estimate_cmd::MaskOffset,
     #[arg(long)]
     pub json: bool,

@@ -92,6 +92,34 @@ fn body_rejects_bad_parameters_without_output() {
 }
 
 #[test]
+fn options_that_need_refinement_are_refused_without_it() {
+    let dir = scratch("norefine");
+    let out = dir.join("out");
+    let o = out.to_str().expect("utf8");
+    for extra in [["--mask-offset", "fit"], ["--photo-terms", "--allow-poor-fit"]] {
+        let mut args = vec!["estimate", "--front", "front.png", "--out", o, "--no-refine"];
+        args.extend(extra);
+        assert_usage_error(&bodyshape(&args), &["--no-refine", extra[0]]);
+        assert!(!out.exists(), "output written for {extra:?}");
+    }
+    for flag in [&["--mask-offset", "off"][..], &["--refine-perturbed"], &["--pyramid-levels", "2"]] {
+        let mut args = vec!["eval", "--n", "1"];
+        args.extend(flag);
+        assert_usage_error(&bodyshape(&args), &["--refine"]);
+    }
+}
+
+/// A command-line usage error: exit 2, `error:` first, naming every needle.
+fn assert_usage_error(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "exit code for: {err}");
+    assert!(err.starts_with("error:"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "'{n}' missing from: {err}");
+    }
+}
+
+#[test]
 fn measure_rejects_bad_meshes_naming_the_file() {
     let dir = scratch("badmesh");
     let write = |name: &str, text: &str| {

@@ -102,7 +102,8 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     );
 
     // Masks in the other common encodings read as the same masks: 0/1 values (with a
-    // warning) and an alpha channel over white (transparency is background).
+    // warning), an alpha channel over white (transparency is background) and a
+    // segmenter's cut-out (colours inside the person, read by its alpha, with a warning).
     let regress_only = |front: &Path, side: &Path, out: &Path| {
         let cams = demo.join("cameras.json");
         let o = bodyshape(&[
@@ -133,8 +134,14 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
         let alpha =
             image::RgbaImage::from_fn(m.width(), m.height(), |i, j| image::Rgba([255, 255, 255, m.get_pixel(i, j)[0]]));
         alpha.save(encoded.join(format!("alpha_{view}.png"))).expect("png");
+        let cut_out = image::RgbaImage::from_fn(m.width(), m.height(), |i, j| {
+            let body = m.get_pixel(i, j)[0] > 127;
+            let colour = [(60 + (i + 3 * j) % 120) as u8, (40 + (2 * i + j) % 90) as u8, 90];
+            if body { image::Rgba([colour[0], colour[1], colour[2], 255]) } else { image::Rgba([0, 0, 0, 0]) }
+        });
+        cut_out.save(encoded.join(format!("cut_{view}.png"))).expect("png");
     }
-    for kind in ["01", "alpha"] {
+    for kind in ["01", "alpha", "cut"] {
         let out = encoded.join(format!("out_{kind}"));
         let r =
             regress_only(&encoded.join(format!("{kind}_front.png")), &encoded.join(format!("{kind}_side.png")), &out);
@@ -144,8 +151,8 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
             .as_array()
             .expect("warnings")
             .iter()
-            .any(|w| w.as_str().is_some_and(|w| w.contains("0/1 mask")));
-        assert_eq!(warned, kind == "01", "{kind}: {}", r["warnings"]);
+            .any(|w| w.as_str().is_some_and(|w| w.contains("0/1 mask") || w.contains("alpha channel was read")));
+        assert_eq!(warned, kind != "alpha", "{kind}: {}", r["warnings"]);
     }
 
     let (front, side, cams) = (demo.join("mask_front.png"), demo.join("mask_side.png"), demo.join("cameras.json"));

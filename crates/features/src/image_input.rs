@@ -49,8 +49,12 @@ pub enum MaskReading {
     /// Luminance, as CONVENTIONS.md says (> 127 is body).
     Luminance,
     /// Luminance times alpha: an image with transparency composited over black, so
-    /// a white-on-transparent mask and an alpha-only mask both read as body.
+    /// a white-on-transparent mask reads as body.
     Alpha,
+    /// The alpha channel alone (> 127 is body): an image with transparency whose
+    /// colours are not a mask — a segmenter's cut-out (the photo's colours inside the
+    /// person), or black under an alpha-only mask.
+    AlphaChannel,
     /// Every pixel 0 or 1: read as 0 and 255 (1 is body), the other common
     /// convention.
     ZeroOne,
@@ -63,20 +67,54 @@ impl MaskReading {
             MaskReading::ZeroOne => {
                 Some("its pixels are all 0 or 1: read as a 0/1 mask, 1 being body (masks are > 127 for body)")
             }
+            MaskReading::AlphaChannel => Some(
+                "it has transparency and its colours are not a mask (a cut-out?): its alpha channel was read as the mask, > 127 being body",
+            ),
             MaskReading::Luminance | MaskReading::Alpha => None,
         }
     }
 }
 
+/// Fraction of `levels` in 32..224, neither clearly dark nor clearly light (the
+/// measure of [`crate::contour::body_mask`]'s photo check).
+fn grey_fraction<'a>(levels: impl Iterator<Item = &'a u8>) -> f64 {
+    let (mut grey, mut all) = (0usize, 0usize);
+    for &g in levels {
+        grey += usize::from((32..224).contains(&g));
+        all += 1;
+    }
+    grey as f64 / all.max(1) as f64
+}
+
+/// The grey levels of an image with transparency (`la`: luminance, alpha): composited
+/// over black ([`MaskReading::Alpha`]) when its opaque part is itself a mask (dark
+/// and light only) that shows a body, else its alpha channel alone
+/// ([`MaskReading::AlphaChannel`]) when that is a mask of a person (0 and 255 only,
+/// not nearly the whole image); a photo with an alpha channel stays composited.
+fn transparent_mask_grey(la: &image::GrayAlphaImage) -> (Vec<u8>, MaskReading) {
+    let composite: Vec<u8> = la.pixels().map(|p| ((p.0[0] as u32 * p.0[1] as u32 + 127) / 255) as u8).collect();
+    let alpha: Vec<u8> = la.pixels().map(|p| p.0[1]).collect();
+    let opaque_lum: Vec<u8> = la.pixels().filter(|p| p.0[1] > 127).map(|p| p.0[0]).collect();
+    let colours_are_a_mask =
+        grey_fraction(opaque_lum.iter()) <= crate::contour::GREY_FRACTION_MAX && composite.iter().any(|&g| g > 127);
+    let alpha_is_a_mask = grey_fraction(alpha.iter()) <= crate::contour::GREY_FRACTION_MAX
+        && (opaque_lum.len() as f64) < crate::contour::BODY_FRACTION_MAX * alpha.len() as f64;
+    if colours_are_a_mask || !alpha_is_a_mask {
+        (composite, MaskReading::Alpha)
+    } else {
+        (alpha, MaskReading::AlphaChannel)
+    }
+}
+
 /// A mask picture's grey levels, `width × height` row-major, one byte a pixel (> 127 is
-/// body): luminance; composited over black by its alpha where it has transparency;
+/// body): luminance; where it has transparency, composited over black or, when its
+/// colours are not a mask (a cut-out), its alpha channel ([`transparent_mask_grey`]);
 /// and scaled by 255 when every pixel is 0 or 1.
 pub fn mask_grey(img: &image::DynamicImage) -> (Vec<u8>, MaskReading) {
     let (mut grey, mut reading) = if img.color().has_alpha() {
         let la = img.to_luma_alpha8();
         if la.pixels().any(|p| p.0[1] < 255) {
-            let grey = la.pixels().map(|p| ((p.0[0] as u32 * p.0[1] as u32 + 127) / 255) as u8).collect();
-            (grey, MaskReading::Alpha)
+            transparent_mask_grey(&la)
         } else {
             (la.pixels().map(|p| p.0[0]).collect(), MaskReading::Luminance)
         }
@@ -141,6 +179,50 @@ mod tests {
         assert_eq!(reading, MaskReading::ZeroOne);
         assert_eq!(grey.iter().filter(|&&g| g == 255).count(), 4);
         assert!(reading.note().is_some());
+        let empty = image::GrayImage::new(4, 4);
+        assert_eq!(mask_grey(&image::DynamicImage::ImageLuma8(empty)).1, MaskReading::Luminance);
+    }
+
+    #[test]
+    fn cut_outs_and_alpha_only_masks_read_by_their_alpha() {
+        let body = |i: u32, j: u32| (6..14).contains(&i) && (4..16).contains(&j);
+        let alpha = |i: u32, j: u32| if body(i, j) { 255 } else { 0 };
+        let reads_the_body = |grey: &[u8]| {
+            grey.chunks(20)
+                .enumerate()
+                .all(|(j, row)| row.iter().enumerate().all(|(i, &g)| (g > 127) == body(i as u32, j as u32)))
+        };
+        // A segmenter's cut-out: the photo's colours (mid greys) inside the person.
+        let cut_out = image::RgbaImage::from_fn(20, 20, |i, j| {
+            let v = (40 + 8 * i + 2 * j) as u8;
+            image::Rgba([v, v / 2, v, alpha(i, j)])
+        });
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(cut_out));
+        assert_eq!(reading, MaskReading::AlphaChannel);
+        assert!(reads_the_body(&grey));
+        assert!(reading.note().is_some_and(|n| n.contains("alpha channel")));
+        // Black everywhere, the body in alpha alone.
+        let black = image::RgbaImage::from_fn(20, 20, |i, j| image::Rgba([0, 0, 0, alpha(i, j)]));
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(black));
+        assert_eq!(reading, MaskReading::AlphaChannel);
+        assert!(reads_the_body(&grey));
+        // A white body on opaque black inside a transparent frame: the colours are the
+        // mask, not the alpha (which would take the black too).
+        let framed = image::RgbaImage::from_fn(20, 20, |i, j| {
+            let v = if body(i, j) { 255 } else { 0 };
+            image::Rgba([v, v, v, if (2..18).contains(&i) && (2..18).contains(&j) { 255 } else { 0 }])
+        });
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(framed));
+        assert_eq!(reading, MaskReading::Alpha);
+        assert!(reads_the_body(&grey));
+        // A photo whose alpha is opaque but for a corner stays a photo (composited).
+        let photo = image::RgbaImage::from_fn(20, 20, |i, j| {
+            let v = (40 + 8 * i + 2 * j) as u8;
+            image::Rgba([v, v, v, if i + j == 0 { 0 } else { 255 }])
+        });
+        let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(photo));
+        assert_eq!(reading, MaskReading::Alpha);
+        assert!(grey_fraction(grey.iter()) > crate::contour::GREY_FRACTION_MAX);
         let empty = image::GrayImage::new(4, 4);
         assert_eq!(mask_grey(&image::DynamicImage::ImageLuma8(empty)).1, MaskReading::Luminance);
     }
