@@ -107,7 +107,7 @@ pub struct EvalArgs {
     pub camera_jitter_range: String,
     /// Camera file (CONVENTIONS.md) to render the held-out samples with instead of the
     /// default rig; it must name the regressors' views. A rig whose side camera stands
-    /// at −x is refused here (`estimate` reads it mirrored).
+    /// at −x is regressed from its mirror image, as `estimate` does.
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// How far the held-out bodies' upper arms are raised from the body (°; one angle
@@ -283,6 +283,11 @@ pub struct Example {
     pub ground: Vector3<f64>,
     /// Seconds spent extracting the features.
     pub feature_seconds: f64,
+    /// True when the rig sees the mirror image of the training rig ([`seen_mirrored`]):
+    /// the features (and `ground`) are then of the mirrored views — cameras
+    /// [`bodyshape_synth::Camera::mirrored`], masks flipped — as `estimate` reads them,
+    /// and a regression from them is mirrored back ([`mirrored_targets`]).
+    pub mirrored: bool,
 }
 
 /// What a dataset shows the estimate: rendered masks, or photos (segmented
@@ -337,8 +342,25 @@ fn dataset(
         })
         .map(|(params, masks)| -> Result<Option<Example>> {
             let started = std::time::Instant::now();
-            let views: Vec<(&bodyshape_synth::Camera, &[u8])> =
-                params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect();
+            let mirrored = seen_mirrored(&rig_directions(&params.rig));
+            let mirror_views: Vec<(bodyshape_synth::Camera, Vec<u8>)> = if mirrored {
+                params
+                    .rig
+                    .views
+                    .iter()
+                    .zip(&masks)
+                    .map(|((_, c), m)| {
+                        (c.mirrored(), bodyshape_synth::camera::mirror_image_columns(m, c.width as usize))
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let views: Vec<(&bodyshape_synth::Camera, &[u8])> = if mirrored {
+                mirror_views.iter().map(|(c, m)| (c, m.as_slice())).collect()
+            } else {
+                params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect()
+            };
             let f = match mask_features(&views) {
                 Ok(f) => f,
                 // An automatic segmentation that kept a wrong region (the legs lost
@@ -352,7 +374,7 @@ fn dataset(
             let feature_seconds = started.elapsed().as_secs_f64();
             progress.inc(1);
             let ground = ground_offset(&f);
-            Ok(Some(Example { params, features: f.values, ground, feature_seconds }))
+            Ok(Some(Example { params, features: f.values, ground, feature_seconds, mirrored }))
         })
         .filter_map(Result::transpose)
         .collect::<Result<Vec<_>>>();
@@ -490,9 +512,19 @@ fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
     Ok(sample::CameraJitter { distance_m: d, height_m: h, tilt_deg: t })
 }
 
+/// Horizontal unit directions (world) from the origin toward each view's camera of
+/// `rig` (views whose camera stands on the vertical through the origin left out).
+fn rig_directions(rig: &Rig) -> Vec<(String, Vector3<f64>)> {
+    rig.views
+        .iter()
+        .filter_map(|(n, c)| Vector3::new(c.position.x, 0.0, c.position.z).try_normalize(1e-9).map(|d| (n.clone(), d)))
+        .collect()
+}
+
 /// The held-out rig of `eval --cameras`: the camera file at `path`, which must name
-/// every view of the regressors in `set` and see the body as the training rig does
-/// (not mirrored, [`seen_mirrored`]; directions toward each camera from the origin).
+/// every view of the regressors in `set`. A rig that sees the mirror image of the
+/// training rig ([`seen_mirrored`]: the side camera at −x) is regressed mirrored, as
+/// `estimate` does, which is said on stderr.
 fn eval_rig(path: &Path, set: &[SetEntry]) -> Result<Rig> {
     let text = crate::cli::read_json_text(path)?;
     let rig = Rig::from_json_str(&text).with_context(|| format!("{}", path.display()))?;
@@ -505,14 +537,9 @@ fn eval_rig(path: &Path, set: &[SetEntry]) -> Result<Rig> {
             );
         }
     }
-    let directions: Vec<(String, Vector3<f64>)> = rig
-        .views
-        .iter()
-        .filter_map(|(n, c)| Vector3::new(c.position.x, 0.0, c.position.z).try_normalize(1e-9).map(|d| (n.clone(), d)))
-        .collect();
-    if seen_mirrored(&directions) {
-        bail!(
-            "{}: its side camera stands on the body's right (−x), where the regressors were trained with the left side in view; `estimate` reads such a rig mirrored, `eval` does not yet",
+    if seen_mirrored(&rig_directions(&rig)) {
+        eprintln!(
+            "{}: its side camera stands on the body's right (−x), where the regressors were trained with the left side in view: regressed from the mirror image (cameras mirrored, masks flipped, the answers mirrored back) and refined as photographed, as `estimate` does",
             path.display()
         );
     }
@@ -606,13 +633,28 @@ pub fn regression_starts(
     let features = features_of(&mirror_views).with_context(|| format!("features of the mirrored {label} mask"))?;
     let starts = regress(&mirror_views, &features)
         .into_iter()
-        .map(|(beta, pose)| {
-            let rest_root = model.body(&beta, &Pose::rest(joints)).joints[0];
-            let pose = pose.mirrored(&model.body.skeleton, rest_root).map_err(anyhow::Error::msg)?;
-            Ok((beta, pose))
-        })
+        .map(|start| mirrored_start(model, start))
         .collect::<Result<_>>()?;
     Ok(Regressed { starts, mirrored, off_rig })
+}
+
+/// A start `(β [K], pose)` regressed from mirrored views, mirrored back: β kept (the
+/// shape space is left-right symmetric), the pose [`Pose::mirrored`] about β's rest root.
+pub fn mirrored_start(model: &ScapeModel, (beta, pose): (Vec<f64>, Pose)) -> Result<(Vec<f64>, Pose)> {
+    let rest_root = model.body(&beta, &Pose::rest(model.body.skeleton.len())).joints[0];
+    let pose = pose.mirrored(&model.body.skeleton, rest_root).map_err(anyhow::Error::msg)?;
+    Ok((beta, pose))
+}
+
+/// A [`targets`] vector (absolute, `[K + 3J + 3]`) regressed from mirrored views,
+/// mirrored back ([`mirrored_start`]).
+pub fn mirrored_targets(model: &ScapeModel, t: &[f64]) -> Result<Vec<f64>> {
+    let (k, joints) = (model.components(), model.body.skeleton.len());
+    let (beta, pose) = mirrored_start(model, split_targets(t, k, joints))?;
+    let mut out = beta;
+    out.extend(pose.axis_angle.iter().flat_map(|a| [a.x, a.y, a.z]));
+    out.extend(pose.root_translation.iter());
+    Ok(out)
 }
 
 /// β and pose out of a [`targets`] vector.
@@ -935,7 +977,7 @@ fn stats(mut v: Vec<f64>) -> serde_json::Value {
 }
 
 /// A method's prediction (a [`targets`] vector) for held-out case i.
-type Predictor<'a> = Box<dyn Fn(usize) -> Vec<f64> + Sync + 'a>;
+type Predictor<'a> = Box<dyn Fn(usize) -> Result<Vec<f64>> + Sync + 'a>;
 
 /// Angle (rad) between two axis-angle rotations.
 fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
@@ -1111,20 +1153,23 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let h = truths[i].2.height_m;
                         let mut t = reg.predict(&setting.features(&test[i].features, all, h));
                         add_ground(&mut t, k, joints, &test[i].ground);
+                        if test[i].mirrored {
+                            t = mirrored_targets(model, &t)?;
+                        }
                         if let (true, Some(hm)) = (setting.known_height, height_model) {
                             let b = hm.condition(model, &truths[i].0, &t[..k], h);
                             t[..k].copy_from_slice(&b);
                         }
-                        t
+                        Ok(t)
                     }),
                 )
             })
             .collect();
-        methods.push(("mean-body", false, Box::new(|_| mean_targets.clone())));
+        methods.push(("mean-body", false, Box::new(|_| Ok(mean_targets.clone()))));
         methods.push((
             "height-mass-linear",
             false,
-            Box::new(|i: usize| hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32])),
+            Box::new(|i: usize| Ok(hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32]))),
         ));
         let mut regression_rows: Vec<(&str, Vec<[f64; 12]>)> = Vec::new();
         for (method, uses_images, predict) in &methods {
@@ -1132,7 +1177,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 .into_par_iter()
                 .map(|i| {
                     let started = std::time::Instant::now();
-                    let prediction = predict(i);
+                    let prediction = predict(i)?;
                     let mut seconds = started.elapsed().as_secs_f64();
                     if *uses_images {
                         seconds += test[i].feature_seconds * views.len() as f64 / all.views.len() as f64;
@@ -1171,13 +1216,16 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .into_par_iter()
                     .map(|i| -> Result<Refined> {
                         let started = std::time::Instant::now();
-                        let starts = refinement_starts(
+                        let mut starts = refinement_starts(
                             reg,
                             &setting.features(&test[i].features, all, truths[i].2.height_m),
                             k,
                             joints,
                             &test[i].ground,
                         );
+                        if test[i].mirrored {
+                            starts = starts.into_iter().map(|s| mirrored_start(model, s)).collect::<Result<_>>()?;
+                        }
                         let (beta0, pose0) = starts[0].clone();
                         let params = &test[i].params;
                         let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
@@ -1384,7 +1432,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let doc = serde_json::json!({
         "n": args.n, "seed": args.seed, "input": args.input, "camera_jitter": args.camera_jitter,
-        "segmentation_failures": segmentation_failures, "rows": table
+        "segmentation_failures": segmentation_failures,
+        "regressed_mirrored": test.iter().filter(|e| e.mirrored).count(), "rows": table
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);

@@ -341,19 +341,40 @@ fn train_and_eval_produce_the_table() {
     let bad = dir.join("bad.bsr.gz");
     std::fs::write(&bad, b"not a regressor").expect("write");
     assert_bad_input(&bodyshape(&["eval", "--n", "2", "--model", bad.to_str().expect("utf8")]), &["bad.bsr.gz"], None);
-    // Held-out rigs: one without the regressors' side view, one whose side camera is at −x.
+    // Held-out rigs: one without the regressors' side view is refused; one whose side
+    // camera is at −x is regressed from its mirror image (the committed regressor,
+    // trained with the left side in view: read unmirrored it was ~40 mm off).
     let front_only = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
+    let path = dir.join("front_only.json");
+    std::fs::write(&path, front_only).expect("write");
+    let o = bodyshape(&["eval", "--n", "2", "--model", model, "--cameras", path.to_str().expect("utf8")]);
+    assert_bad_input(&o, &["front_only.json", "no view named 'side'"], None);
     let right_side = front_only.replace(
         "}}}",
         r#"}, "side": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [-4, 1, 0], "rotation": [[0,0,1],[0,-1,0],[1,0,0]]}}}"#,
     );
-    for (name, text, needle) in
-        [("front_only.json", front_only.to_string(), "no view named 'side'"), ("right.json", right_side, "right (−x)")]
-    {
-        let path = dir.join(name);
-        std::fs::write(&path, text).expect("write");
-        let o = bodyshape(&["eval", "--n", "2", "--model", model, "--cameras", path.to_str().expect("utf8")]);
-        assert_bad_input(&o, &[name, needle], None);
+    let path = dir.join("right.json");
+    std::fs::write(&path, right_side).expect("write");
+    let o = bodyshape(&[
+        "eval",
+        "--n",
+        "3",
+        "--seed",
+        "999",
+        "--views",
+        "front,side",
+        "--cameras",
+        path.to_str().expect("utf8"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("mirror image"), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["regressed_mirrored"], 3, "{v}");
+    let moe = v["rows"].as_array().expect("rows").iter().find(|r| r["method"] == "moe").expect("moe row");
+    for (column, most) in [("vertex_mm", 8.0), ("yaw_deg", 4.0), ("translation_mm", 25.0)] {
+        let x = moe[column]["mean"].as_f64().expect("column");
+        assert!(x < most, "{column} {x} on the right-side rig: {moe}");
     }
     assert_bad_input(
         &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
