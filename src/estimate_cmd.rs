@@ -469,9 +469,21 @@ pub fn read_mask(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, O
     let name = path.display();
     let img = read_image(path, view, camera)?;
     let (grey, reading) = bodyshape_features::image_input::mask_grey(&img);
-    let mask = bodyshape_features::contour::body_mask(&grey, camera.width, camera.height)
+    let kept = bodyshape_features::contour::kept_body(&grey, camera.width, camera.height)
         .with_context(|| format!("{name} ({view} mask)"))?;
-    Ok((mask, reading.note().map(|n| format!("{name}: {n}"))))
+    let note = mask_note(path, reading, &kept);
+    Ok((kept.mask, note))
+}
+
+/// What the user should be told about reading the mask at `path`: how its pixels
+/// were read and what was left out around the person, if anything.
+fn mask_note(
+    path: &Path,
+    reading: bodyshape_features::image_input::MaskReading,
+    kept: &bodyshape_features::contour::KeptBody,
+) -> Option<String> {
+    let notes: Vec<String> = reading.note().map(str::to_string).into_iter().chain(kept.note()).collect();
+    (!notes.is_empty()).then(|| format!("{}: {}", path.display(), notes.join("; ")))
 }
 
 /// Where [`read_mask_or_segment`]'s mask came from.
@@ -560,7 +572,7 @@ pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<
     let img = read_image(path, view, camera)?;
     let (grey, reading) = bodyshape_features::image_input::mask_grey(&img);
     let (w, h) = (camera.width, camera.height);
-    match bodyshape_features::contour::body_mask(&grey, w, h) {
+    match bodyshape_features::contour::kept_body(&grey, w, h) {
         Err(bodyshape_features::contour::MaskError::NotAMask { .. }) => {
             let rgb = img.to_rgb8();
             let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, Some(person_box(camera)))
@@ -571,8 +583,9 @@ pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<
             Ok((mask, MaskSource::Segmented))
         }
         other => {
-            let mask = other.with_context(|| format!("{} ({view} mask)", path.display()))?;
-            Ok((mask, MaskSource::Mask(reading.note().map(|n| format!("{}: {n}", path.display())))))
+            let kept = other.with_context(|| format!("{} ({view} mask)", path.display()))?;
+            let note = mask_note(path, reading, &kept);
+            Ok((kept.mask, MaskSource::Mask(note)))
         }
     }
 }

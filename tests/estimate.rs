@@ -102,8 +102,9 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
     );
 
     // Masks in the other common encodings read as the same masks: 0/1 values (with a
-    // warning), an alpha channel over white (transparency is background) and a
-    // segmenter's cut-out (colours inside the person, read by its alpha, with a warning).
+    // warning), an alpha channel over white (transparency is background), a
+    // segmenter's cut-out (colours inside the person, read by its alpha, with a warning)
+    // and a mask with a bag beside the person (left out, with a warning).
     let regress_only = |front: &Path, side: &Path, out: &Path| {
         let cams = demo.join("cameras.json");
         let o = bodyshape(&[
@@ -140,18 +141,24 @@ fn demo_estimates_its_person_and_estimate_refuses_bad_input() {
             if body { image::Rgba([colour[0], colour[1], colour[2], 255]) } else { image::Rgba([0, 0, 0, 0]) }
         });
         cut_out.save(encoded.join(format!("cut_{view}.png"))).expect("png");
+        // A bag on the floor beside the person: left out, with a warning.
+        let bag = image::GrayImage::from_fn(m.width(), m.height(), |i, j| {
+            let bag = (20..60).contains(&i) && (930..990).contains(&j);
+            image::Luma([if bag { 255 } else { m.get_pixel(i, j)[0] }])
+        });
+        bag.save(encoded.join(format!("bag_{view}.png"))).expect("png");
     }
-    for kind in ["01", "alpha", "cut"] {
+    for kind in ["01", "alpha", "cut", "bag"] {
         let out = encoded.join(format!("out_{kind}"));
         let r =
             regress_only(&encoded.join(format!("{kind}_front.png")), &encoded.join(format!("{kind}_side.png")), &out);
         assert_eq!(r["height_m"], plain["height_m"], "{kind} mask");
         assert_eq!(r["shape"], plain["shape"], "{kind} mask");
-        let warned = r["warnings"]
-            .as_array()
-            .expect("warnings")
-            .iter()
-            .any(|w| w.as_str().is_some_and(|w| w.contains("0/1 mask") || w.contains("alpha channel was read")));
+        let warned = r["warnings"].as_array().expect("warnings").iter().any(|w| {
+            w.as_str().is_some_and(|w| {
+                w.contains("0/1 mask") || w.contains("alpha channel was read") || w.contains("2400 px")
+            })
+        });
         assert_eq!(warned, kind != "alpha", "{kind}: {}", r["warnings"]);
     }
 

@@ -34,10 +34,48 @@ pub const BODY_FRACTION_MAX: f64 = 0.9;
 pub const SECOND_BLOB_FRACTION: f64 = 0.2;
 pub const GREY_FRACTION_MAX: f64 = 0.05;
 
+/// A region apart from the person at least this fraction of the person's area is
+/// worth telling the user about (noise specks are far smaller).
+pub const NOTABLE_LEFT_OUT_FRACTION: f64 = 0.005;
+
+/// The person [`kept_body`] found in a user's mask, and the regions it left out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KeptBody {
+    /// The person, 0/255, `width × height` row-major.
+    pub mask: Vec<u8>,
+    /// The person's area (px).
+    pub body_px: usize,
+    /// Areas (px) of the regions apart from the person of at least
+    /// [`NOTABLE_LEFT_OUT_FRACTION`] of its area, largest first (left out).
+    pub notable_left_out_px: Vec<usize>,
+}
+
+impl KeptBody {
+    /// What a user should be told about the regions left out, if any was notable.
+    pub fn note(&self) -> Option<String> {
+        let n = self.notable_left_out_px.len();
+        let total: usize = self.notable_left_out_px.iter().sum();
+        (n > 0).then(|| {
+            format!(
+                "{n} region{} apart from the person ({total} px, {:.1}% of its area) left out: the largest region is taken as the person",
+                if n == 1 { "" } else { "s" },
+                100.0 * total as f64 / self.body_px.max(1) as f64
+            )
+        })
+    }
+}
+
 /// The single person of a user's mask (`width × height`, > 127 is body) as 0/255:
-/// its largest 8-connected blob, specks dropped; refused (see [`MaskError`]) when it
-/// is a photo, empty, nearly the whole image, two people, or cut off by the border.
+/// its largest 8-connected blob, specks dropped ([`kept_body`], without the note).
 pub fn body_mask(mask: &[u8], width: u32, height: u32) -> Result<Vec<u8>, MaskError> {
+    kept_body(mask, width, height).map(|k| k.mask)
+}
+
+/// The single person of a user's mask (`width × height`, > 127 is body): its largest
+/// 8-connected blob, the other regions left out (and the notable ones listed);
+/// refused (see [`MaskError`]) when it is a photo, empty, nearly the whole image, two
+/// people, or cut off by the border.
+pub fn kept_body(mask: &[u8], width: u32, height: u32) -> Result<KeptBody, MaskError> {
     use imageproc::region_labelling::{Connectivity, connected_components};
     let (w, h) = (width as usize, height as usize);
     if mask.len() != w * h || w == 0 || h == 0 {
@@ -82,7 +120,12 @@ pub fn body_mask(mask: &[u8], width: u32, height: u32) -> Result<Vec<u8>, MaskEr
     if touches {
         return Err(MaskError::TouchesBorder);
     }
-    Ok(body)
+    let notable_left_out_px = order[1..]
+        .iter()
+        .map(|&i| areas[i])
+        .take_while(|&a| a as f64 >= NOTABLE_LEFT_OUT_FRACTION * largest as f64)
+        .collect();
+    Ok(KeptBody { mask: body, body_px: largest, notable_left_out_px })
 }
 
 /// The longest outer contour (pixel centres, u = i + ½, v = j + ½) of `mask`
@@ -194,6 +237,28 @@ mod tests {
         assert!(matches!(body_mask(&[255; 400], 20, 20), Err(MaskError::TooLarge { .. })));
         assert!(matches!(body_mask(&[128; 400], 20, 20), Err(MaskError::NotAMask { .. })));
         assert!(matches!(body_mask(&[0; 399], 20, 20), Err(MaskError::Size { .. })));
+    }
+
+    #[test]
+    fn kept_body_names_the_regions_it_left_out() {
+        let (w, h) = (60u32, 60u32);
+        let mask = |extra: &dyn Fn(u32, u32) -> bool| -> Vec<u8> {
+            (0..w * h)
+                .map(|k| {
+                    let (i, j) = (k % w, k / w);
+                    let body = (20..40).contains(&i) && (5..55).contains(&j);
+                    if body || extra(i, j) { 255 } else { 0 }
+                })
+                .collect()
+        };
+        // A speck (1 px, 0.1% of the 1000 px person) is dropped without a word.
+        let speck = kept_body(&mask(&|i, j| i == 5 && j == 5), w, h).expect("a person");
+        assert_eq!((speck.body_px, speck.notable_left_out_px.len(), speck.note()), (1000, 0, None));
+        // A bag (8 × 8 px, 6.4% of its area) is left out and named.
+        let bag = kept_body(&mask(&|i, j| (2..10).contains(&i) && (45..53).contains(&j)), w, h).expect("a person");
+        assert_eq!(bag.notable_left_out_px, vec![64]);
+        assert_eq!(bag.mask.iter().filter(|&&m| m == 255).count(), 1000);
+        assert!(bag.note().is_some_and(|n| n.contains("1 region") && n.contains("64 px") && n.contains("6.4%")));
     }
 
     #[test]
