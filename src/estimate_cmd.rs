@@ -999,6 +999,13 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some((view, v)) = worst.filter(|(_, v)| *v < FAILED_FIT_IOU && !args.allow_poor_fit) {
         let picture =
             inputs.iter().find(|(n, _, _)| n == view).map_or(String::new(), |(_, p, _)| format!("{}: ", p.display()));
+        // A camera that cannot see where a person stands explains the misfit better
+        // than the pose advice.
+        for v in &views {
+            if let Err(e) = v.camera.faces_person() {
+                warnings.insert(0, format!("camera '{}' of the camera file may be wrong: {e}", v.name));
+            }
+        }
         bail!(
             "{picture}the fitted body matches the {view} mask with IoU {v:.3} only (under {FAILED_FIT_IOU}), so its measurements would be wrong and none were written: the person must stand as in a measurement photo (upright, facing the front camera, arms away from the body, legs straight) and the camera file must match the pictures (--allow-poor-fit writes the result anyway){}",
             if warnings.is_empty() { String::new() } else { format!("; also: {}", warnings.join("; ")) }

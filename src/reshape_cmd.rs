@@ -210,8 +210,10 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         eprintln!("warning: {w}");
     }
     if iou < 0.95 {
+        let camera_note =
+            camera.faces_person().err().map_or(String::new(), |e| format!("; the camera may be wrong: {e}"));
         eprintln!(
-            "warning: the fitted silhouette matches the mask poorly (IoU {iou:.3}); the reshape follows that fit"
+            "warning: the fitted silhouette matches the mask poorly (IoU {iou:.3}); the reshape follows that fit{camera_note}"
         );
     }
     Ok(())

@@ -501,6 +501,28 @@ fn estimate_refuses_a_failed_fit() {
     let o = bodyshape(&anyway);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("matches the side mask poorly"), "{}", stderr(&o));
+    // Its cameras are right, so the error does not blame them; a camera file whose
+    // front camera stands behind the person's place looking away is named.
+    let failed = bodyshape(&args);
+    assert!(!stderr(&failed).contains("may be wrong"), "{}", stderr(&failed));
+    let mut rig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cams).expect("cameras")).expect("json");
+    rig["views"]["front"]["position"][2] = serde_json::json!(-4.0);
+    let turned = dir.join("turned.json");
+    std::fs::write(&turned, rig.to_string()).expect("writable");
+    let good = dir.join("good");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "4242", "--out", s(&good)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (good_front, good_side) =
+        (good.join("000000").join("mask_front.png"), good.join("000000").join("mask_side.png"));
+    let out = dir.join("turned-estimate");
+    let turned_args =
+        ["estimate", "--front", s(&good_front), "--side", s(&good_side), "--cameras", s(&turned), "--out", s(&out)];
+    assert_bad_input(
+        &bodyshape(&turned_args),
+        &["camera 'front' of the camera file may be wrong", "behind this camera", "(0.00, 1.00, -4.00)"],
+        &out,
+    );
 }
 
 /// `estimate` on `dir`'s mask_front.png and mask_side.png seen by `cameras`, into

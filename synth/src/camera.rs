@@ -20,6 +20,14 @@ pub struct Camera {
     pub rotation: Matrix3<f64>,
 }
 
+/// Where a person stands in the world (m): on the vertical axis x = z = 0, at about
+/// the middle of an adult's height (CONVENTIONS.md).
+pub const PERSON_PLACE: Vector3<f64> = Vector3::new(0.0, 0.9, 0.0);
+
+/// How far in front of a camera (m, along its axis) [`PERSON_PLACE`] must lie for
+/// the camera to photograph a whole standing person at all.
+pub const MIN_PERSON_DEPTH_M: f64 = 0.5;
+
 /// Named views, in file order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rig {
@@ -83,6 +91,32 @@ impl Camera {
             return Err("rotation is not orthonormal with determinant +1".into());
         }
         Ok(())
+    }
+
+    /// Whether the camera can see where a person usually stands: the point of the
+    /// world's vertical axis 0.9 m up (CONVENTIONS.md puts the body's horizontal
+    /// centroid at x = z = 0, feet on y = 0) must lie at least
+    /// [`MIN_PERSON_DEPTH_M`] in front of it. Not required (a person may stand
+    /// elsewhere in a calibrated world), but a camera file whose rotation is
+    /// transposed or turned half round, or whose position puts the camera inside the
+    /// body, fails it: the error explains a failed fit with the camera's numbers.
+    pub fn faces_person(&self) -> Result<(), String> {
+        let depth = self.to_camera(&PERSON_PLACE).z;
+        if depth >= MIN_PERSON_DEPTH_M {
+            return Ok(());
+        }
+        let c = &self.position;
+        let axis = self.rotation.row(2);
+        let where_ = if depth <= 0.0 {
+            "behind this camera".to_string()
+        } else {
+            format!("only {depth:.2} m in front of this camera")
+        };
+        Err(format!(
+            "the person's place (x = z = 0, 0.9 m up: CONVENTIONS.md) is {where_}, which stands at ({:.2}, {:.2}, {:.2}) m looking along ({:.2}, {:.2}, {:.2}): \
+             \"rotation\" is world to camera (its last row is the viewing direction) and \"position\" the camera centre",
+            c.x, c.y, c.z, axis[0], axis[1], axis[2]
+        ))
     }
 
     /// This camera in the mirror world (x ↦ −x, `M = diag(−1, 1, 1)`) with its image
@@ -236,6 +270,26 @@ pub fn mirror_image_columns<T: Copy>(image: &[T], width: usize) -> Vec<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cameras_turned_away_or_inside_the_body_are_named() {
+        let front = Rig::default_rig().views[0].1.clone();
+        assert_eq!(front.faces_person(), Ok(()));
+        // Turned half round (looking away from the person) and standing inside them.
+        let away = Camera { rotation: Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0), ..front.clone() };
+        assert!(away.faces_person().is_err_and(|e| e.contains("behind this camera")));
+        let inside = Camera { position: Vector3::new(0.0, 1.0, 0.2), ..front.clone() };
+        assert!(inside.faces_person().is_err_and(|e| e.contains("only 0.20 m in front")));
+        // Far off, or high up looking down, it still sees the place.
+        assert_eq!(Camera { position: Vector3::new(0.0, 1.0, 12.0), ..front.clone() }.faces_person(), Ok(()));
+        let down = Camera {
+            position: Vector3::new(0.0, 3.0, 3.0),
+            rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, -0.8, 0.6, 0.0, -0.6, -0.8),
+            ..front
+        };
+        assert_eq!(down.validate(), Ok(()));
+        assert_eq!(down.faces_person(), Ok(()));
+    }
 
     #[test]
     fn a_mirrored_camera_sees_the_mirror_world_flipped() {
