@@ -499,6 +499,14 @@ pub enum MaskSource {
 /// toes seen from the front, the nearer foot from the side) is than the crown (m).
 const NEARER_FOOT_M: f64 = 0.1;
 
+/// The first `limit` bytes of the file at `path` (all of a smaller one).
+fn read_at_most(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?.take(limit).read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
 /// Cameras for uncalibrated pictures of a person `height_m` tall: focal length
 /// `focal_px`, principal point at the image centre, level, looking as the default
 /// rig's view of the same name looks; the distance d and camera height h_c follow
@@ -508,8 +516,11 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
     let default = Rig::default_rig();
     let mut views = Vec::new();
     for (name, path, plate) in inputs {
-        let (w, h) = image::image_dimensions(path)
-            .map_err(|e| anyhow::anyhow!("{}: not a readable PNG image ({e})", path.display()))?;
+        // As shown: a portrait phone photo stored landscape is turned by its EXIF.
+        let (w, h) = read_at_most(path, bodyshape_features::image_input::MAX_FILE_BYTES as u64 + 1)
+            .map_err(anyhow::Error::from)
+            .and_then(|b| Ok(bodyshape_features::image_input::shown_dimensions(&b)?))
+            .with_context(|| format!("{}: not a readable PNG or JPEG image", path.display()))?;
         let base = default.views.iter().find(|v| v.0 == *name).map(|v| v.1.clone()).context("default view")?;
         let mut camera =
             Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };

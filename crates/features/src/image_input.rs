@@ -1,6 +1,8 @@
 //! Pictures as users give them: PNG or JPEG bytes, checked from the header alone
 //! against the camera's size before any pixel memory is allocated.
 
+use image::ImageDecoder;
+use image::metadata::Orientation;
 use std::io::Cursor;
 
 /// Largest file accepted (bytes): a 16384² RGB PNG compresses to far less.
@@ -19,8 +21,16 @@ pub enum ImageInputError {
     WrongSize { got_w: u32, got_h: u32, want_w: u32, want_h: u32 },
 }
 
-/// Decodes `bytes` once its header says it is `width × height`.
-pub fn decode_checked(bytes: &[u8], width: u32, height: u32) -> Result<image::DynamicImage, ImageInputError> {
+/// The size `(width, height)` (px) of the picture in `bytes` as it is shown: its
+/// stored size, turned by a quarter where its EXIF orientation says so (a phone's
+/// portrait photo is often stored landscape with orientation 6 or 8). From the
+/// header alone.
+pub fn shown_dimensions(bytes: &[u8]) -> Result<(u32, u32), ImageInputError> {
+    Ok(stored_size_and_orientation(bytes)?.0)
+}
+
+/// The shown size (as [`shown_dimensions`]) and the orientation to apply.
+fn stored_size_and_orientation(bytes: &[u8]) -> Result<((u32, u32), Orientation), ImageInputError> {
     if bytes.is_empty() {
         return Err(ImageInputError::Empty);
     }
@@ -28,19 +38,40 @@ pub fn decode_checked(bytes: &[u8], width: u32, height: u32) -> Result<image::Dy
         return Err(ImageInputError::TooLarge(bytes.len()));
     }
     let unreadable = |e: image::ImageError| ImageInputError::Unreadable(e.to_string());
-    let reader = || image::ImageReader::new(Cursor::new(bytes)).with_guessed_format();
-    let (w, h) =
-        reader().map_err(|e| ImageInputError::Unreadable(e.to_string()))?.into_dimensions().map_err(unreadable)?;
+    let reader = image::ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| ImageInputError::Unreadable(e.to_string()))?;
+    let mut decoder = reader.into_decoder().map_err(unreadable)?;
+    let (w, h) = decoder.dimensions();
+    // A malformed EXIF block is no reason to refuse the pixels: shown as stored.
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    let turned = matches!(
+        orientation,
+        Orientation::Rotate90 | Orientation::Rotate270 | Orientation::Rotate90FlipH | Orientation::Rotate270FlipH
+    );
+    Ok((if turned { (h, w) } else { (w, h) }, orientation))
+}
+
+/// Decodes `bytes` once its header says it is `width × height` as shown, and
+/// returns its pixels as shown (its EXIF orientation applied, as image viewers and
+/// OpenCV's `imread` do).
+pub fn decode_checked(bytes: &[u8], width: u32, height: u32) -> Result<image::DynamicImage, ImageInputError> {
+    let ((w, h), orientation) = stored_size_and_orientation(bytes)?;
     if (w, h) != (width, height) {
         return Err(ImageInputError::WrongSize { got_w: w, got_h: h, want_w: width, want_h: height });
     }
-    let mut r = reader().map_err(|e| ImageInputError::Unreadable(e.to_string()))?;
+    let unreadable = |e: image::ImageError| ImageInputError::Unreadable(e.to_string());
+    let mut r = image::ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| ImageInputError::Unreadable(e.to_string()))?;
     let mut limits = image::Limits::default();
-    limits.max_image_width = Some(width);
-    limits.max_image_height = Some(height);
+    limits.max_image_width = Some(width.max(height));
+    limits.max_image_height = Some(width.max(height));
     limits.max_alloc = Some(16 * width as u64 * height as u64 + (64 << 20));
     r.limits(limits);
-    r.decode().map_err(unreadable)
+    let mut image = r.decode().map_err(unreadable)?;
+    image.apply_orientation(orientation);
+    Ok(image)
 }
 
 /// How [`mask_grey`] read a picture's pixels as a mask's grey levels.
@@ -153,6 +184,42 @@ mod tests {
             Err(ImageInputError::WrongSize { got_w: 5, got_h: 3, want_w: 4, want_h: 4 })
         );
         assert_eq!(decode_checked(&png, 5, 3).expect("decodes").width(), 5);
+    }
+
+    /// A JPEG of `stored` carrying an EXIF block with orientation tag `orientation`.
+    fn jpeg_with_orientation(stored: &image::GrayImage, orientation: u16) -> Vec<u8> {
+        use image::ImageEncoder;
+        // TIFF, little-endian: one IFD holding Orientation (0x0112), SHORT, count 1.
+        let mut exif = b"II*\0\x08\0\0\0\x01\0\x12\x01\x03\0\x01\0\0\0".to_vec();
+        exif.extend_from_slice(&u32::from(orientation).to_le_bytes());
+        exif.extend_from_slice(&[0; 4]);
+        let mut jpeg = Vec::new();
+        let mut encoder = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95);
+        encoder.set_exif_metadata(exif).expect("jpeg takes exif");
+        encoder
+            .write_image(stored.as_raw(), stored.width(), stored.height(), image::ExtendedColorType::L8)
+            .expect("encode");
+        jpeg
+    }
+
+    #[test]
+    fn pictures_are_read_as_shown_by_their_exif_orientation() {
+        // Stored 32 × 16 with its top half white; orientation 6 shows it turned a
+        // quarter clockwise: 16 × 32, the white half on the right.
+        let stored = image::GrayImage::from_fn(32, 16, |_, j| image::Luma([if j < 8 { 255 } else { 0 }]));
+        let turned = jpeg_with_orientation(&stored, 6);
+        assert_eq!(shown_dimensions(&turned), Ok((16, 32)));
+        assert_eq!(
+            decode_checked(&turned, 32, 16),
+            Err(ImageInputError::WrongSize { got_w: 16, got_h: 32, want_w: 32, want_h: 16 })
+        );
+        let shown = decode_checked(&turned, 16, 32).expect("decodes").to_luma8();
+        assert_eq!(shown.dimensions(), (16, 32));
+        assert!(shown.get_pixel(13, 16).0[0] > 200 && shown.get_pixel(2, 16).0[0] < 55);
+        // Orientation 1 (and 3, half round) keeps the stored size.
+        assert_eq!(shown_dimensions(&jpeg_with_orientation(&stored, 1)), Ok((32, 16)));
+        let half_round = decode_checked(&jpeg_with_orientation(&stored, 3), 32, 16).expect("decodes").to_luma8();
+        assert!(half_round.get_pixel(16, 13).0[0] > 200 && half_round.get_pixel(16, 2).0[0] < 55);
     }
 
     #[test]
