@@ -525,7 +525,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
         let mut camera =
             Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
         let mask = match plate {
-            Some(plate) => mask_from_photo(path, plate, name, &camera)?,
+            Some(plate) => mask_from_photo(path, plate, name, &camera)?.0,
             None => read_mask_or_segment(path, name, &camera)?.0,
         };
         let rows: Vec<usize> =
@@ -602,21 +602,49 @@ pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<
 }
 
 /// The person's mask in the photo at `photo` by background subtraction against the
-/// plate at `plate` ([`bodyshape_features::segment`]), then the mask checks.
-pub fn mask_from_photo(photo: &Path, plate: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
+/// plate at `plate` ([`bodyshape_features::segment`]), then the mask checks, and
+/// what to tell the user: regions left out beside the person, or the fallback taken.
+/// A mask split in two, or with a part left out (skin close to the background's
+/// colour along a line cuts off an arm), is subtracted again with low-contrast
+/// pixels joined to the person ([`segment::subtract_background_joined`]), kept where
+/// that leaves less out.
+///
+/// [`segment::subtract_background_joined`]: bodyshape_features::segment::subtract_background_joined
+pub fn mask_from_photo(photo: &Path, plate: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, Option<String>)> {
+    use bodyshape_features::contour::{MaskError, kept_body};
+    use bodyshape_features::segment;
     let p = read_image(photo, view, camera)?.to_rgb8();
     let q = read_image(plate, view, camera)?.to_rgb8();
     let (w, h) = p.dimensions();
-    let raw = bodyshape_features::segment::subtract_background(
-        p.as_raw(),
-        q.as_raw(),
-        w,
-        h,
-        bodyshape_features::segment::DEFAULT_THRESHOLD,
-    )
-    .with_context(|| format!("{} against {}", photo.display(), plate.display()))?;
-    bodyshape_features::contour::body_mask(&raw, w, h)
-        .with_context(|| format!("{} against the plate {} ({view} view)", photo.display(), plate.display()))
+    let threshold = segment::DEFAULT_THRESHOLD;
+    let raw = segment::subtract_background(p.as_raw(), q.as_raw(), w, h, threshold)
+        .with_context(|| format!("{} against {}", photo.display(), plate.display()))?;
+    let context = || format!("{} against the plate {} ({view} view)", photo.display(), plate.display());
+    let plain = kept_body(&raw, w, h);
+    let left_out = |k: &bodyshape_features::contour::KeptBody| k.notable_left_out_px.iter().sum::<usize>();
+    let split = match &plain {
+        Err(MaskError::TwoBodies { .. }) => true,
+        Ok(k) => left_out(k) > 0,
+        Err(_) => false,
+    };
+    if split {
+        let join = segment::join_threshold(p.as_raw(), q.as_raw(), w, h, threshold);
+        let joined =
+            segment::subtract_background_joined(p.as_raw(), q.as_raw(), w, h, threshold, join).with_context(context)?;
+        if let Ok(j) = kept_body(&joined, w, h)
+            && plain.as_ref().map_or(true, |k| left_out(&j) < left_out(k))
+        {
+            let note = format!(
+                "{}: the person's colour comes close to the plate's in places, which cut the mask apart; pixels differing by more than {join} grey levels (not {threshold}) were joined to the person (a shadow the person casts joins it too: check mask_{view}.png){}",
+                photo.display(),
+                j.note().map_or(String::new(), |n| format!("; {n}"))
+            );
+            return Ok((j.mask, Some(note)));
+        }
+    }
+    let kept = plain.with_context(context)?;
+    let note = kept.note().map(|n| format!("{}: {n}", photo.display()));
+    Ok((kept.mask, note))
 }
 
 /// Decodes the image at `path` after checking, from its header alone, that it is
@@ -898,7 +926,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             .map(|v| v.1.clone())
             .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
         let (mask, is_photo) = match plate {
-            Some(plate) => (mask_from_photo(path, plate, name, &camera)?, true),
+            Some(plate) => {
+                let (mask, note) = mask_from_photo(path, plate, name, &camera)?;
+                warnings.extend(note);
+                (mask, true)
+            }
             None => {
                 let (mask, source) = read_mask_or_segment(path, name, &camera)?;
                 let segmented = source == MaskSource::Segmented;

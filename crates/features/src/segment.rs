@@ -3,7 +3,11 @@
 //! image-based body-shape systems did: a pixel is the person where its colour
 //! differs from the plate's by more than a threshold; a 3 × 3 majority vote removes
 //! speckle; holes (enclosed background, e.g. skin as bright as the wall) are filled.
-//! The result then goes through [`crate::contour::body_mask`]'s checks.
+//! Along the outline a pixel is then the person where it is at least half covered
+//! ([`half_covered_outline`]): a threshold on the colour difference alone takes a
+//! pixel the outline barely crosses (anti-aliasing, a lens's blur, JPEG's chroma
+//! blur), which grows the outline and so the volume. The result then goes through
+//! [`crate::contour::body_mask`]'s checks.
 
 use crate::contour::MaskError;
 
@@ -20,15 +24,49 @@ pub fn subtract_background(
     height: u32,
     threshold: u8,
 ) -> Result<Vec<u8>, MaskError> {
+    subtract_background_joined(photo, plate, width, height, threshold, threshold)
+}
+
+/// Lowest joining threshold of [`subtract_background_joined`] (grey levels).
+pub const MIN_JOIN_THRESHOLD: u8 = 8;
+
+/// [`subtract_background`] with hysteresis: pixels that differ from the plate by
+/// more than `join` (≤ `threshold`) are the person too where they connect
+/// (8-neighbours) to pixels that differ by more than `threshold`. For a person whose
+/// skin comes close to the background's colour in places (a line of shading along
+/// an arm), which would otherwise split the mask; a shadow the person casts on the
+/// wall or floor joins it as well, so this is the fallback, not the rule.
+pub fn subtract_background_joined(
+    photo: &[u8],
+    plate: &[u8],
+    width: u32,
+    height: u32,
+    threshold: u8,
+    join: u8,
+) -> Result<Vec<u8>, MaskError> {
     let (w, h) = (width as usize, height as usize);
     if photo.len() != 3 * w * h || plate.len() != 3 * w * h {
         return Err(MaskError::Size { got: photo.len().min(plate.len()) / 3, width, height });
     }
-    let raw: Vec<bool> = photo
+    let difference: Vec<u8> = photo
         .chunks_exact(3)
         .zip(plate.chunks_exact(3))
-        .map(|(p, q)| p.iter().zip(q).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0) > threshold)
+        .map(|(p, q)| p.iter().zip(q).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0))
         .collect();
+    let mut raw: Vec<bool> = difference.iter().map(|&d| d > threshold).collect();
+    let mut stack: Vec<usize> = (0..w * h).filter(|&k| raw[k]).collect();
+    while let Some(k) = stack.pop() {
+        let (i, j) = (k % w, k / w);
+        for b in j.saturating_sub(1)..(j + 2).min(h) {
+            for a in i.saturating_sub(1)..(i + 2).min(w) {
+                let n = b * w + a;
+                if !raw[n] && difference[n] > join {
+                    raw[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+    }
     // 3 × 3 majority (5 of 9), borders counted as background.
     let mut voted = vec![false; w * h];
     for j in 0..h {
@@ -42,8 +80,78 @@ pub fn subtract_background(
             voted[j * w + i] = n >= 5;
         }
     }
+    let person = half_covered_outline(&voted, photo, plate, w, h, join);
     // Fill holes: background not reachable from the image border is the person.
-    Ok(filled(&voted, w, h).iter().map(|&p| if p { 255 } else { 0 }).collect())
+    Ok(filled(&person, w, h).iter().map(|&p| if p { 255 } else { 0 }).collect())
+}
+
+/// The joining threshold for [`subtract_background_joined`] on this pair: four
+/// robust deviations of the photo's difference from its plate over the image
+/// border ([`BORDER_PX`] wide; where the person should not be), at least
+/// [`MIN_JOIN_THRESHOLD`] and at most `threshold`.
+pub fn join_threshold(photo: &[u8], plate: &[u8], width: u32, height: u32, threshold: u8) -> u8 {
+    let (w, h) = (width as usize, height as usize);
+    let mut border: Vec<u8> = (0..w * h)
+        .filter(|&k| {
+            let (i, j) = (k % w, k / w);
+            i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w || j + BORDER_PX >= h
+        })
+        .filter(|&k| 3 * k + 3 <= photo.len().min(plate.len()))
+        .map(|k| (0..3).map(|c| photo[3 * k + c].abs_diff(plate[3 * k + c])).max().unwrap_or(0))
+        .collect();
+    border.sort_unstable();
+    let median = border.get(border.len() / 2).copied().map_or(0.0, f64::from);
+    let join = (4.0 * median / 0.6745)
+        .ceil()
+        .clamp(f64::from(MIN_JOIN_THRESHOLD), f64::from(threshold.max(MIN_JOIN_THRESHOLD)));
+    join as u8
+}
+
+/// Reach (px, Chebyshev) of [`half_covered_outline`]'s look for the person's own
+/// colour round a pixel it decides.
+const COVERAGE_REACH_PX: usize = 2;
+
+/// `person` (`[H·W]`) with each pixel on either side of its outline (a 4-neighbour
+/// differs) decided by its coverage: the photo's colour `p` is read as a mix
+/// `α f + (1 − α) b` of the plate's `b` and the person's colour `f` next to it (the
+/// mean of the person's inner pixels — all 8 neighbours the person — within
+/// [`COVERAGE_REACH_PX`]), so `α = (p − b)·(f − b) / |f − b|²`, and the pixel is the
+/// person where α ≥ ½: the rule a renderer's or camera's pixel-centre silhouette
+/// follows. A pixel keeps its reading where no inner pixel is that near (a thin
+/// part) or `f` is not clearly apart from the plate (by twice `threshold`).
+fn half_covered_outline(person: &[bool], photo: &[u8], plate: &[u8], w: usize, h: usize, threshold: u8) -> Vec<bool> {
+    let colour = |img: &[u8], k: usize| [0, 1, 2].map(|c| f64::from(img[3 * k + c]));
+    let around = |k: usize, r: usize| {
+        let (i, j) = (k % w, k / w);
+        (j.saturating_sub(r)..(j + r + 1).min(h))
+            .flat_map(move |b| (i.saturating_sub(r)..(i + r + 1).min(w)).map(move |a| b * w + a))
+    };
+    let inner = |k: usize| person[k] && around(k, 1).count() == 9 && around(k, 1).all(|n| person[n]);
+    let on_outline = |k: usize| neighbours(k, w, h).any(|n| person[n] != person[k]);
+    let contrast = (2.0 * f64::from(threshold)).powi(2);
+    (0..w * h)
+        .map(|k| {
+            if !on_outline(k) {
+                return person[k];
+            }
+            let (mut f, mut n) = ([0.0; 3], 0.0);
+            for q in around(k, COVERAGE_REACH_PX).filter(|&q| inner(q)) {
+                let c = colour(photo, q);
+                (0..3).for_each(|i| f[i] += c[i]);
+                n += 1.0;
+            }
+            if n == 0.0 {
+                return person[k];
+            }
+            let (p, b) = (colour(photo, k), colour(plate, k));
+            let fb: [f64; 3] = [0, 1, 2].map(|c| f[c] / n - b[c]);
+            let norm = fb.iter().map(|x| x * x).sum::<f64>();
+            if norm < contrast {
+                return person[k];
+            }
+            (0..3).map(|c| (p[c] - b[c]) * fb[c]).sum::<f64>() / norm >= 0.5
+        })
+        .collect()
 }
 
 /// Width (px) of the image border that seeds the background in [`segment_person`].
@@ -254,6 +362,99 @@ mod tests {
         let wrong = (0..w * h).filter(|&k| (mask[k as usize] > 0) != person(k % w, k / w)).count();
         assert!(wrong < 40, "{wrong} pixels wrong");
         assert!(subtract_background(&photo[3..], &plate, w, h, DEFAULT_THRESHOLD).is_err());
+    }
+
+    #[test]
+    fn a_person_cut_apart_by_low_contrast_is_joined_again() {
+        let (w, h) = (80u32, 120u32);
+        // A person (a rectangle with an "arm") whose colour is the plate's plus 60,
+        // but only plus 15 along a band across the arm, which the threshold of 30
+        // cuts off.
+        let plate: Vec<u8> = (0..w * h).flat_map(|k| [90, 100 + (k / w / 8) as u8, 80]).collect();
+        let body = |i: u32, j: u32| (30..50).contains(&i) && (20..100).contains(&j);
+        let arm = |i: u32, j: u32| (50..75).contains(&i) && (40..52).contains(&j);
+        let band = |i: u32, _: u32| (50..54).contains(&i);
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                let add = match (body(i, j), arm(i, j)) {
+                    (true, _) => 60,
+                    (false, true) if band(i, j) => 15,
+                    (false, true) => 60,
+                    _ => 0,
+                };
+                let b = &plate[3 * k as usize..3 * k as usize + 3];
+                [0, 1, 2].map(|c| (i32::from(b[c]) + add).min(255) as u8)
+            })
+            .collect();
+        let area = |m: &[u8]| m.iter().filter(|&&v| v > 0).count();
+        let plain = subtract_background(&photo, &plate, w, h, DEFAULT_THRESHOLD).expect("sizes");
+        let kept = crate::contour::kept_body(&plain, w, h).expect("a body");
+        assert!(!kept.notable_left_out_px.is_empty(), "the arm's end is cut off");
+        // A noise-free plate joins from the lowest threshold; a noisy one from higher.
+        let join = join_threshold(&photo, &plate, w, h, DEFAULT_THRESHOLD);
+        assert_eq!(join, MIN_JOIN_THRESHOLD);
+        let joined = subtract_background_joined(&photo, &plate, w, h, DEFAULT_THRESHOLD, join).expect("sizes");
+        let kept = crate::contour::kept_body(&joined, w, h).expect("a body");
+        assert!(kept.notable_left_out_px.is_empty());
+        // All of it but at most the band's outline rows, which the coverage rule
+        // reads against the brighter person beside them (4 × 2 px).
+        let got = area(&kept.mask);
+        assert!((20 * 80 + 25 * 12 - 8..=20 * 80 + 25 * 12).contains(&got), "{got} px");
+        let mut seed = 5u32;
+        let noisy: Vec<u8> = photo
+            .iter()
+            .map(|&v| {
+                seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (i32::from(v) + ((seed >> 16) % 11) as i32 - 5).clamp(0, 255) as u8
+            })
+            .collect();
+        let noisy_join = join_threshold(&noisy, &plate, w, h, DEFAULT_THRESHOLD);
+        assert!((12..=DEFAULT_THRESHOLD).contains(&noisy_join), "{noisy_join}");
+    }
+
+    #[test]
+    fn anti_aliased_outlines_are_cut_at_half_coverage() {
+        let (w, h) = (90u32, 130u32);
+        // An ellipse's coverage of each pixel (8 × 8 samples), the photo mixing a
+        // shaded person colour with the plate by it (as a camera's or renderer's
+        // anti-aliasing does), plus noise ±3.
+        let inside = |x: f64, y: f64| ((x - 45.3) / 25.0).powi(2) + ((y - 64.7) / 50.0).powi(2) < 1.0;
+        let coverage = |i: u32, j: u32| {
+            let n = (0..64)
+                .filter(|s| {
+                    inside(i as f64 + (s % 8) as f64 / 8.0 + 1.0 / 16.0, j as f64 + (s / 8) as f64 / 8.0 + 1.0 / 16.0)
+                })
+                .count();
+            n as f64 / 64.0
+        };
+        let plate: Vec<u8> = (0..w * h).flat_map(|k| [70, 80 + (k / w / 4) as u8, 60]).collect();
+        let mut seed = 3u32;
+        let mut noise = || {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            ((seed >> 16) % 7) as f64 - 3.0
+        };
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                let a = coverage(i, j);
+                let person = [210.0 - 0.4 * j as f64, 170.0, 140.0 + 0.3 * i as f64];
+                let b = &plate[3 * k as usize..3 * k as usize + 3];
+                [0, 1, 2].map(|c| (a * person[c] + (1.0 - a) * f64::from(b[c]) + noise()).clamp(0.0, 255.0) as u8)
+            })
+            .collect();
+        let mask = subtract_background(&photo, &plate, w, h, DEFAULT_THRESHOLD).expect("sizes");
+        let half: Vec<bool> = (0..w * h).map(|k| coverage(k % w, k / w) >= 0.5).collect();
+        let (mut grown, mut lost) = (0, 0);
+        for (k, &want) in half.iter().enumerate() {
+            grown += usize::from(mask[k] > 0 && !want);
+            lost += usize::from(mask[k] == 0 && want);
+        }
+        // The outline is ~240 px long: a threshold on the difference alone takes
+        // every pixel the outline crosses by a quarter or more (~60 too many).
+        let taken_by_threshold = (0..w * h).filter(|&k| (0.23..0.5).contains(&coverage(k % w, k / w))).count();
+        assert!(taken_by_threshold > 40, "{taken_by_threshold}");
+        assert!(grown + lost < 12, "{grown} grown, {lost} lost");
     }
 
     #[test]
