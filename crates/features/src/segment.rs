@@ -328,6 +328,16 @@ fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
 mod tests {
     use super::*;
 
+    /// Seeded noise, uniform in −`half`..=`half` grey levels (a linear congruential
+    /// generator: the same in every run).
+    fn noise(seed: u32, half: u32) -> impl FnMut() -> i32 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            ((state >> 16) % (2 * half + 1)) as i32 - half as i32
+        }
+    }
+
     #[test]
     fn recovers_a_person_shaped_blob_over_a_noisy_plate() {
         let (w, h) = (80u32, 120u32);
@@ -345,11 +355,7 @@ mod tests {
             x * x + y * y < 1.0
         };
         let patch = |i: u32, j: u32| (38..42).contains(&i) && (58..62).contains(&j);
-        let mut seed = 1u32;
-        let mut noise = || {
-            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((seed >> 16) % 13) as i32 - 6
-        };
+        let mut noise = noise(1, 6);
         let photo: Vec<u8> = (0..w * h)
             .flat_map(|k| {
                 let (i, j) = (k % w, k / w);
@@ -401,14 +407,8 @@ mod tests {
         // reads against the brighter person beside them (4 × 2 px).
         let got = area(&kept.mask);
         assert!((20 * 80 + 25 * 12 - 8..=20 * 80 + 25 * 12).contains(&got), "{got} px");
-        let mut seed = 5u32;
-        let noisy: Vec<u8> = photo
-            .iter()
-            .map(|&v| {
-                seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                (i32::from(v) + ((seed >> 16) % 11) as i32 - 5).clamp(0, 255) as u8
-            })
-            .collect();
+        let mut shake = noise(5, 5);
+        let noisy: Vec<u8> = photo.iter().map(|&v| (i32::from(v) + shake()).clamp(0, 255) as u8).collect();
         let noisy_join = join_threshold(&noisy, &plate, w, h, DEFAULT_THRESHOLD);
         assert!((12..=DEFAULT_THRESHOLD).contains(&noisy_join), "{noisy_join}");
     }
@@ -429,10 +429,9 @@ mod tests {
             n as f64 / 64.0
         };
         let plate: Vec<u8> = (0..w * h).flat_map(|k| [70, 80 + (k / w / 4) as u8, 60]).collect();
-        let mut seed = 3u32;
-        let mut noise = || {
-            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((seed >> 16) % 7) as f64 - 3.0
+        let mut noise = {
+            let mut n = noise(3, 3);
+            move || f64::from(n())
         };
         let photo: Vec<u8> = (0..w * h)
             .flat_map(|k| {
@@ -467,10 +466,9 @@ mod tests {
             let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
             x * x + y * y < 1.0
         };
-        let mut seed = 7u32;
-        let mut noise = || {
-            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((seed >> 16) % 13) as f64 - 6.0
+        let mut noise = {
+            let mut n = noise(7, 6);
+            move || f64::from(n())
         };
         let photo: Vec<u8> = (0..w * h)
             .flat_map(|k| {
