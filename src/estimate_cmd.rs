@@ -785,6 +785,7 @@ fn write_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
             std::fs::rename(out, &old).with_context(|| format!("moving the old {} aside", out.display()))?;
         }
         std::fs::rename(&tmp, out).with_context(|| format!("renaming into {}", out.display()))?;
+        bodyshape_geometry::atomic::note_committed(out);
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     })();

@@ -16,10 +16,18 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     // SIGINT / SIGTERM: undo the temporaries in flight (outputs are written to a
-    // temporary sibling and renamed), say so, and exit with 130.
+    // temporary sibling and renamed), say so — and which outputs were already in
+    // place, whole, when it came — and exit with 130.
     let _ = ctrlc::set_handler(|| {
         let n = bodyshape_geometry::atomic::clean_up_pending();
-        eprintln!("error: interrupted; removed {n} unfinished temporary outputs, no partial output is left");
+        let whole = bodyshape_geometry::atomic::committed();
+        let written = if whole.is_empty() {
+            String::new()
+        } else {
+            let names: Vec<String> = whole.iter().map(|p| p.display().to_string()).collect();
+            format!("; written whole before the interrupt: {}", names.join(", "))
+        };
+        eprintln!("error: interrupted; removed {n} unfinished temporary outputs, no partial output is left{written}");
         std::process::exit(130);
     });
     match cli::run() {

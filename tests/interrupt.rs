@@ -1,6 +1,7 @@
 //! An interrupted run leaves no partial output: `estimate` stopped by SIGTERM or
 //! SIGINT at several moments either finished (complete output) or left nothing —
-//! no output folder and no hidden temporaries — and said so.
+//! no output folder and no hidden temporaries — and said so; one stopped after its
+//! output folder was in place leaves it whole and names it.
 
 mod common;
 
@@ -62,9 +63,17 @@ fn estimate_killed_mid_run_leaves_no_partial_output() {
             assert!(result["height_m"].as_f64().is_some());
         } else {
             interrupted += 1;
-            assert!(!out.exists(), "run {k}: partial output {} after: {err}", out.display());
             assert!(err.contains("interrupted"), "run {k}: {err}");
             assert_eq!(output.status.code(), Some(130), "run {k}: {err}");
+            // An interrupt that comes after the output folder was renamed into place
+            // finds it whole, and says so; before, there is none.
+            if out.exists() {
+                assert!(err.contains("written whole before the interrupt"), "run {k}: {} after: {err}", out.display());
+                let result: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result.json"))
+                        .expect("json");
+                assert!(result["height_m"].as_f64().is_some());
+            }
         }
     }
     assert!(interrupted >= 2, "only {interrupted} runs were interrupted ({finished} finished): choose earlier delays");

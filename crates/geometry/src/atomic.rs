@@ -18,6 +18,21 @@ enum Pending {
 }
 
 static PENDING: Mutex<Vec<(u64, Pending)>> = Mutex::new(Vec::new());
+/// Outputs this process has renamed into place, whole.
+static COMMITTED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Records that `path` (a file or folder) is in place and whole, so that an
+/// interrupt that comes after it can say so ([`committed`]).
+pub fn note_committed(path: &Path) {
+    if let Ok(mut c) = COMMITTED.lock() {
+        c.push(path.to_path_buf());
+    }
+}
+
+/// The outputs recorded by [`note_committed`] (and [`write_atomic`]), in order.
+pub fn committed() -> Vec<PathBuf> {
+    COMMITTED.lock().map(|c| c.clone()).unwrap_or_default()
+}
 static NEXT: AtomicU64 = AtomicU64::new(0);
 
 /// Keeps an entry registered while alive; dropping it unregisters the entry.
@@ -91,7 +106,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let mut file = std::fs::File::create(&tmp)?;
         file.write_all(bytes)?;
         file.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        note_committed(path);
+        Ok(())
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
