@@ -146,6 +146,10 @@ pub struct EvalArgs {
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
+    /// With --refine: leave out the last phase, in which outlines facing opposite
+    /// ways do not match (`fit::RefineOptions::facing_phase`), to measure what it does.
+    #[arg(long, requires = "refine")]
+    pub no_facing_phase: bool,
     /// With --refine: how the masks' outline offset is treated, as `estimate
     /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
     /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
@@ -1256,6 +1260,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let images = Images::new(views)?;
                         let options = RefineOptions {
                             pyramid_levels: args.pyramid_levels,
+                            facing_phase: !args.no_facing_phase,
                             ..args.mask_offset.refine_options(photo)
                         };
                         let fit = refine_best(model, &images, &starts, &options)?;
@@ -1322,7 +1327,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": noise.is_some(),
                     "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
-                    "photo_terms": photo && !args.no_photo_terms, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
+                    "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {

@@ -8,6 +8,10 @@
 //!   viewing ray, on the rendered outline) read the image's signed distance `S_I`;
 //! - image → model: each image outline point `c_j` (outward normal `n_j`) to its
 //!   nearest rim projection `m(j)`, point to line;
+//! - in a last phase outlines facing opposite ways do not match
+//!   ([`RefineOptions::match_facing`]): there a rim vertex reads the nearest image
+//!   outline facing its way, point to line, and `c_j` the nearest such rim vertex;
+//!   its answer is kept where it lowers the energy above too;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
@@ -131,8 +135,9 @@ pub struct RefineOptions {
     /// refinement improving 93% of cases, as with a rebuild after every step (2.34 mm,
     /// 93%; 0.5°: 2.36 mm, 92%), at 0.97 s against 1.56 s per `bench` estimate.
     pub relinearise_rad: f64,
-    /// `patience` and `relinearise_rad` of the last phase when the photo terms are on
-    /// (it starts from the silhouettes' converged answer): 1 and 1°. On validation
+    /// `patience` and `relinearise_rad` of the phases that start from the
+    /// silhouettes' converged answer — the photo terms' phase and the facing phase
+    /// (`facing_phase`): 1 and 1°. On validation
     /// seed 5 (99 two-view photo cases, default light) they gave 2.30 mm vertex error
     /// in 2.43 s per case, against 2.21 mm in 3.41 s with 3 and 0.25° (patience 1
     /// alone: 2.27 mm, 2.73 s); both far below the masks' 2.6 mm.
@@ -152,6 +157,23 @@ pub struct RefineOptions {
     /// every phase. Exact masks then cost one step (noisy ones read |δ| < 0.2 px),
     /// masks biased by a pixel are still corrected.
     pub outline_offset_keep_from_px: Option<f64>,
+    /// Outlines facing opposite ways (outward normals more than 120° apart) do not
+    /// match (see [`Correspondences`]): a model finger lying in the gap between two
+    /// image fingers reads the nearest image outline facing its way instead of the
+    /// gap's edge it lies on, where it reads zero. Far from the answer this pulls
+    /// parts to outlines that are not theirs yet (with it in every phase the
+    /// perturbed truth of `tests/fit.rs` ended 4.8 mm off instead of under 3 mm), so
+    /// the phases before the last go without it.
+    pub match_facing: bool,
+    /// After the other phases have converged, one more phase with `match_facing`,
+    /// `photo_patience` and `photo_relinearise_rad`, whose answer is kept only where
+    /// the energy with every outline matched falls too. On validation seed 5 (100
+    /// two-view cases, noisy masks) it took the side views at IoU ≥ 0.98 against the
+    /// true silhouettes from 95% to 98% (vertex error 2.354 → 2.352 mm, refinement
+    /// improving 95% of cases either way; 64 of 142 fits kept its answer). Kept
+    /// whatever it gave, it cost the held-out cases 2.51 → 2.54 mm and refinement
+    /// improved 89% of them instead of 91.5%.
+    pub facing_phase: bool,
 }
 
 impl Default for RefineOptions {
@@ -184,6 +206,8 @@ impl Default for RefineOptions {
             photo_relinearise_rad: 1f64.to_radians(),
             outline_offset_sigma_px: None,
             outline_offset_keep_from_px: None,
+            match_facing: false,
+            facing_phase: true,
         }
     }
 }
@@ -298,11 +322,19 @@ pub type VertexBias = (usize, f64);
 /// image silhouettes agree (at the truth, exactly):
 /// `r_i = S_I(q_i(θ)) − S_M(q_i(θ_c))` and
 /// `r_j = S_M(c_j) + n_jᵀ (q_m(j)(θ) − q_m(j)(θ_c))` (the model outline moved along
-/// the image normal by its nearest rim vertex).
+/// the image normal by its nearest rim vertex facing the same way).
+///
+/// Outlines facing opposite ways do not match: where a thin part of the model lies
+/// in a gap of the image (a hand's fingers seen edge-on, each between two true
+/// ones), both outlines coincide and both distances read zero. There a rim vertex
+/// reads, point to line, the nearest image outline point facing its way,
+/// `r_i = n_jᵀ (c_j − q_i(θ)) − S_M(q_i(θ_c))`, and an image outline point the
+/// nearest such rim vertex, `S_M(c_j)` replaced by `n_jᵀ (q_m(j)(θ_c) − c_j)`.
 #[derive(Clone, Debug, Default)]
 pub struct Correspondences {
-    /// Rim vertex indices and `S_M(q_i(θ_c))` (px).
-    pub rim: Vec<(usize, f64)>,
+    /// Rim vertex indices, `S_M(q_i(θ_c))` (px) and, where the image outline there
+    /// faces the other way, the image outline point it reads instead.
+    pub rim: Vec<(usize, f64, Option<usize>)>,
     /// (image outline point j, rim vertex, `S_M(c_j)` (px), `q(θ_c)` (px)).
     pub pairs: Vec<(usize, usize, f64, Vector2<f64>)>,
     /// Model edge vertices near a photo edge, with `b_i`: the distance (px) from
@@ -585,7 +617,7 @@ impl<'a> Problem<'a> {
                         })
                     })
                 };
-                let mut rim = Vec::new();
+                let mut rim_vertices = Vec::new();
                 let mut projected = Vec::new();
                 for (i, x) in world.iter().enumerate() {
                     let ray = (x - cam.position).normalize();
@@ -594,17 +626,20 @@ impl<'a> Problem<'a> {
                     }
                     let p = cam.project(x);
                     if p.z > 0.0 && near_outline(p.u, p.v) {
-                        rim.push((i, model_field.sample(p.u, p.v).0));
+                        rim_vertices.push(i);
                         projected.push(Vector2::new(p.u, p.v));
                     }
                 }
-                let ids: Vec<usize> = rim.iter().map(|r| r.0).collect();
-                let pairs = nearest_pairs(&terms.outline, &projected, self.options.truncate_px)
-                    .into_iter()
-                    .map(|(j, k)| {
-                        (j, ids[k], model_field.sample(terms.outline[j].at.x, terms.outline[j].at.y).0, projected[k])
-                    })
-                    .collect();
+                let (rim, pairs) = match_outlines(
+                    terms,
+                    &model_field,
+                    &projected,
+                    self.options.truncate_px,
+                    self.options.match_facing,
+                );
+                let rim = rim.into_iter().zip(&rim_vertices).map(|((bias, reads), &i)| (i, bias, reads)).collect();
+                let pairs =
+                    pairs.into_iter().map(|(j, k, s_model)| (j, rim_vertices[k], s_model, projected[k])).collect();
                 let (edges, light, shading) = match photo {
                     Some(photo) => {
                         self.photo_correspondences(cam, terms, photo, &layers, &model_field, &world, &normals)
@@ -797,9 +832,9 @@ impl<'a> Problem<'a> {
                     }
                 }
             }
-            for &(i, bias) in &c.rim {
+            for &(i, bias, reads) in &c.rim {
                 let p = view.camera.project(&world[i]);
-                let (s, _) = terms.field.sample(p.u, p.v);
+                let s = rim_distance(terms, Vector2::new(p.u, p.v), reads).0;
                 t.model_to_image += 0.5 * w * truncated(s - bias - offset, limit).0.powi(2);
             }
             for &(j, i, s_model, q0) in &c.pairs {
@@ -909,9 +944,9 @@ impl<'a> Problem<'a> {
                     .map(|(c, col)| if self.moves(c) { sw * g.dot(col) } else { 0.0 })
                     .collect()
             };
-            rows.par_extend(c.rim.par_iter().map(|&(i, bias)| {
+            rows.par_extend(c.rim.par_iter().map(|&(i, bias, reads)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
-                let (s, grad) = terms.field.sample(uv.x, uv.y);
+                let (s, grad) = rim_distance(terms, uv, reads);
                 let (r, live) = truncated(s - bias - offset, limit);
                 let jac = if live { self.with_offset_column(row(i, &grad), -sw) } else { vec![0.0; theta.len()] };
                 (sw * r, jac)
@@ -1056,35 +1091,122 @@ fn normal_jacobian<'j>(
     dm.iter().map(|d| (d - n * n.dot(d)) / len).collect()
 }
 
-/// For each image outline point, the index of the nearest rim projection within
-/// `limit` px (a uniform grid of `limit`-sized cells).
-fn nearest_pairs(outline: &[OutlinePoint], projected: &[Vector2<f64>], limit: f64) -> Vec<(usize, usize)> {
-    use std::collections::HashMap;
-    let cell = limit.max(1.0);
-    let key = |p: &Vector2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-    for (k, p) in projected.iter().enumerate() {
-        grid.entry(key(p)).or_default().push(k);
-    }
-    outline
+/// Outward normals less than 60° apart face the same way; more than 120° apart,
+/// opposite ways ([`RefineOptions::match_facing`]).
+const SAME_FACING_COS: f64 = 0.5;
+
+/// A rim projection's bias `S_M(q_k)` (px) and the image outline point it reads
+/// instead of `S_I`, if any.
+type RimMatch = (f64, Option<usize>);
+
+/// An image outline point `j`, its rim projection `k` and `S_M(c_j)` or its
+/// point-to-line stand-in (px).
+type OutlineMatch = (usize, usize, f64);
+
+/// The outline correspondences of one view (see [`Correspondences`]) from the rim
+/// projections `projected` (px) and the rendered body's signed distance field:
+/// - per rim projection, its bias `S_M(q_k)` (px) and, with `match_facing` where
+///   the image outline there faces the other way, the image outline point facing
+///   its way nearest to it (within `limit` px) that it reads instead of `S_I`;
+/// - per image outline point `j`, the nearest rim projection `k` (within `limit`;
+///   with `match_facing`, the nearest facing its way) and `S_M(c_j)` (px), or with
+///   `match_facing` where the rendered outline at `c_j` faces the other way,
+///   `n_jᵀ (q_k − c_j)`.
+fn match_outlines(
+    image: &ViewTerms,
+    model_field: &SignedDistance,
+    projected: &[Vector2<f64>],
+    limit: f64,
+    match_facing: bool,
+) -> (Vec<RimMatch>, Vec<OutlineMatch>) {
+    let outline_at: Vec<Vector2<f64>> = image.outline.iter().map(|o| o.at).collect();
+    let image_outline = PointGrid::new(&outline_at, limit);
+    let mut facing = Vec::with_capacity(projected.len());
+    let rim = projected
+        .iter()
+        .map(|q| {
+            let (bias, inward) = model_field.sample(q.x, q.y);
+            let outward = outward_normal(&inward);
+            facing.push(outward);
+            let image_outward = outward_normal(&image.field.sample(q.x, q.y).1);
+            let reads = (match_facing && image_outward.dot(&outward) < -SAME_FACING_COS)
+                .then(|| image_outline.nearest(q, limit, |j| image.outline[j].normal.dot(&outward) > SAME_FACING_COS))
+                .flatten();
+            (bias, reads)
+        })
+        .collect();
+    let rim_grid = PointGrid::new(projected, limit);
+    let pairs = image
+        .outline
         .iter()
         .enumerate()
         .filter_map(|(j, o)| {
-            let (cx, cy) = key(&o.at);
-            let mut best: Option<(f64, usize)> = None;
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    for &k in grid.get(&(cx + dx, cy + dy)).into_iter().flatten() {
-                        let d = (projected[k] - o.at).norm_squared();
-                        if best.is_none_or(|b| d < b.0) {
-                            best = Some((d, k));
-                        }
+            let k = rim_grid.nearest(&o.at, limit, |k| !match_facing || facing[k].dot(&o.normal) > SAME_FACING_COS)?;
+            let (s, inward) = model_field.sample(o.at.x, o.at.y);
+            let opposite = match_facing && outward_normal(&inward).dot(&o.normal) < -SAME_FACING_COS;
+            Some((j, k, if opposite { o.normal.dot(&(projected[k] - o.at)) } else { s }))
+        })
+        .collect();
+    (rim, pairs)
+}
+
+/// The outward unit normal of an outline from its signed distance field's gradient
+/// (the field is positive inside, so the gradient points in); zero where it vanishes.
+fn outward_normal(inward: &Vector2<f64>) -> Vector2<f64> {
+    let n = inward.norm();
+    if n > 1e-9 { -inward / n } else { Vector2::zeros() }
+}
+
+/// What a rim vertex projected at `q` (px) reads of the image, and its gradient:
+/// the image's signed distance `S_I(q)` or, where the image outline there faces the
+/// other way, the signed distance `n_jᵀ (c_j − q)` to the line through the outline
+/// point `reads` (see [`Correspondences`]).
+fn rim_distance(terms: &ViewTerms, q: Vector2<f64>, reads: Option<usize>) -> (f64, Vector2<f64>) {
+    match reads.and_then(|j| terms.outline.get(j)) {
+        Some(o) => (o.normal.dot(&(o.at - q)), -o.normal),
+        None => terms.field.sample(q.x, q.y),
+    }
+}
+
+/// Points (px) in a uniform grid of cells as large as the search radius, for
+/// nearest-neighbour queries within it.
+struct PointGrid<'p> {
+    points: &'p [Vector2<f64>],
+    cell: f64,
+    cells: std::collections::HashMap<(i64, i64), Vec<usize>>,
+}
+
+impl<'p> PointGrid<'p> {
+    fn new(points: &'p [Vector2<f64>], limit: f64) -> Self {
+        let cell = limit.max(1.0);
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+        for (k, p) in points.iter().enumerate() {
+            cells.entry(Self::key(p, cell)).or_default().push(k);
+        }
+        Self { points, cell, cells }
+    }
+
+    fn key(p: &Vector2<f64>, cell: f64) -> (i64, i64) {
+        ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64)
+    }
+
+    /// The index of the nearest point to `at` within `limit` px (at most the grid's
+    /// cell) among those `accept` takes.
+    fn nearest(&self, at: &Vector2<f64>, limit: f64, accept: impl Fn(usize) -> bool) -> Option<usize> {
+        let (cx, cy) = Self::key(at, self.cell);
+        let mut best: Option<(f64, usize)> = None;
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                for &k in self.cells.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                    let d = (self.points[k] - at).norm_squared();
+                    if best.is_none_or(|b| d < b.0) && accept(k) {
+                        best = Some((d, k));
                     }
                 }
             }
-            best.filter(|b| b.0 <= limit * limit).map(|(_, k)| (j, k))
-        })
-        .collect()
+        }
+        best.filter(|b| b.0 <= limit * limit).map(|(_, k)| k)
+    }
 }
 
 /// Restarts (Sigal et al. 2007): [`refine`] from each start `(β [K], pose)` — the
@@ -1235,8 +1357,9 @@ impl Fitting<'_> {
 /// linearisation, a true rebuild at the new pose once a joint has turned more than
 /// `relinearise_rad`, then new rims and correspondences; each phase ends at its best
 /// state once the energy has failed to fall `patience` + 1 times. Phases: the
-/// placement alone (`placement_truncate_px`), the silhouettes coarse to fine, then
-/// with photos the edge and shading terms.
+/// placement alone (`placement_truncate_px`), the silhouettes coarse to fine, with
+/// photos the edge and shading terms, then outlines matched by facing
+/// (`facing_phase`).
 pub fn refine(
     model: &ScapeModel,
     images: &Images,
@@ -1316,14 +1439,41 @@ pub fn refine(
         options.clone()
     };
     phases.push((images, last.clone()));
+    if options.facing_phase && !options.match_facing {
+        // It too starts from a converged answer (`photo_patience`, `photo_relinearise_rad`).
+        let facing = RefineOptions {
+            match_facing: true,
+            patience: options.photo_patience,
+            relinearise_rad: options.photo_relinearise_rad,
+            ..last.clone()
+        };
+        phases.push((images, facing));
+    }
     let mut iterations = 0;
     let mut state = (body, theta, pose_change);
     let mut corr = Vec::new();
+    let mut energy = f64::INFINITY;
     for (level, current) in &phases {
-        let ((b, t, p, c, _), steps) = fitting.descend(level, current, state)?;
+        if !current.match_facing {
+            let ((b, t, p, c, e), steps) = fitting.descend(level, current, state)?;
+            iterations += steps;
+            state = (b, t, p);
+            (corr, energy) = (c, e);
+            continue;
+        }
+        // The facing phase proposes a way out of a local minimum (a hand a finger's
+        // width off); its answer is kept only where the energy with every outline
+        // matched, which the earlier phases minimised, falls too.
+        let ((b, t, p, _, _), steps) = fitting.descend(level, current, state.clone())?;
         iterations += steps;
-        state = (b, t, p);
-        corr = c;
+        let plain = RefineOptions { match_facing: false, ..current.clone() };
+        let problem = fitting.problem(&b, level, &p, &plain)?;
+        let c = problem.correspondences(&t);
+        let e = problem.terms(&t, &c).total();
+        if e < energy {
+            state = (b, t, p);
+            (corr, energy) = (c, e);
+        }
     }
     let mut outline_offset_seen_px = None;
     if let Some((with_offset, keep_from)) = offset_check {
@@ -1384,4 +1534,96 @@ pub fn refine(
         outline_offset_seen_px,
         beta_covariance,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SIZE: usize = 48;
+
+    /// A hand seen edge-on (px, `SIZE`²): a palm (rows 30–40, columns 8–36) and
+    /// fingers 4 px wide pointing up (rows 10–30) from the columns `fingers`.
+    fn hand(fingers: &[usize]) -> Vec<u8> {
+        let mut m = vec![0u8; SIZE * SIZE];
+        for y in 10..40 {
+            for x in 8..36 {
+                let palm = y >= 30;
+                if palm || fingers.iter().any(|&f| (f..f + 4).contains(&x)) {
+                    m[y * SIZE + x] = 255;
+                }
+            }
+        }
+        m
+    }
+
+    fn terms_of(mask: &[u8]) -> ViewTerms {
+        let field = SignedDistance::of_mask(mask, SIZE as u32, SIZE as u32).expect("field");
+        let outline = outline_points(mask, SIZE as u32, SIZE as u32, &field, 1).expect("outline");
+        ViewTerms { field, outline, photo: None }
+    }
+
+    /// Whether an outline point lies on a finger's side (between the rows of the
+    /// fingers' middles), the fingers' edges at the columns `sides`.
+    fn on_finger_side(at: &Vector2<f64>, sides: &[f64]) -> bool {
+        (14.0..26.0).contains(&at.y) && sides.iter().any(|s| (at.x - s).abs() < 0.5)
+    }
+
+    #[test]
+    fn fingers_in_the_gaps_between_the_true_ones_read_their_offset() {
+        // The image's fingers at columns 12, 20 and 28; the model's two, each in a
+        // gap between them, so each of its finger sides lies on an image finger's
+        // side facing the other way.
+        let image = terms_of(&hand(&[12, 20, 28]));
+        let model_mask = hand(&[16, 24]);
+        let model = terms_of(&model_mask);
+        let projected: Vec<Vector2<f64>> = model.outline.iter().map(|o| o.at).collect();
+        let sides = [16.0, 20.0, 24.0, 28.0];
+        let rim_residuals = |facing: bool| -> Vec<(Vector2<f64>, f64)> {
+            let (rim, _) = match_outlines(&image, &model.field, &projected, 25.0, facing);
+            rim.iter()
+                .zip(&projected)
+                .map(|(&(bias, reads), q)| (*q, rim_distance(&image, *q, reads).0 - bias))
+                .collect()
+        };
+        let on_sides = |residuals: &[(Vector2<f64>, f64)]| -> Vec<f64> {
+            residuals.iter().filter(|(q, _)| on_finger_side(q, &sides)).map(|r| r.1.abs()).collect()
+        };
+        let (plain, facing) = (rim_residuals(false), rim_residuals(true));
+        let (plain_sides, facing_sides) = (on_sides(&plain), on_sides(&facing));
+        assert!(plain_sides.len() >= 40, "{} finger side points", plain_sides.len());
+        // Matched regardless of facing, the model's finger sides read nothing.
+        assert!(plain_sides.iter().all(|r| *r < 0.75), "{plain_sides:?}");
+        // Facing their way, they read the 4 px to the next image side facing so.
+        assert!(facing_sides.iter().all(|r| (3.0..5.0).contains(r)), "{facing_sides:?}");
+        // Where the outlines agree (the palm's bottom) both read the same.
+        for ((q, a), (_, b)) in plain.iter().zip(&facing) {
+            if q.y > 39.0 && (12.0..32.0).contains(&q.x) {
+                assert!((a - b).abs() < 1e-9 && a.abs() < 0.75, "({}, {}): {a} vs {b}", q.x, q.y);
+            }
+        }
+        // The image's finger sides likewise: zero regardless of facing, 4 px facing.
+        let image_sides = |facing: bool| -> Vec<f64> {
+            let (_, pairs) = match_outlines(&image, &model.field, &projected, 25.0, facing);
+            pairs.iter().filter(|p| on_finger_side(&image.outline[p.0].at, &sides)).map(|p| p.2.abs()).collect()
+        };
+        let (plain_pairs, facing_pairs) = (image_sides(false), image_sides(true));
+        assert!(plain_pairs.len() >= 40 && plain_pairs.iter().all(|s| *s < 0.75), "{plain_pairs:?}");
+        assert!(facing_pairs.len() >= 40 && facing_pairs.iter().all(|s| (3.0..5.0).contains(s)), "{facing_pairs:?}");
+    }
+
+    #[test]
+    fn aligned_outlines_match_alike_whichever_way_they_face() {
+        let image = terms_of(&hand(&[12, 20, 28]));
+        let model = terms_of(&hand(&[12, 20, 28]));
+        let projected: Vec<Vector2<f64>> = model.outline.iter().map(|o| o.at).collect();
+        let (plain_rim, plain_pairs) = match_outlines(&image, &model.field, &projected, 25.0, false);
+        let (facing_rim, facing_pairs) = match_outlines(&image, &model.field, &projected, 25.0, true);
+        assert!(facing_rim.iter().all(|r| r.1.is_none()), "the model's outline is the image's");
+        assert_eq!(plain_rim, facing_rim);
+        assert_eq!(plain_pairs.len(), facing_pairs.len());
+        for (a, b) in plain_pairs.iter().zip(&facing_pairs) {
+            assert!(a.0 == b.0 && (a.2 - b.2).abs() < 1e-9, "{a:?} vs {b:?}");
+        }
+    }
 }
