@@ -3,7 +3,8 @@
 //! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
 //! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
 //! (`reshape_photo_front`: fit + edit + warp of a 600×1000 photo; `reshape_warp_front`:
-//! the edited body, the displacement field and resampling, given the fit) and
+//! the edited body, the displacement field and resampling, given the fit),
+//! `segment_photo_front` (the person of that photo segmented without a plate) and
 //! `register_scan` (one synthetic scan, scan preparation excluded) run on every core.
 
 use anyhow::Result;
@@ -173,6 +174,16 @@ pub fn run(
         }];
         let photo_img = render(&mesh0, &front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
         let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
+        // Automatic segmentation of that photo (no plate), as `estimate` does.
+        let person_box = crate::estimate_cmd::person_box(&front);
+        let t = time(n.min(20), || {
+            if let Ok(m) =
+                bodyshape_features::segment::segment_person(&photo, front.width, front.height, Some(person_box))
+            {
+                sink += m[0] as f64;
+            }
+        });
+        regression.insert("segment_photo_front".into(), summary(t));
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
         let options = bodyshape_fit::RefineOptions::default();

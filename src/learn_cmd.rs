@@ -156,6 +156,12 @@ pub struct EvalArgs {
     /// check found.
     #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, requires = "refine")]
     pub mask_offset: crate::estimate_cmd::MaskOffset,
+    /// With --refine: write every refined view whose silhouette agrees with the true
+    /// body's under IoU 0.98 to DIR/SAMPLE_VIEW.png (white: both; red: the true
+    /// silhouette only; cyan: the fit only; grey: the input mask only), to see
+    /// where a fit goes wrong. SAMPLE is the index `synth --seed S` writes the body under.
+    #[arg(long, requires = "refine", value_name = "DIR")]
+    pub dump_views: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -1065,6 +1071,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.input == "photo" && (args.mask_noise != 1 || args.mask_bias != 0) {
         bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
+    if let Some(dir) = &args.dump_views {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--dump-views {}: cannot create the folder", dir.display()))?;
+    }
     let RegressorSet { entries: mut set, height: height_model } = load_set(args.model.as_deref())?;
     if let Some(v) = &args.views {
         let wanted: Vec<String> = parse_views(v)?.views.into_iter().map(|x| x.0).collect();
@@ -1286,7 +1296,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             .map(|(v, t)| bodyshape_fit::refine::iou(t, &v.mask))
                             .collect();
                         // Against the true body's noise-free silhouettes.
-                        let clean_iou = images
+                        let clean_iou: Vec<f64> = images
                             .views
                             .iter()
                             .zip(&truth_masks)
@@ -1297,6 +1307,15 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                                 )
                             })
                             .collect();
+                        if let Some(dir) = &args.dump_views {
+                            for ((v, t), iou) in images.views.iter().zip(&truth_masks).zip(&clean_iou) {
+                                if *iou < 0.98 {
+                                    let fitted = bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera);
+                                    let path = dir.join(format!("{:06}_{}.png", params.index, v.name));
+                                    write_view_overlay(&path, v, t, &fitted)?;
+                                }
+                            }
+                        }
                         let converged = if args.refine_perturbed {
                             let start = two_sigma_off(model, params.beta.as_deref().unwrap_or(&beta0), i as u64);
                             let f = refine(model, &images, &start, &pose0, &options)?;
@@ -1446,6 +1465,27 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         print_table(&table);
     }
     Ok(())
+}
+
+/// `--dump-views`: one view's true silhouette `truth`, fitted silhouette `fitted`
+/// and input mask (each `width × height`, nonzero inside) as one RGB PNG at `path`:
+/// white where truth and fit agree inside, red the truth only, cyan the fit only,
+/// grey where only the input mask (its noise) covers.
+fn write_view_overlay(path: &Path, view: &View, truth: &[u8], fitted: &[u8]) -> Result<()> {
+    let rgb: Vec<u8> = truth
+        .iter()
+        .zip(fitted)
+        .zip(&view.mask)
+        .flat_map(|((&t, &f), &m)| match (t > 0, f > 0) {
+            (true, true) => [255, 255, 255],
+            (true, false) => [230, 40, 40],
+            (false, true) => [40, 220, 230],
+            (false, false) if m > 0 => [90, 90, 90],
+            (false, false) => [0, 0, 0],
+        })
+        .collect();
+    let bytes = crate::estimate_cmd::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
+    write_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// The eval table for people: mean absolute errors, one row per method and setting.

@@ -102,7 +102,9 @@ fn options_that_need_refinement_are_refused_without_it() {
         assert_usage_error(&bodyshape(&args), &["--no-refine", extra[0]]);
         assert!(!out.exists(), "output written for {extra:?}");
     }
-    for flag in [&["--mask-offset", "off"][..], &["--refine-perturbed"], &["--pyramid-levels", "2"]] {
+    for flag in
+        [&["--mask-offset", "off"][..], &["--refine-perturbed"], &["--pyramid-levels", "2"], &["--dump-views", "d"]]
+    {
         let mut args = vec!["eval", "--n", "1"];
         args.extend(flag);
         assert_usage_error(&bodyshape(&args), &["--refine"]);
@@ -281,10 +283,25 @@ fn train_and_eval_produce_the_table() {
         assert_eq!(r["refined"], false);
     }
     // --refine adds a refined row for the setting's best regressor, with per-view IoU.
-    let v = eval(&["--n", "2", "--views", "front,side", "--refine"]);
+    let dumped = dir.join("dumped");
+    let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--dump-views", dumped.to_str().expect("utf8")]);
     let refined: Vec<&serde_json::Value> =
         v["rows"].as_array().expect("rows").iter().filter(|r| r["refined"] == true).collect();
     assert_eq!(refined.len(), 1, "{v}");
+    // --dump-views wrote one overlay per view under IoU 0.98 against the true
+    // silhouette, each the camera's size and showing where fit and truth differ.
+    let by_view = refined[0]["iou_vs_true_silhouette_by_view"].as_object().expect("by view");
+    let under: f64 = by_view.values().map(|x| 2.0 * (1.0 - x["fraction_at_least_0.98"].as_f64().unwrap_or(1.0))).sum();
+    let files: Vec<std::path::PathBuf> =
+        std::fs::read_dir(&dumped).expect("dump folder").map(|e| e.expect("entry").path()).collect();
+    assert_eq!(files.len(), under.round() as usize, "{files:?} for {by_view:?}");
+    for f in &files {
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        assert!(name.ends_with("_front.png") || name.ends_with("_side.png"), "{name}");
+        let img = image::open(f).expect("overlay").to_rgb8();
+        assert_eq!(img.dimensions(), (600, 1000), "{name}");
+        assert!(img.pixels().any(|p| p.0 == [230, 40, 40] || p.0 == [40, 220, 230]), "{name} shows no difference");
+    }
     assert_eq!(refined[0]["method"], "moe");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");

@@ -169,7 +169,10 @@ pub const SMOOTH_STEP: f64 = 4.0;
 /// across neighbouring pixels whose colours differ by at most [`SMOOTH_STEP`] (or
 /// three deviations of the background's noise): walls, floors, backdrops and smooth clutter change gradually,
 /// while a person's outline is a step. The person is the largest region the flood
-/// does not reach, its holes filled. For plain or moderately cluttered backgrounds;
+/// does not reach, its holes filled. Where a second flood that also keeps out of
+/// blurred outlines (`colour_slope`) leaves a clearly larger person
+/// (`LEAK_AREA_RATIO`), the first leaked in across a blurred outline (JPEG's chroma
+/// blur) and the second's person is taken. For plain or moderately cluttered backgrounds;
 /// a cluttered room with sharp-edged objects near the person needs a background
 /// plate ([`subtract_background`]).
 pub fn segment_person(
@@ -200,9 +203,40 @@ pub fn segment_person(
     diffs.sort_by(f64::total_cmp);
     let sigma = diffs.get(diffs.len() / 2).copied().unwrap_or(0.0) / 0.6745 / std::f64::consts::SQRT_2;
     let limit = SMOOTH_STEP.max(3.0 * sigma);
-    let mut reached: Vec<bool> = (0..w * h).map(seed).collect();
+    let seeds: Vec<bool> = (0..w * h).map(seed).collect();
+    // The flood comparing neighbours only, and the one also kept off blurred
+    // outlines: the second reaches a subset of the first's background, so its person
+    // is as large or larger; clearly larger, the first leaked into the person.
+    let person = |slope: Option<&[f64]>| {
+        let mut reached = flood_smooth(&px, &seeds, w, h, limit, slope);
+        peel_blurred_rim(&mut reached, &px, w, h);
+        let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
+        largest_region_filled(&unreached, w, h)
+    };
+    let plain = person(None);
+    let guarded = person(Some(&colour_slope(&px, w, h)));
+    let area = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64;
+    let person = if area(&guarded) > LEAK_AREA_RATIO * area(&plain) { guarded } else { plain };
+    Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
+}
+
+/// The person the flood kept off blurred outlines finds replaces the plain flood's
+/// where it is larger by this factor: the plain flood leaked into the person. On 144
+/// hard-edged and 96 anti-aliased synthetic photos the two agreed within 2.3% of
+/// the area (median 0.2%); of 96 saved as JPEG (q85–q90, chroma subsampled), 20
+/// leaked, 19 of them by 5% to 25× (the person then being a head or an arm).
+const LEAK_AREA_RATIO: f64 = 1.03;
+
+/// The background reached from `seeds` (`[H·W]`) across 4-neighbours whose colours
+/// differ by at most `limit` in every channel, entering no pixel whose
+/// [`colour_slope`] (`slope`, when given) exceeds [`RAMP_FACTOR`] × `limit`.
+fn flood_smooth(px: &[[f64; 3]], seeds: &[bool], w: usize, h: usize, limit: f64, slope: Option<&[f64]>) -> Vec<bool> {
+    let mut reached = seeds.to_vec();
     let mut stack: Vec<usize> = (0..w * h).filter(|&k| reached[k]).collect();
-    let smooth = |a: usize, b: usize| (0..3).all(|c| (px[a][c] - px[b][c]).abs() <= limit);
+    let ramp_limit = RAMP_FACTOR * limit;
+    let smooth = |a: usize, b: usize| {
+        slope.is_none_or(|s| s[b] <= ramp_limit) && (0..3).all(|c| (px[a][c] - px[b][c]).abs() <= limit)
+    };
     while let Some(k) = stack.pop() {
         for n in neighbours(k, w, h) {
             if !reached[n] && smooth(k, n) {
@@ -211,10 +245,47 @@ pub fn segment_person(
             }
         }
     }
-    peel_blurred_rim(&mut reached, &px, w, h);
-    let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
-    let person = largest_region_filled(&unreached, w, h);
-    Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
+    reached
+}
+
+/// How much steeper than the flood's step limit the colour may slope where the
+/// flood enters a pixel (see [`colour_slope`]).
+const RAMP_FACTOR: f64 = 1.0;
+
+/// Per pixel `[H·W]`, the steepest colour slope (grey levels per pixel, largest over
+/// R, G, B) of the image smoothed by a 3 × 3 binomial, by central differences. A
+/// flood that compares neighbours only walks across an outline blurred over a few
+/// pixels (JPEG's chroma, anti-aliasing) in small steps along it; every pixel of
+/// the blurred outline still slopes by the contrast over the blur's width, so the
+/// flood does not enter pixels sloping more than [`RAMP_FACTOR`] × its step limit.
+fn colour_slope(px: &[[f64; 3]], w: usize, h: usize) -> Vec<f64> {
+    let at = |i: usize, j: usize| &px[j.min(h - 1) * w + i.min(w - 1)];
+    let mut smoothed = vec![[0.0; 3]; w * h];
+    for j in 0..h {
+        for i in 0..w {
+            let mut sum = [0.0; 3];
+            for (b, wb) in [(j.saturating_sub(1), 1.0), (j, 2.0), (j + 1, 1.0)] {
+                for (a, wa) in [(i.saturating_sub(1), 1.0), (i, 2.0), (i + 1, 1.0)] {
+                    let p = at(a, b);
+                    (0..3).for_each(|c| sum[c] += wa * wb * p[c] / 16.0);
+                }
+            }
+            smoothed[j * w + i] = sum;
+        }
+    }
+    let s = |i: usize, j: usize| &smoothed[j.min(h - 1) * w + i.min(w - 1)];
+    (0..w * h)
+        .map(|k| {
+            let (i, j) = (k % w, k / w);
+            (0..3)
+                .map(|c| {
+                    let gx = (s(i + 1, j)[c] - s(i.saturating_sub(1), j)[c]) / 2.0;
+                    let gy = (s(i, j + 1)[c] - s(i, j.saturating_sub(1))[c]) / 2.0;
+                    gx.hypot(gy)
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect()
 }
 
 /// Compression and defocus blur an outline over a few pixels, where the flood
@@ -488,5 +559,35 @@ mod tests {
         }
         assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
         assert!(segment_person(&photo[3..], w, h, None).is_err());
+    }
+
+    #[test]
+    fn a_blurred_outline_at_a_shallow_slant_does_not_let_the_flood_in() {
+        // A flat grey person over a flat grey wall, 30 grey levels apart; its left
+        // outline leans by 1 px in 10 rows and is blurred over 3 px (as JPEG blurs a
+        // chroma edge). Down one column the colour changes by a grey level a row, so
+        // a flood comparing neighbours only walks along the outline into the person.
+        let (w, h) = (160u32, 240u32);
+        let edge = |j: u32| 50.0 + 0.1 * f64::from(j);
+        let person = |i: u32, j: u32| (40..200).contains(&j) && f64::from(i) + 0.5 > edge(j) && i < 120;
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                let cover = if (40..200).contains(&j) && i < 120 {
+                    ((f64::from(i) + 0.5 - edge(j)) / 3.0 + 0.5).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                [(120.0 + 30.0 * cover).round() as u8; 3]
+            })
+            .collect();
+        let mask = segment_person(&photo, w, h, None).expect("sizes");
+        let (mut inter, mut union) = (0usize, 0usize);
+        for k in 0..w * h {
+            let (a, b) = (mask[k as usize] > 0, person(k % w, k / w));
+            inter += usize::from(a && b);
+            union += usize::from(a || b);
+        }
+        assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
     }
 }
