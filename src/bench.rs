@@ -186,7 +186,8 @@ pub fn run(
         regression.insert("segment_photo_front".into(), summary(t));
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
-        let options = bodyshape_fit::RefineOptions::default();
+        // As `reshape --mask` fits (the mask's outline offset checked for).
+        let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(false);
         let fit_front = || crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, Some(&options));
         let t = time(n.min(5), || {
             if let Ok(fitted) = fit_front()

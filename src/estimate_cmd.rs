@@ -268,6 +268,22 @@ pub const MASK_OFFSET_SIGMA_PX: f64 = 1.0;
 /// `auto` takes out none under [`MASK_OFFSET_KEEP_FROM_PX`].
 const NOTABLE_MASK_OFFSET_PX: f64 = 0.2;
 
+/// What an outline offset taken out of the masks ([`Fitted::outline_offset_px`])
+/// means, where it is [`NOTABLE_MASK_OFFSET_PX`] or more.
+pub fn mask_offset_warning(outline_offset_px: Option<(f64, Option<f64>)>) -> Option<String> {
+    let d = outline_offset_px.map(|o| o.0).filter(|d| d.abs() >= NOTABLE_MASK_OFFSET_PX)?;
+    Some(format!(
+        "the masks' outlines lie {:.2} px {} the fitted body's (taken out of the measurements; --mask-offset off keeps them as they are): {}",
+        d.abs(),
+        if d > 0.0 { "outside" } else { "inside" },
+        if d > 0.0 {
+            "as from a renderer that marks every pixel a triangle touches (OpenCV's fillPoly) or a segmenter that over-segments"
+        } else {
+            "as from a segmenter that under-segments, or masks that lost thin parts such as fingers (then rerun with --mask-offset off)"
+        }
+    ))
+}
+
 /// The views the regressors read, each named as the trained view it stands for
 /// ([`TRAINED_VIEWS`], in that order): for each trained view the view of `views` whose
 /// camera the body sees nearest its direction (one so named first). Front and side
@@ -1009,18 +1025,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         warnings: fit_warnings,
     } = fitted;
     warnings.extend(fit_warnings);
-    if let Some(d) = outline_offset_px.map(|o| o.0).filter(|d| d.abs() >= NOTABLE_MASK_OFFSET_PX) {
-        warnings.push(format!(
-            "the masks' outlines lie {:.2} px {} the fitted body's (taken out of the measurements; --mask-offset off keeps them as they are): {}",
-            d.abs(),
-            if d > 0.0 { "outside" } else { "inside" },
-            if d > 0.0 {
-                "as from a renderer that marks every pixel a triangle touches (OpenCV's fillPoly) or a segmenter that over-segments"
-            } else {
-                "as from a segmenter that under-segments, or masks that lost thin parts such as fingers (then rerun with --mask-offset off)"
-            }
-        ));
-    }
+    warnings.extend(mask_offset_warning(outline_offset_px));
     pose.axis_angle[0].y += turn;
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
     let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };

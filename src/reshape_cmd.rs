@@ -6,7 +6,7 @@
 use crate::estimate_cmd::{Fitted, ModelFiles, fit_views, read_mask};
 use crate::learn_cmd::RegressorSet;
 use anyhow::{Context, Result, bail};
-use bodyshape_fit::{RefineOptions, View};
+use bodyshape_fit::View;
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
 use bodyshape_reshape::{Change, EditError, WarpOptions, body_in_photo, displacement_field, edit_shape};
@@ -53,6 +53,14 @@ pub struct ReshapeArgs {
     /// Regression only, no refinement of the fit.
     #[arg(long)]
     pub no_refine: bool,
+    /// How far the --mask's outline lies outside the person's, as `estimate` treats
+    /// it: `auto` fits the mask as exact, then the offset from that answer, and takes
+    /// it out where it reads 0.3 px or more (a mask grown by a pixel would fit, and
+    /// reshape, a heavier body than the photo shows); `fit` fits it throughout; `off`
+    /// takes the mask as exact. A mask segmented here is taken as exact. Written as
+    /// `fit.mask_offset_px`.
+    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
+    pub mask_offset: crate::estimate_cmd::MaskOffset,
     #[command(flatten)]
     pub models: ModelFiles,
     /// Print the result as JSON.
@@ -161,8 +169,9 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     };
     let (model, set) = args.models.load(body_model)?;
     let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
-    let fitted =
-        fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&RefineOptions::default()))?;
+    let options = args.mask_offset.refine_options(args.mask.is_none());
+    let mut fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options))?;
+    fitted.warnings.extend(crate::estimate_cmd::mask_offset_warning(fitted.outline_offset_px));
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
     let out_png = png_bytes(&r.photo, w, h)?;
@@ -175,7 +184,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         write_atomic(p, &bytes).with_context(|| format!("cannot write {}", p.display()))?;
     }
     let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
-    let summary = serde_json::json!({
+    let mut summary = serde_json::json!({
         "out": args.out.display().to_string(),
         "before": r.edit.before,
         "after": r.edit.after,
@@ -190,6 +199,12 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
         "warnings": fitted.warnings,
     });
+    if let Some((kept, seen)) = fitted.outline_offset_px {
+        summary["fit"]["mask_offset_px"] = serde_json::json!(kept);
+        if let Some(seen) = seen {
+            summary["fit"]["mask_offset_seen_px"] = serde_json::json!(seen);
+        }
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -237,18 +252,29 @@ pub struct ReshapeEvalArgs {
     /// Jitter camera distance, height and tilt per photo.
     #[arg(long)]
     pub camera_jitter: bool,
+    /// Grow (+) or shrink (−) the fit's masks by this many whole pixels, as a
+    /// segmenter that over- or under-segments does (before any --mask-noise); the
+    /// rows then also read the photo's true person warped (`iou_person`).
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = clap::value_parser!(i32).range(-3..=3))]
+    pub mask_bias: i32,
+    /// How the masks' outline offset is treated, as `reshape --mask-offset` does.
+    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
+    pub mask_offset: crate::estimate_cmd::MaskOffset,
     #[command(flatten)]
     pub models: ModelFiles,
     #[arg(long)]
     pub json: bool,
 }
 
-/// How the synthetic photos of `reshape-eval` are made.
-#[derive(Clone, Copy, Debug, Default)]
+/// How the synthetic photos of `reshape-eval` are made and fitted.
+#[derive(Clone, Copy, Debug)]
 pub struct EvalPhotos {
     pub refine: bool,
     pub mask_noise: bool,
     pub camera_jitter: bool,
+    /// Whole pixels the fit's mask is grown (+) or shrunk (−) by.
+    pub mask_bias: i32,
+    pub mask_offset: crate::estimate_cmd::MaskOffset,
 }
 
 /// The acceptance changes: +10 kg, −10 kg, +5 cm.
@@ -269,6 +295,13 @@ pub struct CaseResult {
     pub iou: f64,
     /// The same for the unwarped photo (how much the change moves the outline).
     pub iou_unwarped: f64,
+    /// IoU of the photo's true person region (the noise- and bias-free render),
+    /// warped, with the direct render of the changed true body.
+    pub iou_person: f64,
+    /// The fitted body's mass before the change minus the true body's (kg).
+    pub mass_before_error_kg: f64,
+    /// The outline offset taken out of the mask (px), where it was.
+    pub mask_offset_px: Option<f64>,
     /// Mean |Δ grey| of background pixels farther than 30 px from both bodies.
     pub background_grey_change: f64,
     pub min_jacobian_det: f64,
@@ -284,6 +317,9 @@ impl CaseResult {
             "change": self.change,
             "iou": self.iou,
             "iou_unwarped": self.iou_unwarped,
+            "iou_person": self.iou_person,
+            "mass_before_error_kg": self.mass_before_error_kg,
+            "mask_offset_px": self.mask_offset_px,
             "background_grey_change": self.background_grey_change,
             "min_jacobian_det": self.min_jacobian_det,
             "fit_iou": self.fit_iou,
@@ -317,16 +353,24 @@ pub fn evaluate_photo(
         Background::Texture(seed.wrapping_mul(1_000_003).wrapping_add(index)),
     );
     let photo: Vec<u8> = images.photo.context("photo layer")?.into_iter().flatten().collect();
-    let mask = if how.mask_noise {
+    let mask = if how.mask_noise || how.mask_bias != 0 {
         let mut rng = sample::sample_rng(seed ^ 0x006e_6f69_7365, index);
-        let noise = bodyshape_synth::noise::MaskNoise::default();
+        let noise = bodyshape_synth::noise::MaskNoise {
+            bias_px: how.mask_bias,
+            ..if how.mask_noise {
+                bodyshape_synth::noise::MaskNoise::default()
+            } else {
+                bodyshape_synth::noise::MaskNoise { boundary_px: 0, max_holes: 0, ..Default::default() }
+            }
+        };
         bodyshape_synth::noise::perturb_mask(&images.mask, camera.width, camera.height, &noise, &mut rng)
     } else {
-        images.mask
+        images.mask.clone()
     };
     let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let t = std::time::Instant::now();
-    let fitted = fit_views(model, set, &views, None, how.refine.then_some(&RefineOptions::default()))?;
+    let options = how.mask_offset.refine_options(false);
+    let fitted = fit_views(model, set, &views, None, how.refine.then_some(&options))?;
     let fit_s = t.elapsed().as_secs_f64();
     let beta_true = params.beta.clone().context("PCA sample without β")?;
     let (w, h) = (camera.width, camera.height);
@@ -362,6 +406,9 @@ pub fn evaluate_photo(
             change: label.to_string(),
             iou: bodyshape_fit::refine::iou(&r.mask, &direct),
             iou_unwarped: bodyshape_fit::refine::iou(&mask, &direct),
+            iou_person: bodyshape_fit::refine::iou(&r.field.apply_mask(&images.mask)?, &direct),
+            mass_before_error_kg: r.edit.before.mass_kg - edit_true.before.mass_kg,
+            mask_offset_px: fitted.outline_offset_px.map(|o| o.0),
             background_grey_change: background,
             min_jacobian_det: r.field.min_jacobian,
             fit_iou: fitted.iou.first().map_or(f64::NAN, |v| v.1),
@@ -380,8 +427,13 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
     let progress = indicatif::ProgressBar::new(args.n);
     let (mut cases, mut skipped) = (Vec::new(), Vec::new());
     for i in 0..args.n {
-        let how =
-            EvalPhotos { refine: !args.no_refine, mask_noise: args.mask_noise, camera_jitter: args.camera_jitter };
+        let how = EvalPhotos {
+            refine: !args.no_refine,
+            mask_noise: args.mask_noise,
+            camera_jitter: args.camera_jitter,
+            mask_bias: args.mask_bias,
+            mask_offset: args.mask_offset,
+        };
         cases.extend(evaluate_photo(&model, &set, args.seed, i, how, &mut skipped)?);
         progress.inc(1);
     }
@@ -398,6 +450,10 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
             "iou_mean": mean(&|x| x.iou),
             "iou_min": min(&|x| x.iou),
             "iou_unwarped_mean": mean(&|x| x.iou_unwarped),
+            "iou_person_mean": mean(&|x| x.iou_person),
+            "iou_person_min": min(&|x| x.iou_person),
+            "mass_before_error_kg_mean": mean(&|x| x.mass_before_error_kg),
+            "mass_before_abs_error_kg_mean": mean(&|x| x.mass_before_error_kg.abs()),
             "background_grey_change_mean": mean(&|x| x.background_grey_change),
             "background_grey_change_max": max(&|x| x.background_grey_change),
             "min_jacobian_det": min(&|x| x.min_jacobian_det),
@@ -406,22 +462,24 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
         }));
     }
     let report = serde_json::json!({ "seed": args.seed, "n": args.n, "refined": !args.no_refine,
-        "mask_noise": args.mask_noise, "camera_jitter": args.camera_jitter, "changes": rows,
+        "mask_noise": args.mask_noise, "camera_jitter": args.camera_jitter, "mask_bias_px": args.mask_bias,
+        "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(), "changes": rows,
         "skipped_out_of_range": skipped,
         "cases": cases.iter().map(CaseResult::to_json).collect::<Vec<_>>() });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{:<8} {:>9} {:>8} {:>10} {:>10} {:>9}",
-            "change", "IoU mean", "IoU min", "unwarped", "bg grey", "min detJ"
+            "{:<8} {:>9} {:>8} {:>10} {:>10} {:>10} {:>9}",
+            "change", "IoU mean", "IoU min", "person", "unwarped", "bg grey", "min detJ"
         );
         for r in &rows {
             println!(
-                "{:<8} {:>9.4} {:>8.4} {:>10.4} {:>10.3} {:>9.3}",
+                "{:<8} {:>9.4} {:>8.4} {:>10.4} {:>10.4} {:>10.3} {:>9.3}",
                 r["change"].as_str().unwrap_or(""),
                 r["iou_mean"].as_f64().unwrap_or(f64::NAN),
                 r["iou_min"].as_f64().unwrap_or(f64::NAN),
+                r["iou_person_mean"].as_f64().unwrap_or(f64::NAN),
                 r["iou_unwarped_mean"].as_f64().unwrap_or(f64::NAN),
                 r["background_grey_change_mean"].as_f64().unwrap_or(f64::NAN),
                 r["min_jacobian_det"].as_f64().unwrap_or(f64::NAN),

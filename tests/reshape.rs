@@ -70,6 +70,44 @@ fn reshape_writes_the_changed_photo_and_refuses_bad_requests() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r2: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     assert!((r2["after"]["mass_kg"].as_f64().expect("mass") - mass("after")).abs() < 1.0, "{r2}");
+    // A mask grown by a pixel all round (a segmenter that over-segments): the offset
+    // is read and taken out, so the body measured is about the one the exact mask
+    // gives, nearer it than with the mask taken as exact.
+    let grown = dir.join("grown.png");
+    let m = image::open(&mask).expect("mask").to_luma8();
+    let inside = |i: i64, j: i64| {
+        i >= 0
+            && j >= 0
+            && i < i64::from(m.width())
+            && j < i64::from(m.height())
+            && m.get_pixel(i as u32, j as u32)[0] > 127
+    };
+    image::GrayImage::from_fn(m.width(), m.height(), |i, j| {
+        let (i, j) = (i64::from(i), i64::from(j));
+        let near = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(di, dj)| inside(i + di, j + dj));
+        image::Luma([if near { 255 } else { 0 }])
+    })
+    .save(&grown)
+    .expect("write");
+    let with_grown = |offset: &str| {
+        let out = dir.join(format!("grown_{offset}.png"));
+        let args = ["reshape", "--photo", s(&photo), "--mask", s(&grown), "--cameras", s(&cameras)];
+        let o = bodyshape(
+            &[&args[..], &["--mask-offset", offset, "--delta-mass-kg", "10", "--json", "--out", s(&out)]].concat(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        (r["before"]["mass_kg"].as_f64().expect("mass"), r["fit"]["mask_offset_px"].as_f64(), o.stderr)
+    };
+    let ((auto_kg, auto_px, auto_err), (off_kg, off_px, _)) = (with_grown("auto"), with_grown("off"));
+    assert!(auto_px.is_some_and(|px| px > 0.3), "offset read {auto_px:?}");
+    assert!(String::from_utf8_lossy(&auto_err).contains("outside the fitted body"), "no warning");
+    assert_eq!(off_px, None);
+    assert!(
+        (auto_kg - mass("before")).abs() < (off_kg - mass("before")).abs(),
+        "{auto_kg} {off_kg} vs {}",
+        mass("before")
+    );
     // A photo with nobody in it has no person to segment.
     let empty = dir.join("empty.png");
     image::RgbImage::from_pixel(600, 1000, image::Rgb([120, 130, 140])).save(&empty).expect("write");
