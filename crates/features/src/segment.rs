@@ -527,6 +527,17 @@ mod tests {
         assert!(grown + lost < 12, "{grown} grown, {lost} lost");
     }
 
+    /// IoU of a mask (w × h, row-major, > 0 inside) with the region `inside(i, j)`.
+    fn iou_with_region(mask: &[u8], w: u32, inside: impl Fn(u32, u32) -> bool) -> f64 {
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (k, &m) in (0u32..).zip(mask) {
+            let (a, b) = (m > 0, inside(k % w, k / w));
+            inter += usize::from(a && b);
+            union += usize::from(a || b);
+        }
+        inter as f64 / union as f64
+    }
+
     #[test]
     fn segments_a_person_over_a_smooth_cluttered_background_without_a_plate() {
         let (w, h) = (160u32, 240u32);
@@ -551,13 +562,8 @@ mod tests {
             })
             .collect();
         let mask = segment_person(&photo, w, h, None).expect("sizes");
-        let (mut inter, mut union) = (0usize, 0usize);
-        for k in 0..w * h {
-            let (a, b) = (mask[k as usize] > 0, person(k % w, k / w));
-            inter += usize::from(a && b);
-            union += usize::from(a || b);
-        }
-        assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+        let iou = iou_with_region(&mask, w, person);
+        assert!(iou > 0.97, "IoU {iou}");
         assert!(segment_person(&photo[3..], w, h, None).is_err());
     }
 
@@ -582,12 +588,7 @@ mod tests {
             })
             .collect();
         let mask = segment_person(&photo, w, h, None).expect("sizes");
-        let (mut inter, mut union) = (0usize, 0usize);
-        for k in 0..w * h {
-            let (a, b) = (mask[k as usize] > 0, person(k % w, k / w));
-            inter += usize::from(a && b);
-            union += usize::from(a || b);
-        }
-        assert!(inter as f64 / union as f64 > 0.97, "IoU {}", inter as f64 / union as f64);
+        let iou = iou_with_region(&mask, w, person);
+        assert!(iou > 0.97, "IoU {iou}");
     }
 }
