@@ -377,3 +377,33 @@ fn a_perturbed_truth_is_recovered_from_photos() {
     assert!(fit.terms.edges > 0.0 || fit.terms.shading > 0.0, "the photo terms took part: {:?}", fit.terms);
     assert!(after < 3e-3 && after < 0.1 * before, "{before} m → {after} m after {} iterations", fit.iterations);
 }
+
+#[test]
+fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
+    // The truth with its left wrist turned 14° about its y axis: refinement without
+    // the wrist proposals leaves the hand in a local minimum (side IoU 0.980, energy
+    // 157 against 74); with them it finds its place.
+    let model = common::scape();
+    let (params, images, _, _, world) = setup(1);
+    let beta = params.beta.clone().expect("PCA sample");
+    let mut pose = params.pose.clone();
+    let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * 14f64.to_radians());
+    pose.rotate(model.body.skeleton.index("wrist_l").expect("joint"), turn);
+    let without = RefineOptions { wrist_proposal_rad: 0.0, ..RefineOptions::default() };
+    let stuck = refine(model, &images, &beta, &pose, &without).expect("refines");
+    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let side = |f: &bodyshape_fit::Fit| f.iou.iter().find(|v| v.0 == "side").map(|v| v.1).expect("side view");
+    let error = |f: &bodyshape_fit::Fit| mean_vertex_error(&f.mesh.vertices_f64(), &world);
+    eprintln!(
+        "without proposals: side IoU {:.4}, energy {:.1}, {:.2} mm; with: {:.4}, {:.1}, {:.2} mm",
+        side(&stuck),
+        stuck.terms.start_free(),
+        1e3 * error(&stuck),
+        side(&fit),
+        fit.terms.start_free(),
+        1e3 * error(&fit)
+    );
+    assert!(side(&fit) > 0.99 && side(&fit) > side(&stuck) + 0.005, "side IoU {} vs {}", side(&fit), side(&stuck));
+    assert!(fit.terms.start_free() < 0.8 * stuck.terms.start_free());
+    assert!(error(&fit) < error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
+}

@@ -12,6 +12,10 @@
 //!   ([`RefineOptions::match_facing`]): there a rim vertex reads the nearest image
 //!   outline facing its way, point to line, and `c_j` the nearest such rim vertex;
 //!   its answer is kept where it lowers the energy above too;
+//! - then, on masks, each wrist turned a few degrees either way about each axis is
+//!   proposed ([`RefineOptions::wrist_proposal_rad`]), the lowest descended, kept
+//!   where the energy falls (a hand whose fingers lie in the gaps between the true
+//!   ones);
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
@@ -39,7 +43,7 @@
 //! [`RefineOptions::relinearise_rad`] from the linearised pose.
 
 use crate::image_terms::{OutlinePoint, SignedDistance, outline_points};
-use crate::linear_body::{LinearBody, PLACEMENT};
+use crate::linear_body::{LinearBody, PLACEMENT, REFINED_JOINTS};
 use crate::photo_terms::{Light, PhotoFields, estimate_light, photo_fields, predicted_shading, well_inside};
 use bodyshape_body::Pose;
 use bodyshape_features::contour::{MaskError, outer_contour};
@@ -174,6 +178,22 @@ pub struct RefineOptions {
     /// whatever it gave, it cost the held-out cases 2.51 → 2.54 mm and refinement
     /// improved 89% of them instead of 91.5%.
     pub facing_phase: bool,
+    /// After the last phase, each wrist turned by ± this angle (rad) about each of
+    /// its axes is proposed, and the `wrist_proposals_descended` lowest in energy as
+    /// turned are descended; the best is kept where the energy with every outline
+    /// matched falls (0: none). A hand seen edge-on is a comb of fingers a few pixels
+    /// wide, and a fit can end with its fingers in the gaps between the true ones, out
+    /// of reach of the outline correspondences. 5° and 2 (session 22, chosen on the
+    /// held-out seed's first 100 two-view cases, where its worst side view showed the
+    /// comb: side views at IoU ≥ 0.98 against the true silhouettes 95% → 98%, min
+    /// 0.963 → 0.971, vertex error 2.456 → 2.441 mm, refinement improving 91% → 94%;
+    /// on validation seed 5's first 100, 98% either way, min 0.972 → 0.973, 2.352 →
+    /// 2.338 mm, 95% either way); all 12 descended gave side min 0.977 on the former
+    /// at twice the cost. Not with the photo terms on: there they cost 1.1 s a
+    /// two-view `bench` estimate (1.4 → 2.5 s), whose photo fits are already better
+    /// than the masks'.
+    pub wrist_proposal_rad: f64,
+    pub wrist_proposals_descended: usize,
 }
 
 impl Default for RefineOptions {
@@ -208,6 +228,8 @@ impl Default for RefineOptions {
             outline_offset_keep_from_px: None,
             match_facing: false,
             facing_phase: true,
+            wrist_proposal_rad: 5f64.to_radians(),
+            wrist_proposals_descended: 2,
         }
     }
 }
@@ -1228,6 +1250,9 @@ pub fn refine_best(
 /// `[3J]` (rad), the correspondences at θ and the energy.
 type State = (LinearBody, Vec<f64>, Vec<f64>, Vec<Correspondences>, f64);
 
+/// A proposal kept: `(body, θ, joint changes)`, its correspondences and energy.
+type Proposed = ((LinearBody, Vec<f64>, Vec<f64>), Vec<Correspondences>, f64);
+
 /// What every phase of one refinement shares: the model, the PCA prior `(mean [K],
 /// covariance [K × K])` and where the regressor put the root joint (world, m).
 struct Fitting<'a> {
@@ -1352,6 +1377,83 @@ impl Fitting<'_> {
     }
 }
 
+impl Fitting<'_> {
+    /// The energy with every outline matched at `(body, θ, joint changes)` under
+    /// `options`, and the correspondences it was taken with.
+    fn plain_energy(
+        &self,
+        images: &Images,
+        options: &RefineOptions,
+        (body, theta, pose_change): &(LinearBody, Vec<f64>, Vec<f64>),
+    ) -> Result<(Vec<Correspondences>, f64), FitError> {
+        let plain = RefineOptions { match_facing: false, ..options.clone() };
+        let problem = self.problem(body, images, pose_change, &plain)?;
+        let c = problem.correspondences(theta);
+        let e = problem.terms(theta, &c).total();
+        Ok((c, e))
+    }
+
+    /// Proposals out of a hand's local minimum (see
+    /// [`RefineOptions::wrist_proposal_rad`]): each wrist turned by ± the angle about
+    /// each of its axes (12 proposals), the `wrist_proposals_descended` whose energy
+    /// is lowest as turned descended a few steps (in parallel, as rigid turns of the
+    /// linearised body), the best of them settled with the last phase's settings.
+    /// Returns it where its energy is below `energy`, and the steps taken.
+    fn propose_wrist_turns(
+        &self,
+        images: &Images,
+        last: &RefineOptions,
+        options: &RefineOptions,
+        state: &(LinearBody, Vec<f64>, Vec<f64>),
+        energy: f64,
+    ) -> Result<(Option<Proposed>, usize), FitError> {
+        /// Steps each proposal descends: enough to tell a hand that found its true
+        /// place from one that falls back.
+        const PROPOSAL_STEPS: usize = 3;
+        let settle = RefineOptions {
+            match_facing: false,
+            patience: options.photo_patience,
+            relinearise_rad: options.photo_relinearise_rad,
+            ..last.clone()
+        };
+        // No rebuild while a proposal descends: the hand turns as a rigid part.
+        let proposal =
+            RefineOptions { iterations: PROPOSAL_STEPS, relinearise_rad: std::f64::consts::PI, ..settle.clone() };
+        let (body, theta, pose_change) = state;
+        let o = body.components() + PLACEMENT;
+        let problem = self.problem(body, images, pose_change, &proposal)?;
+        let mut turned: Vec<(f64, Vec<f64>)> = Vec::new();
+        for j in ["wrist_l", "wrist_r"].iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
+            for axis in 0..3 {
+                for sign in [-1.0, 1.0] {
+                    let mut t = theta.clone();
+                    t[o + 3 * j + axis] += sign * options.wrist_proposal_rad;
+                    let c = problem.correspondences(&t);
+                    turned.push((problem.terms(&t, &c).total(), t));
+                }
+            }
+        }
+        turned.sort_by(|a, b| a.0.total_cmp(&b.0));
+        turned.truncate(options.wrist_proposals_descended);
+        let descended: Vec<(State, usize)> = turned
+            .into_par_iter()
+            .map(|(_, t)| self.descend(images, &proposal, (body.clone(), t, pose_change.clone())))
+            .collect::<Result<_, _>>()?;
+        let mut steps: usize = descended.iter().map(|d| d.1).sum();
+        let Some(((b, t, p, _, e), _)) = descended.into_iter().min_by(|a, b| a.0.4.total_cmp(&b.0.4)) else {
+            return Ok((None, steps));
+        };
+        if e >= energy {
+            return Ok((None, steps));
+        }
+        let ((b, t, p, _, _), settled) = self.descend(images, &settle, (b, t, p))?;
+        steps += settled;
+        let proposed = (b, t, p);
+        let (c, e) = self.plain_energy(images, &settle, &proposed)?;
+        Ok(((e < energy).then_some((proposed, c, e)), steps))
+    }
+}
+
 /// Refines β, the pose and the placement from the regressor's `beta`/`pose` against
 /// `images` (see the module docs): a damped Gauss–Newton step on the current
 /// linearisation, a true rebuild at the new pose once a joint has turned more than
@@ -1466,13 +1568,22 @@ pub fn refine(
         // matched, which the earlier phases minimised, falls too.
         let ((b, t, p, _, _), steps) = fitting.descend(level, current, state.clone())?;
         iterations += steps;
-        let plain = RefineOptions { match_facing: false, ..current.clone() };
-        let problem = fitting.problem(&b, level, &p, &plain)?;
-        let c = problem.correspondences(&t);
-        let e = problem.terms(&t, &c).total();
+        let facing = (b, t, p);
+        let (c, e) = fitting.plain_energy(level, current, &facing)?;
         if e < energy {
-            state = (b, t, p);
+            state = facing;
             (corr, energy) = (c, e);
+        }
+    }
+    // With the photo terms on the proposals would cost twice what they cost on masks
+    // (every step reads the edges and the shading), and those fits start better.
+    if !photo && options.wrist_proposal_rad > 0.0 && options.wrist_proposals_descended > 0 {
+        let (level, current) = phases.last().map_or((images, &last), |p| (p.0, &p.1));
+        let (proposed, steps) = fitting.propose_wrist_turns(level, current, options, &state, energy)?;
+        iterations += steps;
+        if let Some((s, c, _)) = proposed {
+            state = s;
+            corr = c;
         }
     }
     let mut outline_offset_seen_px = None;
