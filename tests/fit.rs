@@ -40,6 +40,13 @@ fn silhouettes(mesh: &bodyshape_geometry::Mesh, rig: &bodyshape_synth::Rig) -> I
     Images::new(views).expect("masks")
 }
 
+/// Sample `index` of seed 77 with the truth's β and pose as a start to perturb: its
+/// noise-free masks, β, pose and vertices (world, m).
+fn truth_start(index: u64) -> (Images, Vec<f64>, bodyshape_body::Pose, Vec<Vector3<f64>>) {
+    let (params, images, _, _, world) = setup(index);
+    (images, params.beta.expect("PCA sample"), params.pose, world)
+}
+
 fn problem<'a>(body: &'a LinearBody, images: &'a Images) -> Problem<'a> {
     let model = common::scape();
     Problem::new(body, images, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], RefineOptions::default())
@@ -225,9 +232,7 @@ fn a_start_placed_far_off_is_brought_over_the_images() {
     // off: here 12 cm in depth (~33 px in the side view, beyond the silhouette
     // terms' 25 px truncation) and 4 cm sideways, shape and pose right.
     let model = common::scape();
-    let (params, images, _, _, world) = setup(5);
-    let beta = params.beta.clone().expect("PCA sample");
-    let mut pose = params.pose.clone();
+    let (images, beta, mut pose, world) = truth_start(5);
     pose.root_translation += Vector3::new(0.04, 0.0, 0.12);
     let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
     let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
@@ -384,9 +389,7 @@ fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
     // the wrist proposals leaves the hand in a local minimum (side IoU 0.980, energy
     // 157 against 74); with them it finds its place.
     let model = common::scape();
-    let (params, images, _, _, world) = setup(1);
-    let beta = params.beta.clone().expect("PCA sample");
-    let mut pose = params.pose.clone();
+    let (images, beta, mut pose, world) = truth_start(1);
     let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * 14f64.to_radians());
     pose.rotate(model.body.skeleton.index("wrist_l").expect("joint"), turn);
     let without = RefineOptions { wrist_proposal_rad: 0.0, ..RefineOptions::default() };
