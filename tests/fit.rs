@@ -383,22 +383,21 @@ fn a_perturbed_truth_is_recovered_from_photos() {
     assert!(after < 3e-3 && after < 0.1 * before, "{before} m → {after} m after {} iterations", fit.iterations);
 }
 
-#[test]
-fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
-    // The truth with its left wrist turned 14° about its y axis: refinement without
-    // the wrist proposals leaves the hand in a local minimum (side IoU 0.980, energy
-    // 157 against 74); with them it finds its place.
+/// Refines the truth of sample 1 with its left wrist turned 14° about its y axis — a
+/// start refinement alone leaves the hand in a local minimum from (side IoU 0.980,
+/// energy 157) — under `stuck` and under `found`, and checks that `found` puts the
+/// hand in its place: a side IoU over 0.99, a lower energy and vertex error.
+fn assert_turned_hand_found(what: &str, stuck: &RefineOptions, found: &RefineOptions) {
     let model = common::scape();
     let (images, beta, mut pose, world) = truth_start(1);
     let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * 14f64.to_radians());
     pose.rotate(model.body.skeleton.index("wrist_l").expect("joint"), turn);
-    let without = RefineOptions { wrist_proposal_rad: 0.0, ..RefineOptions::default() };
-    let stuck = refine(model, &images, &beta, &pose, &without).expect("refines");
-    let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let stuck = refine(model, &images, &beta, &pose, stuck).expect("refines");
+    let fit = refine(model, &images, &beta, &pose, found).expect("refines");
     let side = |f: &bodyshape_fit::Fit| f.iou.iter().find(|v| v.0 == "side").map(|v| v.1).expect("side view");
     let error = |f: &bodyshape_fit::Fit| mean_vertex_error(&f.mesh.vertices_f64(), &world);
     eprintln!(
-        "without proposals: side IoU {:.4}, energy {:.1}, {:.2} mm; with: {:.4}, {:.1}, {:.2} mm",
+        "without {what}: side IoU {:.4}, energy {:.1}, {:.2} mm; with: {:.4}, {:.1}, {:.2} mm",
         side(&stuck),
         stuck.terms.start_free(),
         1e3 * error(&stuck),
@@ -409,4 +408,21 @@ fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
     assert!(side(&fit) > 0.99 && side(&fit) > side(&stuck) + 0.005, "side IoU {} vs {}", side(&fit), side(&stuck));
     assert!(fit.terms.start_free() < 0.8 * stuck.terms.start_free());
     assert!(error(&fit) < error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
+}
+
+#[test]
+fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
+    // With the wrist proposals alone: side IoU 0.994, energy 74.
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
+    let proposals = RefineOptions { hand_search_rad: 0.0, ..RefineOptions::default() };
+    assert_turned_hand_found("the wrist proposals", &neither, &proposals);
+}
+
+#[test]
+fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
+    // With the search over the wrist's turns on the pixels the silhouettes and the
+    // masks disagree on alone: side IoU 0.994, energy 57.
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
+    let searched = RefineOptions { wrist_proposal_rad: 0.0, ..RefineOptions::default() };
+    assert_turned_hand_found("the overlap search", &neither, &searched);
 }

@@ -9,6 +9,7 @@
 //! shading energy with the priors; Gauss–Newton / Levenberg–Marquardt alternating
 //! with correspondences, phases coarse to fine).
 
+pub mod hand_overlap;
 pub mod image_terms;
 pub mod linear_body;
 pub mod photo_terms;

@@ -16,6 +16,10 @@
 //!   proposed ([`RefineOptions::wrist_proposal_rad`]), the lowest descended, kept
 //!   where the energy falls (a hand whose fingers lie in the gaps between the true
 //!   ones);
+//! - then, on masks, each hand placed by a pattern search over its wrist's turns on
+//!   the pixels its silhouettes and the masks disagree on near it
+//!   ([`crate::hand_overlap`], [`RefineOptions::hand_search_rad`]), settled, kept
+//!   where the views then disagree with the masks on fewer pixels;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
@@ -42,6 +46,7 @@
 //! true SCAPE rebuild at the new pose) once a step has turned a joint more than
 //! [`RefineOptions::relinearise_rad`] from the linearised pose.
 
+use crate::hand_overlap::PartOverlap;
 use crate::image_terms::{OutlinePoint, SignedDistance, outline_points};
 use crate::linear_body::{LinearBody, PLACEMENT, REFINED_JOINTS};
 use crate::photo_terms::{Light, PhotoFields, estimate_light, photo_fields, predicted_shading, well_inside};
@@ -194,6 +199,25 @@ pub struct RefineOptions {
     /// than the masks'.
     pub wrist_proposal_rad: f64,
     pub wrist_proposals_descended: usize,
+    /// After the wrist proposals, each hand is placed by the pixels its silhouettes
+    /// and the masks disagree on near it ([`crate::hand_overlap`]): a pattern search
+    /// over the wrist's three turns from steps of this angle (rad) down to a quarter
+    /// of it, at most `hand_search_bound_rad` from where the fit left it (0: none).
+    /// Where the fingers lie in the gaps between the true ones the outline distances
+    /// read nearly zero; the pixels tell the two places apart. 4°, 12° and 10 px
+    /// (session 23, set before measuring, not tuned): on validation seed 5 (200
+    /// two-view cases, noisy masks) side views at IoU ≥ 0.98 against the true
+    /// silhouettes 98.0% either way, min 0.972 → 0.973 (sample 190, a comb: 0.972 →
+    /// 0.977), vertex error 2.427 → 2.432 mm, refinement improving 94.5% either way;
+    /// held out, see the README. Not with the photo terms on (see
+    /// `wrist_proposal_rad`), nor with a fitted outline offset, whose outline is not
+    /// the masks' pixels.
+    pub hand_search_rad: f64,
+    pub hand_search_bound_rad: f64,
+    /// The search's answer, settled by the last phase's steps, is kept where the
+    /// views' silhouettes then disagree with the masks on at least this many fewer
+    /// pixels (all views together) than before it.
+    pub hand_search_keep_px: usize,
 }
 
 impl Default for RefineOptions {
@@ -230,6 +254,9 @@ impl Default for RefineOptions {
             facing_phase: true,
             wrist_proposal_rad: 5f64.to_radians(),
             wrist_proposals_descended: 2,
+            hand_search_rad: 4f64.to_radians(),
+            hand_search_bound_rad: 12f64.to_radians(),
+            hand_search_keep_px: 10,
         }
     }
 }
@@ -1410,12 +1437,7 @@ impl Fitting<'_> {
         /// Steps each proposal descends: enough to tell a hand that found its true
         /// place from one that falls back.
         const PROPOSAL_STEPS: usize = 3;
-        let settle = RefineOptions {
-            match_facing: false,
-            patience: options.photo_patience,
-            relinearise_rad: options.photo_relinearise_rad,
-            ..last.clone()
-        };
+        let settle = settling(last, options);
         // No rebuild while a proposal descends: the hand turns as a rigid part.
         let proposal =
             RefineOptions { iterations: PROPOSAL_STEPS, relinearise_rad: std::f64::consts::PI, ..settle.clone() };
@@ -1452,6 +1474,93 @@ impl Fitting<'_> {
         let (c, e) = self.plain_energy(images, &settle, &proposed)?;
         Ok(((e < energy).then_some((proposed, c, e)), steps))
     }
+}
+
+impl Fitting<'_> {
+    /// Each hand placed by overlap (see [`RefineOptions::hand_search_rad`]): a
+    /// pattern search over its wrist's three turns on the pixels its silhouettes and
+    /// the masks disagree on near it, the other hand where the search left it; then
+    /// the last phase's steps from there. Returns the settled state where the views
+    /// disagree with the masks on at least `hand_search_keep_px` fewer pixels than at
+    /// `state`, and the steps taken.
+    fn place_hands_by_overlap(
+        &self,
+        images: &Images,
+        last: &RefineOptions,
+        options: &RefineOptions,
+        state: &(LinearBody, Vec<f64>, Vec<f64>),
+    ) -> Result<(Option<Proposed>, usize), FitError> {
+        /// How far from the hand's projection its region reaches (px): past where a
+        /// turn within the bound moves the fingertips.
+        const MARGIN_PX: f64 = 16.0;
+        let settle = settling(last, options);
+        let (body, theta, pose_change) = state;
+        let problem = self.problem(body, images, pose_change, &settle)?;
+        let before = disagreeing_pixels(&problem, theta);
+        let o = body.components() + PLACEMENT;
+        let mut t = theta.clone();
+        let mut found = 0;
+        for r in ["wrist_l", "wrist_r"].iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
+            let on_hand: Vec<bool> = body.drivers.iter().map(|d| d.contains(&(r as u8))).collect();
+            let Some(mut overlap) = PartOverlap::new(&problem.mesh(&t), &on_hand, &images.views, MARGIN_PX) else {
+                continue;
+            };
+            let slots = o + 3 * r..o + 3 * r + 3;
+            let start: Vec<f64> = t[slots.clone()].to_vec();
+            let mut best = overlap.disagreement(&body.world(&t));
+            let first = best;
+            let mut step = options.hand_search_rad;
+            while step >= options.hand_search_rad / 4.0 - 1e-12 {
+                let mut moved = None;
+                for (axis, sign) in (0..3).flat_map(|a| [(a, -1.0), (a, 1.0)]) {
+                    let mut c = t.clone();
+                    c[slots.start + axis] += sign * step;
+                    if (c[slots.start + axis] - start[axis]).abs() > options.hand_search_bound_rad + 1e-12 {
+                        continue;
+                    }
+                    let d = overlap.disagreement(&body.world(&c));
+                    if d < moved.as_ref().map_or(best, |m: &(usize, Vec<f64>)| m.0) {
+                        moved = Some((d, c));
+                    }
+                }
+                match moved {
+                    Some((d, c)) => (best, t) = (d, c),
+                    None => step /= 2.0,
+                }
+            }
+            found += first - best;
+        }
+        if found < options.hand_search_keep_px {
+            return Ok((None, 0));
+        }
+        let ((b, t, p, c, e), steps) = self.descend(images, &settle, (body.clone(), t, pose_change.clone()))?;
+        let settled = self.problem(&b, images, &p, &settle)?;
+        let after = disagreeing_pixels(&settled, &t);
+        Ok(((after + options.hand_search_keep_px <= before).then_some(((b, t, p), c, e)), steps))
+    }
+}
+
+/// The last phase's settings as a start that has converged once goes on with them:
+/// every outline matched, `photo_patience` and `photo_relinearise_rad`.
+fn settling(last: &RefineOptions, options: &RefineOptions) -> RefineOptions {
+    RefineOptions {
+        match_facing: false,
+        patience: options.photo_patience,
+        relinearise_rad: options.photo_relinearise_rad,
+        ..last.clone()
+    }
+}
+
+/// Pixels, summed over the views, where the body at θ and the masks disagree.
+fn disagreeing_pixels(problem: &Problem, theta: &[f64]) -> usize {
+    let mesh = problem.mesh(theta);
+    problem
+        .views
+        .iter()
+        .map(|v| {
+            rasterise_mask(&mesh, &v.camera).iter().zip(&v.mask).filter(|(a, b)| (**a > 127) != (**b > 127)).count()
+        })
+        .sum()
 }
 
 /// Refines β, the pose and the placement from the regressor's `beta`/`pose` against
@@ -1543,12 +1652,7 @@ pub fn refine(
     phases.push((images, last.clone()));
     if options.facing_phase && !options.match_facing {
         // It too starts from a converged answer (`photo_patience`, `photo_relinearise_rad`).
-        let facing = RefineOptions {
-            match_facing: true,
-            patience: options.photo_patience,
-            relinearise_rad: options.photo_relinearise_rad,
-            ..last.clone()
-        };
+        let facing = RefineOptions { match_facing: true, ..settling(&last, options) };
         phases.push((images, facing));
     }
     let mut iterations = 0;
@@ -1575,15 +1679,27 @@ pub fn refine(
             (corr, energy) = (c, e);
         }
     }
-    // With the photo terms on the proposals would cost twice what they cost on masks
-    // (every step reads the edges and the shading), and those fits start better.
-    if !photo && options.wrist_proposal_rad > 0.0 && options.wrist_proposals_descended > 0 {
+    // With the photo terms on the proposals and the search would cost twice what they
+    // cost on masks (every step reads the edges and the shading), and those fits
+    // start better.
+    if !photo {
         let (level, current) = phases.last().map_or((images, &last), |p| (p.0, &p.1));
-        let (proposed, steps) = fitting.propose_wrist_turns(level, current, options, &state, energy)?;
-        iterations += steps;
-        if let Some((s, c, _)) = proposed {
-            state = s;
-            corr = c;
+        if options.wrist_proposal_rad > 0.0 && options.wrist_proposals_descended > 0 {
+            let (proposed, steps) = fitting.propose_wrist_turns(level, current, options, &state, energy)?;
+            iterations += steps;
+            if let Some((s, c, _)) = proposed {
+                state = s;
+                corr = c;
+            }
+        }
+        // Outlines moved by a fitted offset are not the masks' pixels: no search.
+        if options.hand_search_rad > 0.0 && options.outline_offset_sigma_px.is_none() {
+            let (placed, steps) = fitting.place_hands_by_overlap(level, current, options, &state)?;
+            iterations += steps;
+            if let Some((s, c, _)) = placed {
+                state = s;
+                corr = c;
+            }
         }
     }
     let mut outline_offset_seen_px = None;
