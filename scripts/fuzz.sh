@@ -2,10 +2,13 @@
 # Fuzzes every reader (fuzz/fuzz_targets/*) for SECONDS each (default 60) from the
 # committed seed corpus (fuzz/corpus/<target>, read only: new inputs go to a scratch
 # folder), JOBS targets at a time (default: the number of cores), libFuzzer seed
-# FUZZ_SEED (default 1). libFuzzer flags: an
-# input slower than 1 s is a hang, any allocation over 2 GiB or RSS over 2 GiB a
-# failure. Prints one line per target and the total number of executions; exits 1 on a
-# crash, leaving its input in fuzz/artifacts/<target>/.
+# FUZZ_SEED (default 1), built with sanitizer FUZZ_SANITIZER (default none; address
+# builds ASan in: 2.4 min more to build on 2 cores, and runs the targets 1.5-3x
+# slower). An input slower than 1 s is a hang, RSS over 2 GiB (libFuzzer's limit) or
+# one allocation over 2 GiB (the targets' allocator, fuzz/src/lib.rs; libFuzzer's
+# -malloc_limit_mb too, under a sanitizer) a failure. Prints one line per target and
+# the total number of executions; exits 1 on a crash, leaving its input in
+# fuzz/artifacts/<target>/.
 # Needs cargo-fuzz (installed here when missing) and RUSTC_BOOTSTRAP=1 for its
 # unstable sanitizer flags on the stable toolchain.
 set -euo pipefail
@@ -14,14 +17,15 @@ SECONDS_EACH=${1:-60}
 JOBS=${JOBS:-$(nproc 2>/dev/null || echo 2)}
 # libFuzzer's own random seed, fixed so a run can be repeated (FUZZ_SEED=0: random).
 FUZZ_SEED=${FUZZ_SEED:-1}
+SANITIZER=${FUZZ_SANITIZER:-none}
 export RUSTC_BOOTSTRAP=1 CARGO_TERM_COLOR=never
 command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
-cargo fuzz build -O >/dev/null
+cargo fuzz build -O -s "$SANITIZER" >/dev/null
 logs=$(mktemp -d)
 run_one() {
   local target=$1 scratch
   scratch=$(mktemp -d)
-  if cargo fuzz run -O "$target" "$scratch" "corpus/$target" -- \
+  if cargo fuzz run -O -s "$SANITIZER" "$target" "$scratch" "corpus/$target" -- \
       -max_total_time="$SECONDS_EACH" -seed="$FUZZ_SEED" -timeout=1 -rss_limit_mb=2048 -malloc_limit_mb=2048 \
       -print_final_stats=1 >"$logs/$target.log" 2>&1; then
     echo ok >"$logs/$target.status"

@@ -252,7 +252,9 @@ fn model_build_learns_from_a_folder_of_scans() {
 fn train_and_eval_produce_the_table() {
     let dir = scratch("train");
     let out = dir.join("r.bsr.gz");
-    let o = bodyshape(&["train", "--n", "60", "--seed", "4", "--out", out.to_str().expect("utf8")]);
+    // 100 random Fourier features instead of 1000: the kernel and mixture rows train in
+    // a fifth of the time, and the table's shape is what is checked here.
+    let o = bodyshape(&["train", "--n", "60", "--seed", "4", "--fourier", "100", "--out", out.to_str().expect("utf8")]);
     assert!(o.status.success(), "{}", stderr(&o));
     let model = out.to_str().expect("utf8");
     // `bodyshape eval --model <out> --json <extra>`, parsed.
@@ -282,6 +284,76 @@ fn train_and_eval_produce_the_table() {
         }
         assert_eq!(r["refined"], false);
     }
+    for (extra, needle) in [
+        (&["--clean", "--mask-bias", "1"][..], "--clean"),
+        (&["--mask-noise", "9"][..], "--mask-noise"),
+        (&["--mask-bias", "-5"][..], "--mask-bias"),
+        (&["--input", "photo", "--mask-noise", "2"][..], "apply to masks"),
+    ] {
+        let o = bodyshape(&[&["eval", "--n", "2", "--model", model], extra].concat());
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "'{needle}' missing from: {}", stderr(&o));
+    }
+    // The ridge regressor beats the mean body on vertex error even from 60 samples.
+    let vertex =
+        |m: &str| rows.iter().find(|r| r["method"] == m).and_then(|r| r["vertex_mm"]["mean"].as_f64()).expect("row");
+    assert!(vertex("ridge") < vertex("mean-body"));
+    let bad = dir.join("bad.bsr.gz");
+    std::fs::write(&bad, b"not a regressor").expect("write");
+    assert_bad_input(&bodyshape(&["eval", "--n", "2", "--model", bad.to_str().expect("utf8")]), &["bad.bsr.gz"], None);
+    // Held-out rigs: one without the regressors' side view is refused; one whose side
+    // camera is at −x is regressed from its mirror image (the committed regressor,
+    // trained with the left side in view: read unmirrored it was ~40 mm off).
+    let front_only = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
+    let path = dir.join("front_only.json");
+    std::fs::write(&path, front_only).expect("write");
+    let o = bodyshape(&["eval", "--n", "2", "--model", model, "--cameras", path.to_str().expect("utf8")]);
+    assert_bad_input(&o, &["front_only.json", "no view named 'side'"], None);
+    let right_side = front_only.replace(
+        "}}}",
+        r#"}, "side": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [-4, 1, 0], "rotation": [[0,0,1],[0,-1,0],[1,0,0]]}}}"#,
+    );
+    let path = dir.join("right.json");
+    std::fs::write(&path, right_side).expect("write");
+    let o = bodyshape(&[
+        "eval",
+        "--n",
+        "3",
+        "--seed",
+        "999",
+        "--views",
+        "front,side",
+        "--cameras",
+        path.to_str().expect("utf8"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("mirror image"), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["regressed_mirrored"], 3, "{v}");
+    let moe = v["rows"].as_array().expect("rows").iter().find(|r| r["method"] == "moe").expect("moe row");
+    for (column, most) in [("vertex_mm", 8.0), ("yaw_deg", 4.0), ("translation_mm", 25.0)] {
+        let x = moe[column]["mean"].as_f64().expect("column");
+        assert!(x < most, "{column} {x} on the right-side rig: {moe}");
+    }
+    assert_bad_input(
+        &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
+        &["--n"],
+        Some(&dir.join("x")),
+    );
+}
+
+/// `eval --refine` with the committed regressor (a good start, so the fits are short):
+/// refined rows, the overlays of poorly fitted views, biased masks and photos.
+#[test]
+fn eval_refine_adds_refined_rows() {
+    let dir = scratch("eval-refine");
+    // `bodyshape eval --json <extra>`, parsed.
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let o = bodyshape(&[&["eval", "--json"], extra].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
     // --refine adds a refined row for the setting's best regressor, with per-view IoU.
     let dumped = dir.join("dumped");
     let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--dump-views", dumped.to_str().expect("utf8")]);
@@ -335,67 +407,10 @@ fn train_and_eval_produce_the_table() {
         (ga - sa).abs() < 0.5 * (g - s),
         "with the offset taken out {ga:+.1}% and {sa:+.1}%, as exact {g:+.1}% and {s:+.1}%"
     );
-    for (extra, needle) in [
-        (&["--clean", "--mask-bias", "1"][..], "--clean"),
-        (&["--mask-noise", "9"][..], "--mask-noise"),
-        (&["--mask-bias", "-5"][..], "--mask-bias"),
-        (&["--input", "photo", "--mask-noise", "2"][..], "apply to masks"),
-    ] {
-        let o = bodyshape(&[&["eval", "--n", "2", "--model", model], extra].concat());
-        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
-        assert!(stderr(&o).contains(needle), "'{needle}' missing from: {}", stderr(&o));
-    }
     // Photos instead of masks: segmented automatically, rows marked as photo input.
     let p = eval(&["--n", "2", "--views", "front,side", "--input", "photo", "--refine"]);
     assert_eq!(p["segmentation_failures"], 0, "{p}");
     let rows_p = p["rows"].as_array().expect("rows");
     assert!(rows_p.iter().all(|r| r["input"] == "photo" && r["mask_noise"] == false), "{p}");
     assert!(rows_p.iter().any(|r| r["refined"] == true && r["iou"]["min"].as_f64().is_some_and(|x| x > 0.8)), "{p}");
-    // The ridge regressor beats the mean body on vertex error even from 60 samples.
-    let vertex =
-        |m: &str| rows.iter().find(|r| r["method"] == m).and_then(|r| r["vertex_mm"]["mean"].as_f64()).expect("row");
-    assert!(vertex("ridge") < vertex("mean-body"));
-    let bad = dir.join("bad.bsr.gz");
-    std::fs::write(&bad, b"not a regressor").expect("write");
-    assert_bad_input(&bodyshape(&["eval", "--n", "2", "--model", bad.to_str().expect("utf8")]), &["bad.bsr.gz"], None);
-    // Held-out rigs: one without the regressors' side view is refused; one whose side
-    // camera is at −x is regressed from its mirror image (the committed regressor,
-    // trained with the left side in view: read unmirrored it was ~40 mm off).
-    let front_only = r#"{"views": {"front": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#;
-    let path = dir.join("front_only.json");
-    std::fs::write(&path, front_only).expect("write");
-    let o = bodyshape(&["eval", "--n", "2", "--model", model, "--cameras", path.to_str().expect("utf8")]);
-    assert_bad_input(&o, &["front_only.json", "no view named 'side'"], None);
-    let right_side = front_only.replace(
-        "}}}",
-        r#"}, "side": {"width": 600, "height": 1000, "fx": 1100, "fy": 1100, "cx": 300, "cy": 500, "position": [-4, 1, 0], "rotation": [[0,0,1],[0,-1,0],[1,0,0]]}}}"#,
-    );
-    let path = dir.join("right.json");
-    std::fs::write(&path, right_side).expect("write");
-    let o = bodyshape(&[
-        "eval",
-        "--n",
-        "3",
-        "--seed",
-        "999",
-        "--views",
-        "front,side",
-        "--cameras",
-        path.to_str().expect("utf8"),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("mirror image"), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    assert_eq!(v["regressed_mirrored"], 3, "{v}");
-    let moe = v["rows"].as_array().expect("rows").iter().find(|r| r["method"] == "moe").expect("moe row");
-    for (column, most) in [("vertex_mm", 8.0), ("yaw_deg", 4.0), ("translation_mm", 25.0)] {
-        let x = moe[column]["mean"].as_f64().expect("column");
-        assert!(x < most, "{column} {x} on the right-side rig: {moe}");
-    }
-    assert_bad_input(
-        &bodyshape(&["train", "--n", "10", "--out", dir.join("x").to_str().expect("utf8")]),
-        &["--n"],
-        Some(&dir.join("x")),
-    );
 }

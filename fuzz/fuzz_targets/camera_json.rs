@@ -1,5 +1,6 @@
 //! Camera files (`--cameras`): any text either parses into valid cameras or is refused.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

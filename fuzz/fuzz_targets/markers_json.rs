@@ -1,5 +1,6 @@
 //! Marker files against the shipped body model: parsed markers name real vertices.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
 

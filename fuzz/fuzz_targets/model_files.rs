@@ -2,6 +2,7 @@
 //! (gzip is applied here, so the fuzzer explores the format, not deflate), with its
 //! first byte choosing the reader; raw bytes also go to the body reader as they are.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 use std::io::Write;
 use std::sync::OnceLock;

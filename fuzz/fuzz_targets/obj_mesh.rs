@@ -1,6 +1,7 @@
 //! OBJ meshes and OBJ point clouds: a parsed mesh is valid; closedness checks and
 //! volume never panic on it.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

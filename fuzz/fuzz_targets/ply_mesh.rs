@@ -1,5 +1,6 @@
 //! PLY meshes: parsed indices are in range; a mesh built from them is valid.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

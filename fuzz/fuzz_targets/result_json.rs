@@ -1,5 +1,6 @@
 //! `result.json` as `weight-change` reads it: parsed numbers are finite and positive.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -1,5 +1,6 @@
 //! Scan point clouds (PLY) as `register` prepares them: checked, normals, hole flags.
 #![no_main]
+use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
