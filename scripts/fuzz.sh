@@ -11,9 +11,22 @@
 # fuzz/artifacts/<target>/.
 # Needs cargo-fuzz (installed here when missing) and RUSTC_BOOTSTRAP=1 for its
 # unstable sanitizer flags on the stable toolchain.
+# `scripts/fuzz.sh --build` only builds the targets (.ci/run builds them in the
+# background while the tests run, then fuzzes).
 set -euo pipefail
 cd "$(dirname "$0")/../fuzz"
+BUILD_ONLY=0
+if [ "${1:-}" = --build ]; then
+  BUILD_ONLY=1
+  shift
+fi
 SECONDS_EACH=${1:-60}
+case $SECONDS_EACH in
+  '' | *[!0-9]*)
+    echo "usage: scripts/fuzz.sh [--build] [SECONDS]" >&2
+    exit 2
+    ;;
+esac
 JOBS=${JOBS:-$(nproc 2>/dev/null || echo 2)}
 # libFuzzer's own random seed, fixed so a run can be repeated (FUZZ_SEED=0: random).
 FUZZ_SEED=${FUZZ_SEED:-1}
@@ -21,6 +34,9 @@ SANITIZER=${FUZZ_SANITIZER:-none}
 export RUSTC_BOOTSTRAP=1 CARGO_TERM_COLOR=never
 command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
 cargo fuzz build -O -s "$SANITIZER" >/dev/null
+if [ "$BUILD_ONLY" = 1 ]; then
+  exit 0
+fi
 logs=$(mktemp -d)
 run_one() {
   local target=$1 scratch

@@ -387,9 +387,10 @@ fn eval_refine_adds_refined_rows() {
     }
     // A segmenter's bias: taken as exact, masks grown by 2 px give a larger refined
     // body than masks shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say
-    // which it was; by default the offset is found and taken out.
+    // which it was; by default the offset is found and taken out. One case each: the
+    // grown and shrunk masks are of the same body.
     let refined_row = |bias: &str, offset: &str| -> serde_json::Value {
-        let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--mask-bias", bias, "--mask-offset", offset]);
+        let v = eval(&["--n", "1", "--views", "front,side", "--refine", "--mask-bias", bias, "--mask-offset", offset]);
         let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
         assert_eq!(row["mask_bias_px"].as_i64(), bias.parse::<i64>().ok(), "{row}");
         assert_eq!(row["mask_offset"].as_str(), Some(offset), "{row}");

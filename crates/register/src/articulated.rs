@@ -33,6 +33,7 @@ use crate::scan::Scan;
 use bodyshape_body::{BodyModel, Phenotype, Pose, Skinning};
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Rotation3, Vector3};
 use rayon::prelude::*;
+use std::sync::{Arc, Mutex};
 
 /// Ridge on joint rotations (m per rad): a joint turned by 0.1 rad costs like a 5 mm miss.
 const POSE_RIDGE_M_PER_RAD: f64 = 0.05;
@@ -101,14 +102,11 @@ impl StartShape {
     }
 }
 
-/// The macro targets arranged for fast partial evaluation: per-vertex deltas and each
-/// target's effect on the rest joints.
+/// The macro targets with each target's effect on the rest joints.
 struct MacroBasis<'a> {
     body: &'a BodyModel,
     /// MakeHuman's base mesh `[V]` (m), before any target.
     base: Vec<Vector3<f64>>,
-    /// Per vertex, `(target, delta)` for every target that moves it (m).
-    per_vertex: Vec<Vec<(u32, Vector3<f64>)>>,
     /// Rest joints of the base mesh `[J]` and each target's joint delta `[K][J]` (m):
     /// the joint regressor is linear, so `J(φ) = J̄ + Σ_k w_k J(Δ_k)`.
     base_joints: Vec<Vector3<f64>>,
@@ -118,13 +116,11 @@ struct MacroBasis<'a> {
 impl<'a> MacroBasis<'a> {
     fn new(body: &'a BodyModel) -> Self {
         let base = body.template.vertices_f64();
-        let mut per_vertex = vec![Vec::new(); base.len()];
         let mut joint_deltas = Vec::with_capacity(body.targets.len());
         let mut dense = vec![Vector3::zeros(); base.len()];
-        for (k, t) in body.targets.iter().enumerate() {
+        for t in &body.targets {
             for (&i, d) in t.indices.iter().zip(&t.deltas) {
                 let d = Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64);
-                per_vertex[i as usize].push((k as u32, d));
                 dense[i as usize] = d;
             }
             joint_deltas.push(body.joints(&dense));
@@ -133,7 +129,7 @@ impl<'a> MacroBasis<'a> {
             }
         }
         let base_joints = body.joints(&base);
-        Self { body, base, per_vertex, base_joints, joint_deltas }
+        Self { body, base, base_joints, joint_deltas }
     }
 
     /// Target weights `w_k(φ)` `[K]`.
@@ -141,9 +137,19 @@ impl<'a> MacroBasis<'a> {
         self.body.targets.iter().map(|t| phenotype.target_weight(&t.variations)).collect()
     }
 
-    /// Rest vertex `i` of the weights `w` (m).
-    fn vertex(&self, i: usize, w: &[f64]) -> Vector3<f64> {
-        self.per_vertex[i].iter().fold(self.base[i], |v, (k, d)| v + w[*k as usize] * d)
+    /// Every rest vertex `[V]` of the weights `w` (m): `v̄ + Σ_k w_k Δ_k`, target by
+    /// target, skipping those of weight zero (most, for any one phenotype).
+    fn vertices(&self, w: &[f64]) -> Vec<Vector3<f64>> {
+        let mut out = self.base.clone();
+        for (wk, t) in w.iter().zip(&self.body.targets) {
+            if *wk == 0.0 {
+                continue;
+            }
+            for (&i, d) in t.indices.iter().zip(&t.deltas) {
+                out[i as usize] += *wk * Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+            }
+        }
+        out
     }
 
     /// Rest joints `[J]` of the weights `w` (m).
@@ -229,6 +235,7 @@ struct Problem<'a> {
     /// Unit bone direction of each part `[J]`: toward its (first) child, or from its
     /// parent for end parts.
     bone_directions: Vec<Vector3<f64>>,
+    rest_shapes: RestShapeCache,
 }
 
 /// Parameter layout: [ω (3), t (3), log s (1), θ_1..θ_{J−1} (3 each), σ_0..σ_{2J−1},
@@ -242,11 +249,26 @@ struct Params {
     phenotype: Option<Phenotype>,
 }
 
-/// The rest shape of one parameter vector: a vertex function and the rest joints.
+/// The rest shape of one parameter vector: its vertices and rest joints.
 struct RestShape {
-    /// Target weights `[K]` (empty for the plain template).
-    weights: Vec<f64>,
+    /// The phenotype's rest vertices `[V]` (m; empty for the plain template, whose
+    /// vertices are the problem's `rest`).
+    vertices: Vec<Vector3<f64>>,
     joints: Vec<Vector3<f64>>,
+}
+
+/// The last phenotype's rest shape, keyed by its parameters' bits. The forward-difference
+/// Jacobian moves one parameter at a time, so all but the phenotype's 11 columns (of
+/// ~270) see the same rest shape: blending the targets once for them took registration
+/// from ~45% of its time in blending to next to none.
+#[derive(Default)]
+struct RestShapeCache(Mutex<Option<([u64; PHENOTYPE_PARAMETERS], Arc<RestShape>)>>);
+
+impl Clone for RestShapeCache {
+    /// An empty cache (each start of the fit fills its own).
+    fn clone(&self) -> Self {
+        Self::default()
+    }
 }
 
 impl Problem<'_> {
@@ -263,24 +285,28 @@ impl Problem<'_> {
         7 + 3 * (self.joint_count() - 1) + 2 * self.joint_count()
     }
 
-    /// The rest shape of `params`: the template's, or the phenotype's.
-    fn rest_shape(&self, params: &Params) -> RestShape {
-        match (self.basis, &params.phenotype) {
-            (Some(b), Some(ph)) => {
-                let weights = b.weights(ph);
-                let joints = b.joints(&weights);
-                RestShape { weights, joints }
-            }
-            _ => RestShape { weights: Vec::new(), joints: self.joints.clone() },
+    /// The rest shape of `params`: the template's, or the phenotype's (blended once
+    /// per phenotype, see [`RestShapeCache`]).
+    fn rest_shape(&self, params: &Params) -> Arc<RestShape> {
+        let (Some(b), Some(ph)) = (self.basis, &params.phenotype) else {
+            return Arc::new(RestShape { vertices: Vec::new(), joints: self.joints.clone() });
+        };
+        let key = phenotype_raw(ph).map(f64::to_bits);
+        let mut cache = self.rest_shapes.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some((k, shape)) = cache.as_ref()
+            && *k == key
+        {
+            return Arc::clone(shape);
         }
+        let weights = b.weights(ph);
+        let shape = Arc::new(RestShape { vertices: b.vertices(&weights), joints: b.joints(&weights) });
+        *cache = Some((key, Arc::clone(&shape)));
+        shape
     }
 
     /// Rest vertex `i` of a rest shape (m).
     fn rest_vertex(&self, i: usize, shape: &RestShape) -> Vector3<f64> {
-        match self.basis {
-            Some(b) if !shape.weights.is_empty() => b.vertex(i, &shape.weights),
-            _ => self.rest[i],
-        }
+        if shape.vertices.is_empty() { self.rest[i] } else { shape.vertices[i] }
     }
 
     fn unpack(&self, p: &DVector<f64>) -> Params {
@@ -567,6 +593,7 @@ pub fn pose_to_scan(
         data: Vec::new(),
         r0,
         bone_directions,
+        rest_shapes: RestShapeCache::default(),
     };
     let mut p = DVector::zeros(problem.parameter_count());
     p[3] = t0.x;
