@@ -135,6 +135,11 @@ pub struct EvalArgs {
     /// off the truth and report the fraction that ends within 5 mm vertex error.
     #[arg(long, requires = "refine")]
     pub refine_perturbed: bool,
+    /// With --refine: start every refinement from the true β and pose instead of the
+    /// regressor's answer, to measure what the masks' noise alone costs (the fit's
+    /// floor); the rows are marked `"from_truth": true`.
+    #[arg(long, requires = "refine", conflicts_with = "refine_perturbed")]
+    pub refine_from_truth: bool,
     /// With --input photo and --refine: fit the photos through their masks only,
     /// without the edge and shading terms.
     #[arg(long, requires = "refine")]
@@ -162,6 +167,11 @@ pub struct EvalArgs {
     /// where a fit goes wrong. SAMPLE is the index `synth --seed S` writes the body under.
     #[arg(long, requires = "refine", value_name = "DIR")]
     pub dump_views: Option<PathBuf>,
+    /// With --refine: refine only these held-out samples (comma-separated indices, as
+    /// `worst_views` and `not_improved` name them), to look at a few cases again; the
+    /// regression rows still cover all `--n`.
+    #[arg(long, requires = "refine", value_delimiter = ',', value_name = "SAMPLES")]
+    pub cases: Option<Vec<u64>>,
     #[arg(long)]
     pub json: bool,
     /// SCAPE model file (default: the embedded one).
@@ -1071,6 +1081,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.input == "photo" && (args.mask_noise != 1 || args.mask_bias != 0) {
         bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
+    if let Some(bad) = args.cases.iter().flatten().find(|&&c| c >= args.n) {
+        bail!("--cases {bad}: the held-out samples are 0..{} (--n {})", args.n - 1, args.n);
+    }
     if let Some(dir) = &args.dump_views {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("--dump-views {}: cannot create the folder", dir.display()))?;
@@ -1226,9 +1239,16 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 // fitted IoU per view against the true body's noise-free silhouette, and the
                 // fitted outline offset (px).
                 type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>, (f64, Option<f64>));
-                let refined: Vec<Refined> = (0..test.len())
-                    .into_par_iter()
-                    .map(|i| -> Result<Refined> {
+                // The held-out cases refined (positions in `test`), all unless --cases.
+                let cases: Vec<usize> = (0..test.len())
+                    .filter(|&i| args.cases.as_ref().is_none_or(|c| c.contains(&test[i].params.index)))
+                    .collect();
+                if cases.is_empty() {
+                    bail!("--cases: none of the samples named is among the held-out cases of {}", setting.label());
+                }
+                let refined: Vec<Refined> = cases
+                    .par_iter()
+                    .map(|&i| -> Result<Refined> {
                         let started = std::time::Instant::now();
                         let mut starts = refinement_starts(
                             reg,
@@ -1239,6 +1259,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         );
                         if test[i].mirrored {
                             starts = starts.into_iter().map(|s| mirrored_start(model, s)).collect::<Result<_>>()?;
+                        }
+                        if args.refine_from_truth {
+                            let truth = test[i].params.beta.clone().map(|b| (b, test[i].params.pose.clone()));
+                            starts = vec![truth.context("--refine-from-truth: the held-out body has no β")?];
                         }
                         let (beta0, pose0) = starts[0].clone();
                         let params = &test[i].params;
@@ -1336,7 +1360,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .collect::<Result<_>>()?;
                 let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
                 let improved = before.map_or(f64::NAN, |b| {
-                    refined.iter().zip(b).filter(|(r, b)| r.0[0] < b[0]).count() as f64 / refined.len() as f64
+                    refined.iter().zip(&cases).filter(|(r, i)| r.0[0] < b[**i][0]).count() as f64
+                        / refined.len().max(1) as f64
                 });
                 let col = |c: usize| refined.iter().map(|r| r.0[c]).collect::<Vec<f64>>();
                 let ious: Vec<f64> = refined.iter().flat_map(|r| r.1.iter().copied()).collect();
@@ -1346,6 +1371,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": noise.is_some(),
                     "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
+                    "from_truth": args.refine_from_truth,
                     "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
                 });
@@ -1409,9 +1435,12 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .take(5)
                     .map(|&(i, v, x)| {
                         serde_json::json!({
-                            "sample": test[i].params.index,
+                            "sample": test[cases[i]].params.index,
                             "view": fitted_names.get(v).map_or(String::new(), |n| n.to_string()),
                             "iou_vs_true_silhouette": x,
+                            // Against the input mask: the fit's and the true body's.
+                            "iou_vs_input": refined[i].1.get(v),
+                            "iou_of_truth_vs_input": refined[i].2.get(v),
                             "vertex_mm": refined[i].0[0],
                         })
                     })
@@ -1423,10 +1452,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 if let Some(b) = before {
                     let mut kept: Vec<(usize, f64, f64)> = refined
                         .iter()
-                        .zip(b)
-                        .enumerate()
-                        .filter(|(_, (r, b))| r.0[0] >= b[0])
-                        .map(|(i, (r, b))| (i, b[0], r.0[0]))
+                        .zip(&cases)
+                        .filter(|(r, i)| r.0[0] >= b[**i][0])
+                        .map(|(r, &i)| (i, b[i][0], r.0[0]))
                         .collect();
                     kept.sort_by(|a, b| (b.2 - b.1).total_cmp(&(a.2 - a.1)));
                     row["not_improved"] = kept

@@ -385,6 +385,17 @@ fn eval_refine_adds_refined_rows() {
         let (before, after) = (c["regression_vertex_mm"].as_f64(), c["refined_vertex_mm"].as_f64());
         assert!(before.zip(after).is_some_and(|(b, a)| a >= b), "{c}");
     }
+    // --cases refines only the samples named; --refine-from-truth starts there, and on
+    // noise-free masks the fit stays at the truth.
+    let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--cases", "1", "--clean", "--refine-from-truth"]);
+    let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
+    assert_eq!(row["from_truth"], true, "{row}");
+    let worst = row["worst_views"].as_array().expect("worst views");
+    assert!(worst.len() == 2 && worst.iter().all(|w| w["sample"] == 1), "{row}");
+    assert!(row["vertex_mm"]["mean"].as_f64().is_some_and(|x| x < 0.5), "{row}");
+    assert!(row["iou_vs_true_silhouette"]["min"].as_f64().is_some_and(|x| x > 0.99), "{row}");
+    let o = bodyshape(&["eval", "--n", "2", "--refine", "--cases", "7"]);
+    assert!(!o.status.success() && stderr(&o).contains("--cases 7"), "{}", stderr(&o));
     // A segmenter's bias: taken as exact, masks grown by 2 px give a larger refined
     // body than masks shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say
     // which it was; by default the offset is found and taken out. One case each: the
