@@ -2,7 +2,6 @@
 //! its outline points with outward normals.
 
 use bodyshape_features::contour::{MaskError, outer_contour};
-use imageproc::distance_transform::euclidean_squared_distance_transform;
 use nalgebra::Vector2;
 
 /// A scalar image `[height × width]` (row-major), sampled bilinearly between pixel
@@ -21,26 +20,26 @@ pub struct Field {
 pub type SignedDistance = Field;
 
 impl Field {
-    /// The field of `mask` (`width × height`, > 127 is body), by imageproc's exact
-    /// Euclidean distance transform.
+    /// The field of `mask` (`width × height`, > 127 is body), by exact Euclidean
+    /// distance transforms ([`squared_distances_to`]).
     pub fn of_mask(mask: &[u8], width: u32, height: u32) -> Result<Self, MaskError> {
-        if mask.len() != (width as usize) * (height as usize) {
+        let (w, h) = (width as usize, height as usize);
+        if mask.len() != w * h {
             return Err(MaskError::Size { got: mask.len(), width, height });
         }
-        let body: Vec<u8> = mask.iter().map(|&m| if m > 127 { 255 } else { 0 }).collect();
-        if body.iter().all(|&m| m == 0) {
+        let is_body: Vec<bool> = mask.iter().map(|&m| m > 127).collect();
+        if !is_body.iter().any(|&b| b) {
             return Err(MaskError::Empty);
         }
-        let background: Vec<u8> = body.iter().map(|&m| 255 - m).collect();
-        let img = |v: Vec<u8>| image::GrayImage::from_raw(width, height, v).ok_or(MaskError::Empty);
-        let to_body = euclidean_squared_distance_transform(&img(body.clone())?);
-        let to_background = euclidean_squared_distance_transform(&img(background)?);
-        let values = body
+        let is_background: Vec<bool> = is_body.iter().map(|b| !b).collect();
+        let to_body = squared_distances_to(&is_body, w, h);
+        let to_background = squared_distances_to(&is_background, w, h);
+        let values = is_body
             .iter()
-            .zip(to_body.as_raw().iter().zip(to_background.as_raw()))
-            .map(|(&b, (&db, &dg))| if b > 0 { (dg.sqrt() - 0.5) as f32 } else { (0.5 - db.sqrt()) as f32 })
+            .zip(to_body.iter().zip(&to_background))
+            .map(|(&b, (&db, &dg))| if b { (dg.sqrt() - 0.5) as f32 } else { (0.5 - db.sqrt()) as f32 })
             .collect();
-        Ok(Self { width: width as usize, height: height as usize, values })
+        Ok(Self { width: w, height: h, values })
     }
 
     /// [`Field::of_mask`] computed only within `margin` px of the body's bounding box,
@@ -103,6 +102,77 @@ impl Field {
     }
 }
 
+/// Squared Euclidean distance (px², exact) from every pixel of a `w × h` grid
+/// (row-major) to the nearest pixel where `site` holds; infinite where none does.
+/// Separable (Felzenszwalb & Huttenlocher 2012): the vertical distance to the nearest
+/// site in each column by two sweeps over the rows, then along each row the lower
+/// envelope of the parabolas `(x − q)² + g_q²`. The values equal imageproc's
+/// `euclidean_squared_distance_transform` (its first pass walks each column with a
+/// stride; refinement makes two of these fields per view every step).
+pub fn squared_distances_to(site: &[bool], w: usize, h: usize) -> Vec<f64> {
+    debug_assert_eq!(site.len(), w * h, "one site flag per pixel");
+    // No site yet: saturating additions keep it so (and the sweeps branch-free).
+    const NONE: u32 = u32::MAX;
+    let mut vertical = vec![NONE; w * h];
+    let mut above = vec![NONE; w];
+    for (row, sites) in vertical.chunks_exact_mut(w.max(1)).zip(site.chunks_exact(w.max(1))) {
+        for ((v, a), &s) in row.iter_mut().zip(&mut above).zip(sites) {
+            *v = if s { 0 } else { a.saturating_add(1) };
+            *a = *v;
+        }
+    }
+    let mut below = vec![NONE; w];
+    for row in vertical.chunks_exact_mut(w.max(1)).rev() {
+        for (v, b) in row.iter_mut().zip(&mut below) {
+            *v = (*v).min(b.saturating_add(1));
+            *b = *v;
+        }
+    }
+    let mut out = vec![f64::INFINITY; w * h];
+    // The envelope's parabolas (their column and height g²) and where each begins.
+    let mut apex: Vec<(f64, f64)> = Vec::with_capacity(w);
+    let mut begins: Vec<f64> = Vec::with_capacity(w);
+    for y in 0..h {
+        apex.clear();
+        begins.clear();
+        for (q, &g) in vertical[y * w..(y + 1) * w].iter().enumerate() {
+            if g == NONE {
+                continue;
+            }
+            let (qf, fq) = (q as f64, f64::from(g) * f64::from(g));
+            // Where parabola q overtakes the envelope's last one: a ratio of integers
+            // with denominator 2(q − v), never within rounding of a whole column
+            // unless it is one, so the envelope is exact.
+            while let Some(&(vf, fv)) = apex.last() {
+                let s = ((fq + qf * qf) - (fv + vf * vf)) / (2.0 * (qf - vf));
+                if s > begins[begins.len() - 1] {
+                    begins.push(s);
+                    break;
+                }
+                apex.pop();
+                begins.pop();
+            }
+            if apex.is_empty() {
+                begins.push(f64::NEG_INFINITY);
+            }
+            apex.push((qf, fq));
+        }
+        if apex.is_empty() {
+            continue;
+        }
+        let mut k = 0;
+        for (x, o) in out[y * w..(y + 1) * w].iter_mut().enumerate() {
+            let xf = x as f64;
+            while k + 1 < begins.len() && begins[k + 1] <= xf {
+                k += 1;
+            }
+            let (vf, fv) = apex[k];
+            *o = (xf - vf) * (xf - vf) + fv;
+        }
+    }
+    out
+}
+
 /// A point on a mask's outline (px, on the pixel edge) and its outward unit normal.
 #[derive(Clone, Copy, Debug)]
 pub struct OutlinePoint {
@@ -152,6 +222,39 @@ mod tests {
             }
         }
         m
+    }
+
+    #[test]
+    fn squared_distances_equal_imageprocs() {
+        use imageproc::distance_transform::euclidean_squared_distance_transform;
+        // Random sites of several densities (a seeded LCG), a blob, one site, none.
+        let (w, h) = (120usize, 90usize);
+        let mut state = 12345u32;
+        let mut cases: Vec<Vec<bool>> = [2u32, 20, 200, 2000]
+            .iter()
+            .map(|&one_in| {
+                (0..w * h)
+                    .map(|_| {
+                        state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                        (state >> 8).is_multiple_of(one_in)
+                    })
+                    .collect()
+            })
+            .collect();
+        let blob: Vec<bool> = mask().iter().map(|&m| m > 127).collect();
+        cases.push(blob.iter().map(|b| !b).collect());
+        cases.push(blob);
+        cases.push((0..w * h).map(|k| k == 3 * w + 60).collect());
+        cases.push(vec![false; w * h]);
+        for (c, site) in cases.iter().enumerate() {
+            let img = image::GrayImage::from_raw(w as u32, h as u32, site.iter().map(|&s| 255 * s as u8).collect())
+                .expect("image");
+            let theirs = euclidean_squared_distance_transform(&img);
+            let ours = squared_distances_to(site, w, h);
+            for (k, (a, b)) in ours.iter().zip(theirs.as_raw()).enumerate() {
+                assert!(a == b || (a.is_infinite() && b.is_infinite()), "case {c}, pixel {k}: {a} vs {b}");
+            }
+        }
     }
 
     #[test]

@@ -8,9 +8,8 @@
 //!   body's pixels ([`estimate_light`]).
 //! - **Edges.** Canny edges of the photo's intensity, as a distance field (px).
 
-use crate::image_terms::{Field, SignedDistance};
+use crate::image_terms::{Field, SignedDistance, squared_distances_to};
 use bodyshape_features::contour::MaskError;
-use imageproc::distance_transform::euclidean_squared_distance_transform;
 use nalgebra::{Matrix4, Vector3, Vector4};
 
 /// Canny's hysteresis thresholds on the Sobel gradient magnitude of the 0–255
@@ -45,7 +44,8 @@ pub fn photo_fields(gray: &[u8], width: u32, height: u32) -> Result<PhotoFields,
     let values = if edge_pixels == 0 {
         vec![f32::INFINITY; gray.len()]
     } else {
-        euclidean_squared_distance_transform(&edges).as_raw().iter().map(|&d| d.sqrt() as f32).collect()
+        let is_edge: Vec<bool> = edges.as_raw().iter().map(|&e| e > 0).collect();
+        squared_distances_to(&is_edge, width as usize, height as usize).iter().map(|&d| d.sqrt() as f32).collect()
     };
     let (w, h) = (width as usize, height as usize);
     Ok(PhotoFields {
