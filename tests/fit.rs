@@ -383,6 +383,54 @@ fn a_perturbed_truth_is_recovered_from_photos() {
     assert!(after < 3e-3 && after < 0.1 * before, "{before} m → {after} m after {} iterations", fit.iterations);
 }
 
+#[test]
+fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
+    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    use bodyshape_fit::refine::{LIMBS, limb_set_back};
+    let model = common::scape();
+    let (params, _, body, mut theta, world) = setup(1);
+    let o = body.components() + PLACEMENT;
+    let row = |name: &str| REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint");
+    // A fit that has led the left arm off (the elbow 8°, the wrist 6°) and turned the
+    // right elbow 4° (and, it says, 2° before its last rebuild).
+    theta[o + 3 * row("elbow_l") + 1] = 8f64.to_radians();
+    theta[o + 3 * row("wrist_l")] = 6f64.to_radians();
+    theta[o + 3 * row("elbow_r") + 2] = 4f64.to_radians();
+    let mut change = vec![0.0; 3 * body.joints.len()];
+    change[3 * row("elbow_r") + 2] = 2f64.to_radians();
+    change[3 * row("elbow_l") + 1] = 1f64.to_radians();
+    let led_off = body.world(&theta);
+    let pose_led_off = body.pose_after(&theta);
+    let (b, t, c) = limb_set_back(model, &(body.clone(), theta, change.clone()), &params.pose, LIMBS[0]);
+    let sk = &model.body.skeleton;
+    for name in LIMBS[0] {
+        let j = sk.index(name).expect("joint");
+        assert!((b.pose.axis_angle[j] - params.pose.axis_angle[j]).norm() < 1e-12, "{name} not set back");
+        assert!(c[3 * row(name)..3 * row(name) + 3].iter().all(|a| *a == 0.0), "{name}'s change kept");
+    }
+    let j = sk.index("elbow_r").expect("joint");
+    assert!((b.pose.axis_angle[j] - pose_led_off.axis_angle[j]).norm() < 1e-12, "the right elbow moved");
+    assert_eq!(c[3 * row("elbow_r") + 2], change[3 * row("elbow_r") + 2]);
+    // Every joint turn now lies in the body's pose: θ's are zero.
+    assert!(t[o..b.parameters()].iter().all(|w| *w == 0.0));
+    let now = b.world(&t);
+    let on_left_arm: Vec<bool> = body.drivers.iter().map(|d| d.contains(&(row("shoulder_l") as u8))).collect();
+    let on_right_arm: Vec<bool> = body.drivers.iter().map(|d| d.contains(&(row("shoulder_r") as u8))).collect();
+    let mean_mm = |a: &[Vector3<f64>], b: &[Vector3<f64>], pick: &dyn Fn(usize) -> bool| {
+        let d: Vec<f64> = (0..a.len()).filter(|&i| pick(i)).map(|i| 1e3 * (a[i] - b[i]).norm()).collect();
+        d.iter().sum::<f64>() / d.len().max(1) as f64
+    };
+    let left = |i: usize| on_left_arm[i];
+    let rest = |i: usize| !on_left_arm[i];
+    let right = |i: usize| on_right_arm[i];
+    // The left arm was led off by centimetres and is back at the truth; the rest
+    // stays where it was, the right arm turned as it was.
+    assert!(mean_mm(&led_off, &world, &left) > 5.0, "{} mm", mean_mm(&led_off, &world, &left));
+    assert!(mean_mm(&now, &world, &left) < 1.0, "left arm {} mm off the truth", mean_mm(&now, &world, &left));
+    assert!(mean_mm(&now, &led_off, &rest) < 1.0, "the rest moved {} mm", mean_mm(&now, &led_off, &rest));
+    assert!(mean_mm(&now, &led_off, &right) < 1.0 && mean_mm(&now, &world, &right) > 1.0);
+}
+
 /// Refines the truth of sample 1 with its left wrist turned 14° about its y axis — a
 /// start refinement alone leaves the hand in a local minimum from (side IoU 0.980,
 /// energy 157) — under `stuck` and under `found`, and checks that `found` puts the

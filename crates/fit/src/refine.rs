@@ -12,6 +12,9 @@
 //!   ([`RefineOptions::match_facing`]): there a rim vertex reads the nearest image
 //!   outline facing its way, point to line, and `c_j` the nearest such rim vertex;
 //!   its answer is kept where it lowers the energy above too;
+//! - then, on masks, each limb one of whose joints has turned far from the start
+//!   ([`RefineOptions::limb_reset_rad`]) set back to the start's turns and settled,
+//!   kept where the energy falls (an arm led off to a wrong minimum early on);
 //! - then, on masks, each wrist turned a few degrees either way about each axis is
 //!   proposed ([`RefineOptions::wrist_proposal_rad`]), the lowest descended, kept
 //!   where the energy falls (a hand whose fingers lie in the gaps between the true
@@ -218,6 +221,22 @@ pub struct RefineOptions {
     /// views' silhouettes then disagree with the masks on at least this many fewer
     /// pixels (all views together) than before it.
     pub hand_search_keep_px: usize,
+    /// After the facing phase, on masks, each limb ([`LIMBS`]) one of whose joints has
+    /// turned more than this (rad) from the start is set back to the start's turns
+    /// ([`limb_set_back`]) and settled by the last phase's steps, the rest of the body
+    /// where the fit left it; kept where the energy with every outline matched falls
+    /// (0: none). Early correspondences can lead an arm off to a wrong minimum (a hand
+    /// turned to lay its fingers along the wrong outline) while the rest of the body
+    /// converges; from the converged rest, the start's arm finds its place. 4°, four
+    /// σ of the joint prior (session 27, set before measuring; the case that showed
+    /// it, held-out sample 161, had turned an elbow and a wrist 6°): on validation
+    /// seed 5 (200 two-view cases, noisy masks) five limbs were set back and four kept,
+    /// no view's IoU against the true silhouettes crossed 0.98, vertex error 2.43 mm
+    /// either way; on seed 6 six were set back and none kept. Held out, sample 161's
+    /// left arm fell from energy 690 to 478 and its views rose over 0.98 (see the
+    /// README). Setting back every limb regardless cost twice the time for the same.
+    /// Not with the photo terms on (not measured there).
+    pub limb_reset_rad: f64,
 }
 
 impl Default for RefineOptions {
@@ -257,6 +276,7 @@ impl Default for RefineOptions {
             hand_search_rad: 4f64.to_radians(),
             hand_search_bound_rad: 12f64.to_radians(),
             hand_search_keep_px: 10,
+            limb_reset_rad: 4f64.to_radians(),
         }
     }
 }
@@ -1420,6 +1440,21 @@ impl Fitting<'_> {
         Ok((c, e))
     }
 
+    /// `from` descended under `descent`, with its correspondences and its energy with
+    /// every outline matched under `compare`, and the steps taken.
+    fn descend_and_compare(
+        &self,
+        images: &Images,
+        descent: &RefineOptions,
+        compare: &RefineOptions,
+        from: (LinearBody, Vec<f64>, Vec<f64>),
+    ) -> Result<(Proposed, usize), FitError> {
+        let ((b, t, p, _, _), steps) = self.descend(images, descent, from)?;
+        let answer = (b, t, p);
+        let (c, e) = self.plain_energy(images, compare, &answer)?;
+        Ok(((answer, c, e), steps))
+    }
+
     /// Proposals out of a hand's local minimum (see
     /// [`RefineOptions::wrist_proposal_rad`]): each wrist turned by ± the angle about
     /// each of its axes (12 proposals), the `wrist_proposals_descended` whose energy
@@ -1538,6 +1573,66 @@ impl Fitting<'_> {
         let after = disagreeing_pixels(&settled, &t);
         Ok(((after + options.hand_search_keep_px <= before).then_some(((b, t, p), c, e)), steps))
     }
+}
+
+/// The limbs [`RefineOptions::limb_reset_rad`] sets back, each its joints from the
+/// trunk out.
+pub const LIMBS: [&[&str]; 4] = [
+    &["shoulder_l", "elbow_l", "wrist_l"],
+    &["shoulder_r", "elbow_r", "wrist_r"],
+    &["hip_l", "knee_l"],
+    &["hip_r", "knee_r"],
+];
+
+/// The state `(body, θ, joint changes [3J] (rad))` with the joints named in `chain`
+/// set back to `start`'s rotations and their joint changes to zero: the body rebuilt
+/// at that pose (the same β), translated so that the vertices off the chain keep their
+/// mean place (world, m), the turn and the outline offset as they were.
+pub fn limb_set_back(
+    model: &ScapeModel,
+    (body, theta, pose_change): &(LinearBody, Vec<f64>, Vec<f64>),
+    start: &Pose,
+    chain: &[&str],
+) -> (LinearBody, Vec<f64>, Vec<f64>) {
+    let k = body.components();
+    let o = k + PLACEMENT;
+    let rows: Vec<usize> = chain.iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)).collect();
+    let mut pose = body.pose_after(theta);
+    let mut change = pose_change.clone();
+    for &r in &rows {
+        let j = body.joints[r].0;
+        pose.axis_angle[j] = start.axis_angle[j];
+        change[3 * r..3 * r + 3].fill(0.0);
+    }
+    let off_chain: Vec<bool> = body.drivers.iter().map(|d| !rows.iter().any(|&r| d.contains(&(r as u8)))).collect();
+    let before = body.world(theta);
+    let b = LinearBody::new(model, &theta[..k], &pose);
+    let mut t = b.initial_theta(&theta[..k]);
+    t[k..o].copy_from_slice(&theta[k..o]);
+    let now = b.world(&t);
+    let (sum, n) = before
+        .iter()
+        .zip(&now)
+        .zip(&off_chain)
+        .filter(|(_, keep)| **keep)
+        .fold((Vector3::zeros(), 0usize), |(s, n), ((p, q), _)| (s + (p - q), n + 1));
+    let shift = sum / n.max(1) as f64;
+    for a in 0..3 {
+        t[k + a] += shift[a];
+    }
+    t.extend_from_slice(&theta[body.parameters()..]);
+    (b, t, change)
+}
+
+/// The largest turn (rad) any joint of `chain` has made from the start (`a_j + ω_j`,
+/// as the joint prior counts it).
+fn chain_turn((body, theta, pose_change): &(LinearBody, Vec<f64>, Vec<f64>), chain: &[&str]) -> f64 {
+    let o = body.components() + PLACEMENT;
+    chain
+        .iter()
+        .filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n))
+        .map(|r| (0..3).map(|a| (pose_change[3 * r + a] + theta[o + 3 * r + a]).powi(2)).sum::<f64>().sqrt())
+        .fold(0.0, f64::max)
 }
 
 /// The last phase's settings as a start that has converged once goes on with them:
@@ -1670,10 +1765,8 @@ pub fn refine(
         // The facing phase proposes a way out of a local minimum (a hand a finger's
         // width off); its answer is kept only where the energy with every outline
         // matched, which the earlier phases minimised, falls too.
-        let ((b, t, p, _, _), steps) = fitting.descend(level, current, state.clone())?;
+        let ((facing, c, e), steps) = fitting.descend_and_compare(level, current, current, state.clone())?;
         iterations += steps;
-        let facing = (b, t, p);
-        let (c, e) = fitting.plain_energy(level, current, &facing)?;
         if e < energy {
             state = facing;
             (corr, energy) = (c, e);
@@ -1684,6 +1777,21 @@ pub fn refine(
     // start better.
     if !photo {
         let (level, current) = phases.last().map_or((images, &last), |p| (p.0, &p.1));
+        if options.limb_reset_rad > 0.0 {
+            let settle = settling(&last, options);
+            for chain in LIMBS {
+                if chain_turn(&state, chain) <= options.limb_reset_rad {
+                    continue;
+                }
+                let set_back = limb_set_back(model, &state, pose, chain);
+                let ((candidate, c, e), steps) = fitting.descend_and_compare(level, &settle, current, set_back)?;
+                iterations += steps;
+                if e < energy {
+                    state = candidate;
+                    (corr, energy) = (c, e);
+                }
+            }
+        }
         if options.wrist_proposal_rad > 0.0 && options.wrist_proposals_descended > 0 {
             let (proposed, steps) = fitting.propose_wrist_turns(level, current, options, &state, energy)?;
             iterations += steps;
