@@ -123,6 +123,13 @@ pub struct EvalArgs {
     /// right at random), the weight on the other.
     #[arg(long)]
     pub one_leg_out: bool,
+    /// Turn each held-out body's wrists by up to this much (°, at most 45) about each
+    /// of their axes, uniform per sample (the rest of each sample stays the same). The
+    /// default 0 is the family's hands, in line with the forearms; other amounts
+    /// measure how far regression and refinement (its wrist proposals and hand
+    /// search) generalise to hands held otherwise.
+    #[arg(long, default_value_t = 0.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
+    pub wrist_turn: f64,
     /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
     /// `photo` (shaded RGB over a random textured background, segmented automatically
     /// as `estimate` does without a plate; cases it cannot segment are counted).
@@ -318,6 +325,15 @@ pub enum Pictures {
     Photos { random_lighting: bool },
 }
 
+/// How a dataset's bodies stand (`synth::SamplerConfig`'s fields of the same names, °).
+#[derive(Clone, Copy, Debug)]
+struct PoseFamily {
+    arm_abduction_deg: (f64, f64),
+    leg_abduction_deg: (f64, f64),
+    one_leg_out: bool,
+    wrist_turn_deg: f64,
+}
+
 /// Features of samples `0..n` of dataset `seed` in every view of `rig`, the masks
 /// perturbed by `noise` (seeded by the sample) when given.
 fn dataset(
@@ -327,7 +343,7 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: Option<sample::CameraJitter>,
-    (arm_abduction_deg, leg_abduction_deg, one_leg_out): ((f64, f64), (f64, f64), bool),
+    family: PoseFamily,
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
@@ -337,9 +353,10 @@ fn dataset(
         camera_jitter: camera_jitter.is_some(),
         jitter: camera_jitter.unwrap_or_default(),
         random_lighting,
-        arm_abduction_deg,
-        leg_abduction_deg,
-        one_leg_out,
+        arm_abduction_deg: family.arm_abduction_deg,
+        leg_abduction_deg: family.leg_abduction_deg,
+        one_leg_out: family.one_leg_out,
+        wrist_turn_deg: family.wrist_turn_deg,
         ..SamplerConfig::default()
     };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
@@ -901,11 +918,12 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let limbs = (
-        crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
-        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
-        false,
-    );
+    let limbs = PoseFamily {
+        arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
+        leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+        one_leg_out: false,
+        wrist_turn_deg: 0.0,
+    };
     let jitter = (!args.fixed_cameras).then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
     let data = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, Pictures::Masks)?;
     let k = model.components();
@@ -1142,12 +1160,13 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         }
     );
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
-    let limbs = (
-        crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
-        crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)
+    let limbs = PoseFamily {
+        arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
+        leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)
             .and_then(|legs| crate::synth_cmd::check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
-        args.one_leg_out,
-    );
+        one_leg_out: args.one_leg_out,
+        wrist_turn_deg: args.wrist_turn,
+    };
     let jitter = args.camera_jitter.then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
     let test = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, pictures)?;
     let segmentation_failures = args.n as usize - test.len();

@@ -58,6 +58,12 @@ pub struct SynthArgs {
     /// weight on the other.
     #[arg(long)]
     pub one_leg_out: bool,
+    /// Measurement poses: turn each wrist by up to this much (°, at most 45) about
+    /// each of its axes, uniform per sample. The default 0 holds the hands in line
+    /// with the forearms, as the regressor was trained (the rest of each sample stays
+    /// the same).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_wrist_turn)]
+    pub wrist_turn: f64,
     /// Scans only: bodies in the template's rest pose (a shape set) instead of random
     /// measurement poses.
     #[arg(long)]
@@ -91,6 +97,17 @@ pub fn parse_arm_abduction(s: &str) -> Result<(f64, f64)> {
 /// `--leg-abduction`: "A" or "LO,HI" in degrees, 0 ≤ LO ≤ HI ≤ 20.
 pub fn parse_leg_abduction(s: &str) -> Result<(f64, f64)> {
     parse_degree_range("--leg-abduction", s, 20.0)
+}
+
+/// `--wrist-turn`: degrees, 0 ≤ A ≤ 45.
+pub fn parse_wrist_turn(s: &str) -> Result<f64> {
+    let a: f64 = s.trim().parse().with_context(|| {
+        format!("--wrist-turn '{s}': give one angle (degrees), the most each wrist turns about each axis")
+    })?;
+    if !(0.0..=45.0).contains(&a) {
+        bail!("--wrist-turn '{s}': need 0 ≤ A ≤ 45 degrees");
+    }
+    Ok(a)
 }
 
 /// `--one-leg-out` needs legs to turn: an error when `legs` (°, from
@@ -188,6 +205,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         leg_abduction_deg: parse_leg_abduction(&args.leg_abduction)
             .and_then(|legs| check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
         one_leg_out: args.one_leg_out,
+        wrist_turn_deg: args.wrist_turn,
         camera_jitter: args.camera_jitter,
         jitter: sample::CameraJitter::default(),
         rig,

@@ -97,6 +97,39 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
 }
 
 #[test]
+fn the_joint_prior_counts_a_wrist_by_its_own_sigma() {
+    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    let model = common::scape();
+    let (_, views, body, truth, _) = setup(0);
+    let options = RefineOptions { wrist_sigma: 5f64.to_radians(), ..RefineOptions::default() };
+    let p = Problem::new(&body, &views, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], options)
+        .expect("problem");
+    let o = body.components() + PLACEMENT;
+    let row = |name: &str| o + 3 * REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint");
+    let corr = p.correspondences(&truth);
+    let at_truth = p.terms(&truth, &corr).pose_prior;
+    assert!(at_truth.abs() < 1e-12, "the prior is zero at the start: {at_truth}");
+    // The same 3° turn of an elbow and of a wrist: the elbow counts (3/1)², the wrist
+    // (3/5)², times ½ λ_θ.
+    let turn = 3f64.to_radians();
+    let prior_of = |r: usize| {
+        let mut theta = truth.clone();
+        theta[r] += turn;
+        p.terms(&theta, &corr).pose_prior
+    };
+    let half_weight = 0.5 * p.options.pose_prior_weight;
+    let (elbow, wrist) = (prior_of(row("elbow_l") + 1), prior_of(row("wrist_r") + 2));
+    assert!((elbow - half_weight * 9.0).abs() < 1e-9, "elbow: {elbow}");
+    assert!((wrist - half_weight * 0.36).abs() < 1e-9, "wrist: {wrist}");
+    // Its gradient, with both turned, against central differences.
+    let mut theta = truth.clone();
+    theta[row("elbow_l") + 1] += turn;
+    theta[row("wrist_r") + 2] += turn;
+    theta[row("wrist_l")] -= turn;
+    assert_gradient_matches_differences(&p, &theta, &[row("elbow_l") + 1, row("wrist_r") + 2, row("wrist_l")]);
+}
+
+#[test]
 fn the_outline_offset_is_fitted_and_its_gradient_is_right() {
     // The masks grown by one pixel all round (a renderer that fills every pixel a
     // triangle touches moves the outline ~½ px out); the start is a perturbed truth.
@@ -460,17 +493,34 @@ fn assert_turned_hand_found(what: &str, stuck: &RefineOptions, found: &RefineOpt
 
 #[test]
 fn a_hand_left_in_a_local_minimum_is_turned_out_of_it() {
-    // With the wrist proposals alone: side IoU 0.994, energy 74.
-    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
-    let proposals = RefineOptions { hand_search_rad: 0.0, ..RefineOptions::default() };
+    // With the wrist proposals alone: side IoU 0.994, energy 74 (the wrists' prior as
+    // tight as the other joints', as when the case was found).
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
+    let proposals = RefineOptions { hand_search_rad: 0.0, ..wrists_held() };
     assert_turned_hand_found("the wrist proposals", &neither, &proposals);
 }
 
 #[test]
 fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
     // With the search over the wrist's turns on the pixels the silhouettes and the
-    // masks disagree on alone: side IoU 0.994, energy 57.
-    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
-    let searched = RefineOptions { wrist_proposal_rad: 0.0, ..RefineOptions::default() };
+    // masks disagree on alone: side IoU 0.994, energy 57 (the wrists' prior tight).
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
+    let searched = RefineOptions { wrist_proposal_rad: 0.0, ..wrists_held() };
     assert_turned_hand_found("the overlap search", &neither, &searched);
+}
+
+/// The default settings with the wrists' joint prior as tight as the other joints'
+/// (σ 1°, as before session 28).
+fn wrists_held() -> RefineOptions {
+    RefineOptions { wrist_sigma: RefineOptions::default().pose_sigma, ..RefineOptions::default() }
+}
+
+#[test]
+fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
+    // With neither the proposals nor the search, the wrists' prior at its default
+    // (10°) lets plain refinement turn the hand into place: side IoU 0.995, energy 37.
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
+    let held = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
+    assert!(neither.wrist_sigma > 5.0 * held.wrist_sigma);
+    assert_turned_hand_found("the wrists' looser prior", &held, &neither);
 }

@@ -152,6 +152,35 @@ fn leg_abduction_sets_the_feet_apart_and_changes_nothing_else() {
 }
 
 #[test]
+fn wrist_turn_turns_only_the_wrists_within_its_amount() {
+    let d = scratch("wrists");
+    let (held, turned) = (truth_with(&d, "--wrist-turn", "0"), truth_with(&d, "--wrist-turn", "20"));
+    let rotation = |t: &serde_json::Value, j: &str| {
+        let a: Vec<f64> =
+            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
+        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
+    };
+    let mut turns = Vec::new();
+    for joint in ["wrist_l", "wrist_r"] {
+        // The extra turn, in the wrist's own frame: each component within ±20°.
+        let extra = (rotation(&held, joint).inverse() * rotation(&turned, joint)).scaled_axis();
+        assert!(extra.iter().all(|c| c.to_degrees().abs() <= 20.0 + 1e-9), "{joint}: {extra:?}");
+        assert!(extra.norm().to_degrees() > 1.0, "{joint} turned: {extra:?}");
+        turns.push(extra);
+    }
+    assert!((turns[0] - turns[1]).norm() > 1e-6, "each wrist has its own turn");
+    let (a, b) = (&held["pose"]["axis_angle"], &turned["pose"]["axis_angle"]);
+    for (joint, value) in a.as_object().expect("pose") {
+        if !joint.starts_with("wrist_") {
+            assert_eq!(Some(value), b.get(joint), "{joint} is the same draw either way");
+        }
+    }
+    assert_eq!(held["shape"], turned["shape"]);
+    assert_eq!(held["cameras"], turned["cameras"]);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn one_leg_out_turns_one_hip_and_keeps_the_rest_of_the_draw() {
     let d = scratch("one-leg");
     let run = |name: &str, extra: &[&str]| -> Vec<serde_json::Value> {

@@ -46,6 +46,11 @@ pub struct SamplerConfig {
     /// angle), the other standing as the template's: the weight on one foot, the
     /// other resting lightly (lifted ~1 cm at 10°). False: both legs.
     pub one_leg_out: bool,
+    /// Measurement poses: each wrist turned by up to this much (°) about each of its
+    /// axes, uniform, drawn from its own random stream ([`wrist_turns`]) so every
+    /// amount leaves the rest of each sample the same; 0 by default (the family holds
+    /// the hands in line with the forearms).
+    pub wrist_turn_deg: f64,
     pub camera_jitter: bool,
     /// How far `camera_jitter` moves each camera.
     pub jitter: CameraJitter,
@@ -62,6 +67,7 @@ impl Default for SamplerConfig {
             arm_abduction_deg: (30.0, 60.0),
             leg_abduction_deg: (0.0, 0.0),
             one_leg_out: false,
+            wrist_turn_deg: 0.0,
             camera_jitter: false,
             jitter: CameraJitter::default(),
             rig: Rig::default_rig(),
@@ -212,6 +218,33 @@ pub fn set_legs_apart(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, (lef
     }
 }
 
+/// The turns (axis × angle, rad, in each wrist's joint frame) of the left and the
+/// right wrist of sample `index` of dataset `seed`: each component uniform in
+/// ±`config.wrist_turn_deg`, from its own random stream (zero for 0, with no draw).
+pub fn wrist_turns(config: &SamplerConfig, seed: u64, index: u64) -> [Vector3<f64>; 2] {
+    let amplitude = config.wrist_turn_deg * PI / 180.0;
+    if amplitude <= 0.0 {
+        return [Vector3::zeros(); 2];
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(index).wrapping_add(0x3A1_5717),
+    );
+    let mut turn = || Vector3::from_fn(|_, _| uniform(&mut rng, -amplitude, amplitude));
+    [turn(), turn()]
+}
+
+/// Turns the left and the right wrist by `turns` (axis × angle, rad, after each
+/// wrist's own rotation).
+pub fn turn_wrists(pose: &mut Pose, skeleton: &bodyshape_body::Skeleton, turns: [Vector3<f64>; 2]) {
+    for (side, turn) in ["l", "r"].into_iter().zip(turns) {
+        if let Some(w) = skeleton.index(&format!("wrist_{side}"))
+            && turn != Vector3::zeros()
+        {
+            pose.rotate(w, UnitQuaternion::from_scaled_axis(turn));
+        }
+    }
+}
+
 /// How far [`jitter_camera`] moves a camera: each uniform in ±the given amount.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraJitter {
@@ -286,6 +319,9 @@ pub fn draw_with_body(model: &ScapeModel, config: &SamplerConfig, seed: u64, ind
     let legs = if config.wide_poses { (0.0, 0.0) } else { leg_abduction(config, seed, index) };
     if legs.0 > 0.0 || legs.1 > 0.0 {
         set_legs_apart(&mut params.pose, &model.body.skeleton, legs);
+    }
+    if !config.wide_poses {
+        turn_wrists(&mut params.pose, &model.body.skeleton, wrist_turns(config, seed, index));
     }
     let mut placed = body(model, &params);
     stand_on_the_ground(&mut params, &mut placed);

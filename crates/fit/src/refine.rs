@@ -2,7 +2,7 @@
 //! (Balan et al. 2007), alternating with correspondences as 2D ICP does:
 //!
 //! `E(θ) = ½ w Σ_views [ Σ_{i ∈ rim} r_i² + Σ_{j} r_j² ] + ½ λ (β − μ)ᵀ Σ⁻¹ (β − μ)
-//!        + ½ λ_θ Σ_joints ‖a_j + ω_j‖² / σ_θ²`
+//!        + ½ λ_θ Σ_joints ‖a_j + ω_j‖² / σ_j²`
 //!
 //! - model → image: the projections `q_i` of the model's rim vertices (normal ⟂ the
 //!   viewing ray, on the rendered outline) read the image's signed distance `S_I`;
@@ -24,7 +24,8 @@
 //!   ([`crate::hand_overlap`], [`RefineOptions::hand_search_rad`]), settled, kept
 //!   where the views then disagree with the masks on fewer pixels;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
-//!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°).
+//!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°; the
+//!   wrists', which the regressor cannot read, [`RefineOptions::wrist_sigma`] = 10°).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
 //!   - edges: each model edge vertex (on the rendered outline or an internal depth
 //!     edge, normal ⟂ ray, not occluded) reads the distance `D_E` to the photo's
@@ -66,6 +67,9 @@ const PHOTO_LAYERS: [Layer; 4] = [Layer::Mask, Layer::Depth, Layer::Normals, Lay
 use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
 use rayon::prelude::*;
 
+/// [`RefineOptions::wrist_sigma`]'s default (°).
+pub const WRIST_SIGMA_DEG: f64 = 10.0;
+
 /// Settings of [`refine`].
 #[derive(Clone, Debug)]
 pub struct RefineOptions {
@@ -88,6 +92,19 @@ pub struct RefineOptions {
     /// view) nearly free, and noise would move them.
     pub pose_prior_weight: f64,
     pub pose_sigma: f64,
+    /// The wrists' standard deviation in the joint prior (rad), in place of
+    /// `pose_sigma`: 10° ([`WRIST_SIGMA_DEG`]). The regressor never saw a hand turned
+    /// (the family holds them in line with the forearms) and reads none, but people
+    /// hold their hands every way, and held at 1° a turned hand stays where the start
+    /// put it while the torso and the arm bend to explain its outline. On validation
+    /// seed 5 (100 two-view cases, noisy masks; `eval --wrist-turn A`), 1° / 5° / 10°:
+    /// hands as the family's 2.34 / 2.39 / 2.37 mm vertex error (side views at IoU ≥
+    /// 0.98 against the true silhouettes 98 / 99 / 98%); wrists turned up to 15° about
+    /// each axis 2.77 / 2.51 / 2.53 mm (79 / 92 / 91%); up to 30° 4.08 / 2.97 / 2.96
+    /// mm (25 / 80 / 82%, waist 6.05 / 4.63 / 4.70 mm).
+    /// 20° gave the same at 30° (2.97 mm, 80%): 10° is the middle of that plateau.
+    /// Session 28; held out, see the README ("Hands turned").
+    pub wrist_sigma: f64,
     /// Refine the joints' rotations (else only β and the placement).
     pub refine_pose: bool,
     /// Refine β (else it stays at the start's).
@@ -228,7 +245,9 @@ pub struct RefineOptions {
     /// (0: none). Early correspondences can lead an arm off to a wrong minimum (a hand
     /// turned to lay its fingers along the wrong outline) while the rest of the body
     /// converges; from the converged rest, the start's arm finds its place. 4°, four
-    /// σ of the joint prior (session 27, set before measuring; the case that showed
+    /// σ of the joint prior (session 27, set before measuring, with the wrists' σ 1°
+    /// then; the same 4° for the wrists since: counted in their 10° σ instead, held-out
+    /// sample 161's side view fell back from 0.980 to 0.973; the case that showed
     /// it, held-out sample 161, had turned an elbow and a wrist 6°): on validation
     /// seed 5 (200 two-view cases, noisy masks) five limbs were set back and four kept,
     /// no view's IoU against the true silhouettes crossed 0.98, vertex error 2.43 mm
@@ -250,6 +269,7 @@ impl Default for RefineOptions {
             tolerance: 1e-4,
             pose_prior_weight: 1.0,
             pose_sigma: 1f64.to_radians(),
+            wrist_sigma: WRIST_SIGMA_DEG.to_radians(),
             refine_pose: true,
             refine_shape: true,
             hold_height: false,
@@ -621,8 +641,14 @@ impl<'a> Problem<'a> {
         body
     }
 
-    fn pose_weight(&self) -> f64 {
-        if self.options.refine_pose { self.options.pose_prior_weight / self.options.pose_sigma.powi(2) } else { 0.0 }
+    /// The joint prior's weight `λ_θ / σ_j²` of each of θ's joint rows `[3J]` (per
+    /// rad²): [`joint_sigma`] of the row's joint.
+    fn pose_weights(&self) -> Vec<f64> {
+        let weight = |r: usize| {
+            let sigma = joint_sigma(&self.options, REFINED_JOINTS.get(r / 3).copied().unwrap_or(""));
+            if self.options.refine_pose { self.options.pose_prior_weight / sigma.powi(2) } else { 0.0 }
+        };
+        (0..self.pose_change.len()).map(weight).collect()
     }
 
     fn weight(&self) -> f64 {
@@ -922,8 +948,13 @@ impl<'a> Problem<'a> {
         }
         let o = self.body.components() + PLACEMENT;
         t.pose_prior = 0.5
-            * self.pose_weight()
-            * self.pose_change.iter().zip(&theta[o..]).map(|(a, w)| (a + w).powi(2)).sum::<f64>();
+            * self
+                .pose_weights()
+                .iter()
+                .zip(&self.pose_change)
+                .zip(&theta[o..])
+                .map(|((p, a), w)| p * (a + w).powi(2))
+                .sum::<f64>();
         t
     }
 
@@ -1072,8 +1103,8 @@ impl<'a> Problem<'a> {
         for c in 0..k {
             g[c] += gp[c];
         }
-        let (o, pwt) = (k + PLACEMENT, self.pose_weight());
-        for (r, a) in self.pose_change.iter().enumerate() {
+        let o = k + PLACEMENT;
+        for (r, (a, pwt)) in self.pose_change.iter().zip(self.pose_weights()).enumerate() {
             h[(o + r, o + r)] += pwt;
             g[o + r] += pwt * (a + theta[o + r]);
         }
@@ -1622,6 +1653,12 @@ pub fn limb_set_back(
     }
     t.extend_from_slice(&theta[body.parameters()..]);
     (b, t, change)
+}
+
+/// The joint prior's standard deviation (rad) of the joint named `name`: the
+/// wrists' `wrist_sigma`, every other joint's `pose_sigma`.
+pub fn joint_sigma(options: &RefineOptions, name: &str) -> f64 {
+    if name.starts_with("wrist_") { options.wrist_sigma } else { options.pose_sigma }
 }
 
 /// The largest turn (rad) any joint of `chain` has made from the start (`a_j + ω_j`,
