@@ -510,16 +510,21 @@ fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
 }
 
 /// The default settings with the wrists' joint prior as tight as the other joints'
-/// (σ 1°, as before session 28).
+/// (σ 1°, the default).
 fn wrists_held() -> RefineOptions {
     RefineOptions { wrist_sigma: RefineOptions::default().pose_sigma, ..RefineOptions::default() }
 }
 
 #[test]
 fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
-    // With neither the proposals nor the search, the wrists' prior at its default
-    // (10°) lets plain refinement turn the hand into place: side IoU 0.995, energy 37.
-    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
+    // With neither the proposals nor the search, the wrists' prior at 10° lets plain
+    // refinement turn the hand into place: side IoU 0.995, energy 37.
+    let neither = RefineOptions {
+        wrist_proposal_rad: 0.0,
+        hand_search_rad: 0.0,
+        wrist_sigma: 10f64.to_radians(),
+        ..RefineOptions::default()
+    };
     let held = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
     assert!(neither.wrist_sigma > 5.0 * held.wrist_sigma);
     assert_turned_hand_found("the wrists' looser prior", &held, &neither);

@@ -25,7 +25,7 @@
 //!   where the views then disagree with the masks on fewer pixels;
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°; the
-//!   wrists', which the regressor cannot read, [`RefineOptions::wrist_sigma`] = 10°).
+//!   wrists', which the regressor cannot read, their own [`RefineOptions::wrist_sigma`]).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
 //!   - edges: each model edge vertex (on the rendered outline or an internal depth
 //!     edge, normal ⟂ ray, not occluded) reads the distance `D_E` to the photo's
@@ -68,7 +68,7 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
 use rayon::prelude::*;
 
 /// [`RefineOptions::wrist_sigma`]'s default (°).
-pub const WRIST_SIGMA_DEG: f64 = 10.0;
+pub const WRIST_SIGMA_DEG: f64 = 1.0;
 
 /// Settings of [`refine`].
 #[derive(Clone, Debug)]
@@ -93,7 +93,11 @@ pub struct RefineOptions {
     pub pose_prior_weight: f64,
     pub pose_sigma: f64,
     /// The wrists' standard deviation in the joint prior (rad), in place of
-    /// `pose_sigma`: 10° ([`WRIST_SIGMA_DEG`]). The regressor never saw a hand turned
+    /// `pose_sigma`: 1° by default ([`WRIST_SIGMA_DEG`]), as every joint's; 10° follows
+    /// turned hands far better (below) but cost `bench`'s two-view estimate 0.6 s
+    /// (1.31, 1.42 s → 1.94, 2.04 s back to back, session 28), against the 2 s goal, and
+    /// the held-out family 397 → 392 of 400 views ≥ 0.98, so it is not the default
+    /// until it is made cheaper. The regressor never saw a hand turned
     /// (the family holds them in line with the forearms) and reads none, but people
     /// hold their hands every way, and held at 1° a turned hand stays where the start
     /// put it while the torso and the arm bend to explain its outline. On validation
@@ -103,7 +107,8 @@ pub struct RefineOptions {
     /// each axis 2.77 / 2.51 / 2.53 mm (79 / 92 / 91%); up to 30° 4.08 / 2.97 / 2.96
     /// mm (25 / 80 / 82%, waist 6.05 / 4.63 / 4.70 mm).
     /// 20° gave the same at 30° (2.97 mm, 80%): 10° is the middle of that plateau.
-    /// Session 28; held out, see the README ("Hands turned").
+    /// Session 28; held out, see the README ("Hands turned"). 1° here is the same fit
+    /// as before the option.
     pub wrist_sigma: f64,
     /// Refine the joints' rotations (else only β and the placement).
     pub refine_pose: bool,
@@ -245,8 +250,8 @@ pub struct RefineOptions {
     /// (0: none). Early correspondences can lead an arm off to a wrong minimum (a hand
     /// turned to lay its fingers along the wrong outline) while the rest of the body
     /// converges; from the converged rest, the start's arm finds its place. 4°, four
-    /// σ of the joint prior (session 27, set before measuring, with the wrists' σ 1°
-    /// then; the same 4° for the wrists since: counted in their 10° σ instead, held-out
+    /// σ of the joint prior (session 27, set before measuring; the same 4° for the
+    /// wrists under a looser `wrist_sigma`: counted in a 10° σ instead, held-out
     /// sample 161's side view fell back from 0.980 to 0.973; the case that showed
     /// it, held-out sample 161, had turned an elbow and a wrist 6°): on validation
     /// seed 5 (200 two-view cases, noisy masks) five limbs were set back and four kept,
