@@ -1025,7 +1025,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         warnings: fit_warnings,
     } = fitted;
     warnings.extend(fit_warnings);
-    warnings.extend(mask_offset_warning(outline_offset_px));
+    let offset_warning = mask_offset_warning(outline_offset_px);
+    warnings.extend(offset_warning.clone());
     pose.axis_angle[0].y += turn;
     let sub_rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
     let params = SampleParams { index: 0, beta: Some(beta.clone()), phenotype: None, pose: pose.clone(), rig: sub_rig };
@@ -1048,6 +1049,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some((view, v)) = worst.filter(|(_, v)| *v < FAILED_FIT_IOU && !args.allow_poor_fit) {
         let picture =
             inputs.iter().find(|(n, _, _)| n == view).map_or(String::new(), |(_, p, _)| format!("{}: ", p.display()));
+        // An outline offset read off a fit that has failed says nothing of the masks.
+        warnings.retain(|w| Some(w) != offset_warning.as_ref());
         // A camera that cannot see where a person stands explains the misfit better
         // than the pose advice.
         for v in &views {

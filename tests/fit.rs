@@ -509,23 +509,73 @@ fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
     assert_turned_hand_found("the overlap search", &neither, &searched);
 }
 
-/// The default settings with the wrists' joint prior as tight as the other joints'
-/// (σ 1°, the default).
+/// The default settings with the wrists as the wrist proposals and the hand search
+/// were built for: their joint prior as tight as the other joints' (σ 1°; the default
+/// is 10°) and rebuilt at the other joints' threshold (0.25°; the default is 2°; with
+/// both 1° and 2° this start ends elsewhere, 4.2 mm off, side IoU 0.988, a case
+/// neither mechanism was built for).
 fn wrists_held() -> RefineOptions {
-    RefineOptions { wrist_sigma: RefineOptions::default().pose_sigma, ..RefineOptions::default() }
+    let default = RefineOptions::default();
+    RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..default }
 }
 
 #[test]
 fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
-    // With neither the proposals nor the search, the wrists' prior at 10° lets plain
-    // refinement turn the hand into place: side IoU 0.995, energy 37.
-    let neither = RefineOptions {
-        wrist_proposal_rad: 0.0,
-        hand_search_rad: 0.0,
-        wrist_sigma: 10f64.to_radians(),
-        ..RefineOptions::default()
-    };
+    // With neither the proposals nor the search, the wrists' default prior (10°) lets
+    // plain refinement turn the hand into place: side IoU 0.995, energy 34.
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
     let held = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
     assert!(neither.wrist_sigma > 5.0 * held.wrist_sigma);
     assert_turned_hand_found("the wrists' looser prior", &held, &neither);
+}
+
+/// The most any vertex (m) of the body at θ lies from the same body rebuilt at θ's
+/// pose (a true SCAPE rebuild, placed alike), after the mean shift of all vertices.
+fn rebuild_gap(body: &LinearBody, theta: &[f64]) -> f64 {
+    use bodyshape_fit::linear_body::PLACEMENT;
+    let model = common::scape();
+    let k = body.components();
+    let linear = body.world(theta);
+    let rebuilt_body = LinearBody::new(model, &theta[..k], &body.pose_after(theta));
+    let mut t = rebuilt_body.initial_theta(&theta[..k]);
+    t[k..k + PLACEMENT].copy_from_slice(&theta[k..k + PLACEMENT]);
+    let rebuilt = rebuilt_body.world(&t);
+    let shift = linear.iter().zip(&rebuilt).map(|(a, b)| a - b).sum::<Vector3<f64>>() / linear.len() as f64;
+    linear.iter().zip(&rebuilt).map(|(a, b)| (a - b - shift).norm()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_wrist_turned_within_its_rebuild_threshold_moves_the_body_as_a_rebuild_would() {
+    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    use bodyshape_fit::refine::relinearise_threshold;
+    let (_, _, body, theta, _) = setup(0);
+    let options = RefineOptions::default();
+    let o = body.components() + PLACEMENT;
+    let turned = |joint: &str, angle: f64| {
+        let r = REFINED_JOINTS.iter().position(|j| *j == joint).expect("refined joint");
+        let mut t = theta.clone();
+        for a in 0..3 {
+            t[o + 3 * r + a] = angle / 3f64.sqrt();
+        }
+        t
+    };
+    let wrist = relinearise_threshold(&options, "wrist_l");
+    let elbow = relinearise_threshold(&options, "elbow_l");
+    assert!(wrist >= 4.0 * elbow && (wrist - options.wrist_relinearise_rad).abs() < 1e-12, "{wrist} {elbow}");
+    // A pixel of the default rig is ~3.6 mm at the body; the wrist's threshold keeps the
+    // linearised hand within a fraction of it, as the other joints' keeps their limbs.
+    let at_wrist = rebuild_gap(&body, &turned("wrist_l", wrist));
+    let at_elbow = rebuild_gap(&body, &turned("elbow_l", elbow));
+    let elbow_at_wrists = rebuild_gap(&body, &turned("elbow_l", wrist));
+    eprintln!(
+        "rebuild gap: wrist at {:.2}° {:.3} mm, elbow at {:.2}° {:.3} mm, elbow at {:.2}° {:.3} mm",
+        wrist.to_degrees(),
+        1e3 * at_wrist,
+        elbow.to_degrees(),
+        1e3 * at_elbow,
+        wrist.to_degrees(),
+        1e3 * elbow_at_wrists
+    );
+    assert!(at_wrist < 1e-3, "wrist: {at_wrist} m");
+    assert!(at_wrist < elbow_at_wrists, "the hand is the smaller part: {at_wrist} vs {elbow_at_wrists} m");
 }

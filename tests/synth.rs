@@ -115,18 +115,24 @@ fn feet_span_and_floor(obj: &Path, below_m: f64) -> (f64, f64) {
     (hi - lo, v.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min))
 }
 
+/// The rotation of joint `joint` in a truth file's pose (its axis–angle, rad).
+fn joint_rotation(truth: &serde_json::Value, joint: &str) -> nalgebra::UnitQuaternion<f64> {
+    let a: Vec<f64> = truth["pose"]["axis_angle"][joint]
+        .as_array()
+        .expect("joint")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect();
+    nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
+}
+
 #[test]
 fn leg_abduction_sets_the_feet_apart_and_changes_nothing_else() {
     let d = scratch("legs");
     let (stance, apart) = (truth_with(&d, "--leg-abduction", "0"), truth_with(&d, "--leg-abduction", "10"));
-    let rotation = |t: &serde_json::Value, j: &str| {
-        let a: Vec<f64> =
-            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
-        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
-    };
     for (joint, sign) in [("hip_l", 1.0), ("hip_r", -1.0)] {
         // Each hip turned 10° further about its z axis, outward on each side.
-        let extra = rotation(&stance, joint).inverse() * rotation(&apart, joint);
+        let extra = joint_rotation(&stance, joint).inverse() * joint_rotation(&apart, joint);
         let (axis, angle) = extra.axis_angle().expect("a turn");
         assert!((angle.to_degrees() - 10.0).abs() < 1e-6 && (axis.z - sign).abs() < 1e-9, "{joint}: {extra:?}");
     }
@@ -155,15 +161,10 @@ fn leg_abduction_sets_the_feet_apart_and_changes_nothing_else() {
 fn wrist_turn_turns_only_the_wrists_within_its_amount() {
     let d = scratch("wrists");
     let (held, turned) = (truth_with(&d, "--wrist-turn", "0"), truth_with(&d, "--wrist-turn", "20"));
-    let rotation = |t: &serde_json::Value, j: &str| {
-        let a: Vec<f64> =
-            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
-        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
-    };
     let mut turns = Vec::new();
     for joint in ["wrist_l", "wrist_r"] {
         // The extra turn, in the wrist's own frame: each component within ±20°.
-        let extra = (rotation(&held, joint).inverse() * rotation(&turned, joint)).scaled_axis();
+        let extra = (joint_rotation(&held, joint).inverse() * joint_rotation(&turned, joint)).scaled_axis();
         assert!(extra.iter().all(|c| c.to_degrees().abs() <= 20.0 + 1e-9), "{joint}: {extra:?}");
         assert!(extra.norm().to_degrees() > 1.0, "{joint} turned: {extra:?}");
         turns.push(extra);
@@ -197,18 +198,15 @@ fn one_leg_out_turns_one_hip_and_keeps_the_rest_of_the_draw() {
     };
     let (stance, one) =
         (run("stance", &["--leg-abduction", "0"]), run("one", &["--leg-abduction", "10", "--one-leg-out"]));
-    let rotation = |t: &serde_json::Value, j: &str| {
-        let a: Vec<f64> =
-            t["pose"]["axis_angle"][j].as_array().expect("joint").iter().map(|x| x.as_f64().expect("number")).collect();
-        nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(a[0], a[1], a[2]))
-    };
     let mut sides = Vec::new();
     for (s, o) in stance.iter().zip(&one) {
-        let turned: Vec<&str> =
-            ["hip_l", "hip_r"].into_iter().filter(|j| rotation(s, j).angle_to(&rotation(o, j)) > 1e-9).collect();
+        let turned: Vec<&str> = ["hip_l", "hip_r"]
+            .into_iter()
+            .filter(|j| joint_rotation(s, j).angle_to(&joint_rotation(o, j)) > 1e-9)
+            .collect();
         assert_eq!(turned.len(), 1, "exactly one hip turns: {turned:?}");
         let (joint, sign) = if turned[0] == "hip_l" { ("hip_l", 1.0) } else { ("hip_r", -1.0) };
-        let extra = rotation(s, joint).inverse() * rotation(o, joint);
+        let extra = joint_rotation(s, joint).inverse() * joint_rotation(o, joint);
         let (axis, angle) = extra.axis_angle().expect("a turn");
         assert!((angle.to_degrees() - 10.0).abs() < 1e-6 && (axis.z - sign).abs() < 1e-9, "{joint}: {extra:?}");
         for (j, value) in s["pose"]["axis_angle"].as_object().expect("pose") {

@@ -68,7 +68,10 @@ use nalgebra::{DMatrix, DVector, Matrix2x3, Vector2, Vector3};
 use rayon::prelude::*;
 
 /// [`RefineOptions::wrist_sigma`]'s default (°).
-pub const WRIST_SIGMA_DEG: f64 = 1.0;
+pub const WRIST_SIGMA_DEG: f64 = 10.0;
+
+/// [`RefineOptions::wrist_relinearise_rad`]'s default (°): 8 × `relinearise_rad`.
+pub const WRIST_RELINEARISE_DEG: f64 = 2.0;
 
 /// Settings of [`refine`].
 #[derive(Clone, Debug)]
@@ -93,11 +96,7 @@ pub struct RefineOptions {
     pub pose_prior_weight: f64,
     pub pose_sigma: f64,
     /// The wrists' standard deviation in the joint prior (rad), in place of
-    /// `pose_sigma`: 1° by default ([`WRIST_SIGMA_DEG`]), as every joint's; 10° follows
-    /// turned hands far better (below) but cost `bench`'s two-view estimate 0.6 s
-    /// (1.31, 1.42 s → 1.94, 2.04 s back to back, session 28), against the 2 s goal, and
-    /// the held-out family 397 → 392 of 400 views ≥ 0.98, so it is not the default
-    /// until it is made cheaper. The regressor never saw a hand turned
+    /// `pose_sigma`: 10° ([`WRIST_SIGMA_DEG`]). The regressor never saw a hand turned
     /// (the family holds them in line with the forearms) and reads none, but people
     /// hold their hands every way, and held at 1° a turned hand stays where the start
     /// put it while the torso and the arm bend to explain its outline. On validation
@@ -106,10 +105,22 @@ pub struct RefineOptions {
     /// 0.98 against the true silhouettes 98 / 99 / 98%); wrists turned up to 15° about
     /// each axis 2.77 / 2.51 / 2.53 mm (79 / 92 / 91%); up to 30° 4.08 / 2.97 / 2.96
     /// mm (25 / 80 / 82%, waist 6.05 / 4.63 / 4.70 mm).
-    /// 20° gave the same at 30° (2.97 mm, 80%): 10° is the middle of that plateau.
-    /// Session 28; held out, see the README ("Hands turned"). 1° here is the same fit
-    /// as before the option.
+    /// 20° gave the same at 30° (2.97 mm, 80%): 10° is the middle of that plateau
+    /// (session 28). With `wrist_relinearise_rad` (session 29) 10° gave 2.37 mm on the
+    /// family and 2.91 mm (side views 85%) at 30°; 5° 2.39 mm and side views 96% on
+    /// the family. 1° is the fit of sessions up to 28. Held out, see the README
+    /// ("Hands turned").
     pub wrist_sigma: f64,
+    /// A step that turns a wrist by more than this (rad; or `relinearise_rad` where
+    /// that is larger) re-linearises the body: the hand is a rigid part, and turned
+    /// alone it needs no rebuild as soon. 2° (session 29, set before measuring, 8 ×
+    /// `relinearise_rad`): under a 10° `wrist_sigma` the freer wrists had tripped a
+    /// rebuild at nearly every step. On validation seed 5 (100 two-view cases, noisy
+    /// masks) against the wrists' 0.25°: family 2.37 mm either way, 1.71 s per case
+    /// against 1.91; wrists turned up to 30° 2.91 against 2.96 mm, 3.49 s against 5.00
+    /// s per case; `bench`'s two-view estimate 9 rebuilds fewer (15 → 5 on its first
+    /// run).
+    pub wrist_relinearise_rad: f64,
     /// Refine the joints' rotations (else only β and the placement).
     pub refine_pose: bool,
     /// Refine β (else it stays at the start's).
@@ -250,10 +261,14 @@ pub struct RefineOptions {
     /// (0: none). Early correspondences can lead an arm off to a wrong minimum (a hand
     /// turned to lay its fingers along the wrong outline) while the rest of the body
     /// converges; from the converged rest, the start's arm finds its place. 4°, four
-    /// σ of the joint prior (session 27, set before measuring; the same 4° for the
-    /// wrists under a looser `wrist_sigma`: counted in a 10° σ instead, held-out
-    /// sample 161's side view fell back from 0.980 to 0.973; the case that showed
-    /// it, held-out sample 161, had turned an elbow and a wrist 6°): on validation
+    /// σ of the joint prior, a wrist's turn counted in its own σ (`wrist_sigma`: 40°
+    /// at 10°; session 29: the raw 4° set back an arm whenever the looser wrist had
+    /// turned a few degrees, on `bench`'s case 0.3 s for an arm not kept; on
+    /// validation seed 5, 100 two-view cases, family 2.37 → 2.36 mm, wrists up to 30°
+    /// 2.91 mm either way, side views ≥ 0.98 84 → 85%, 4.31 → 3.67 s per case; in
+    /// session 28 the raw gate had been kept on held-out sample 161's view, 0.980
+    /// against 0.973). Session 27, set before measuring; the case that showed it,
+    /// held-out sample 161, had turned an elbow and a wrist 6°: on validation
     /// seed 5 (200 two-view cases, noisy masks) five limbs were set back and four kept,
     /// no view's IoU against the true silhouettes crossed 0.98, vertex error 2.43 mm
     /// either way; on seed 6 six were set back and none kept. Held out, sample 161's
@@ -275,6 +290,7 @@ impl Default for RefineOptions {
             pose_prior_weight: 1.0,
             pose_sigma: 1f64.to_radians(),
             wrist_sigma: WRIST_SIGMA_DEG.to_radians(),
+            wrist_relinearise_rad: WRIST_RELINEARISE_DEG.to_radians(),
             refine_pose: true,
             refine_shape: true,
             hold_height: false,
@@ -1410,9 +1426,14 @@ impl Fitting<'_> {
             // Re-linearise at the new pose once a joint has turned more than
             // `relinearise_rad` from the body's pose; smaller turns stay rigid
             // rotations of the linearised body.
+            // A wrist turns its hand, a rigid part, and rebuilds only past its own,
+            // larger threshold.
             let rebuilt = next[o..body.parameters()]
                 .iter()
-                .any(|w| w.abs() > current.relinearise_rad)
+                .enumerate()
+                .any(|(i, w)| {
+                    w.abs() > relinearise_threshold(current, REFINED_JOINTS.get(i / 3).copied().unwrap_or(""))
+                })
                 .then(|| self.relinearised(&body, &next));
             let (next_corr, next_energy, next_theta) = {
                 let (b, t) = match &rebuilt {
@@ -1666,14 +1687,33 @@ pub fn joint_sigma(options: &RefineOptions, name: &str) -> f64 {
     if name.starts_with("wrist_") { options.wrist_sigma } else { options.pose_sigma }
 }
 
+/// The turn (rad) of the joint named `name` in one step past which the body is
+/// re-linearised: `relinearise_rad`, the wrists' at least `wrist_relinearise_rad`.
+pub fn relinearise_threshold(options: &RefineOptions, name: &str) -> f64 {
+    if name.starts_with("wrist_") {
+        options.relinearise_rad.max(options.wrist_relinearise_rad)
+    } else {
+        options.relinearise_rad
+    }
+}
+
 /// The largest turn (rad) any joint of `chain` has made from the start (`a_j + ω_j`,
-/// as the joint prior counts it).
-fn chain_turn((body, theta, pose_change): &(LinearBody, Vec<f64>, Vec<f64>), chain: &[&str]) -> f64 {
+/// as the joint prior counts it), each in units of its own prior: scaled by
+/// `pose_sigma / σ_j` ([`joint_sigma`]), so a wrist under a looser `wrist_sigma` counts
+/// its turn in that σ.
+fn chain_turn(
+    (body, theta, pose_change): &(LinearBody, Vec<f64>, Vec<f64>),
+    chain: &[&str],
+    options: &RefineOptions,
+) -> f64 {
     let o = body.components() + PLACEMENT;
     chain
         .iter()
-        .filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n))
-        .map(|r| (0..3).map(|a| (pose_change[3 * r + a] + theta[o + 3 * r + a]).powi(2)).sum::<f64>().sqrt())
+        .filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n).map(|r| (r, *n)))
+        .map(|(r, name)| {
+            let turn = (0..3).map(|a| (pose_change[3 * r + a] + theta[o + 3 * r + a]).powi(2)).sum::<f64>().sqrt();
+            turn * options.pose_sigma / joint_sigma(options, name)
+        })
         .fold(0.0, f64::max)
 }
 
@@ -1822,7 +1862,7 @@ pub fn refine(
         if options.limb_reset_rad > 0.0 {
             let settle = settling(&last, options);
             for chain in LIMBS {
-                if chain_turn(&state, chain) <= options.limb_reset_rad {
+                if chain_turn(&state, chain, options) <= options.limb_reset_rad {
                     continue;
                 }
                 let set_back = limb_set_back(model, &state, pose, chain);
