@@ -1023,6 +1023,63 @@ fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     qa.angle_to(&qb)
 }
 
+/// One held-out case as `eval --refine` refined it.
+struct RefinedCase {
+    /// [`case_errors`] of the refined body.
+    errors: [f64; 12],
+    /// The fitted silhouette's IoU against each view's input mask, in the rig's order.
+    iou_vs_input: Vec<f64>,
+    /// The true body's IoU against each input mask (the noise's ceiling).
+    truth_iou_vs_input: Vec<f64>,
+    /// With --refine-perturbed: whether the start 2σ off ended within 5 mm.
+    converged_from_2_sigma: Option<bool>,
+    /// The fitted silhouette's IoU against the true body's noise-free one, per view.
+    iou_vs_true_silhouette: Vec<f64>,
+    /// The outline offset taken out (px; 0 when none was) and what the check read.
+    outline_offset_px: f64,
+    outline_offset_seen_px: Option<f64>,
+    /// The fit's energy less the joint and placement priors (which centre on the start).
+    energy: f64,
+    /// Gauss–Newton steps the fit took.
+    iterations: usize,
+}
+
+impl RefinedCase {
+    /// The case as the refined row's `cases` list gives it: the sample index (as
+    /// `synth --seed S` writes it), the regressor's and the refined errors, the
+    /// fit's energy and steps, and per view (named `views`, in the rig's order) the
+    /// three IoUs.
+    fn to_json(&self, sample: u64, views: &[&String], regression_vertex_mm: Option<f64>) -> serde_json::Value {
+        let e = &self.errors;
+        let per_view: serde_json::Map<String, serde_json::Value> = views
+            .iter()
+            .enumerate()
+            .map(|(v, name)| {
+                let at = |x: &[f64]| x.get(v).copied();
+                let value = serde_json::json!({
+                    "iou_vs_input": at(&self.iou_vs_input),
+                    "iou_of_truth_vs_input": at(&self.truth_iou_vs_input),
+                    "iou_vs_true_silhouette": at(&self.iou_vs_true_silhouette),
+                });
+                (name.to_string(), value)
+            })
+            .collect();
+        serde_json::json!({
+            "sample": sample,
+            "regression_vertex_mm": regression_vertex_mm,
+            "vertex_mm": e[0], "height_mm": e[1], "chest_mm": e[2], "waist_mm": e[3], "hip_mm": e[4],
+            "volume_pct": e[5], "volume_signed_pct": e[11], "mass_kg": e[6], "pose_deg": e[7],
+            "seconds": e[10],
+            "energy": self.energy,
+            "iterations": self.iterations,
+            "converged_from_2_sigma": self.converged_from_2_sigma,
+            "outline_offset_px": self.outline_offset_px,
+            "outline_offset_seen_px": self.outline_offset_seen_px,
+            "views": per_view,
+        })
+    }
+}
+
 /// Errors of one case: vertex, height, chest, waist, hip (mm), volume (%), mass
 /// (kg), pose (deg, mean over the varied joints), yaw (deg), translation (mm),
 /// seconds, signed volume error (%, estimate − truth).
@@ -1253,11 +1310,6 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             // Refine the best regressor of the setting (moe when present).
             if let Some(reg) = best_regressor(&set, setting) {
                 eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
-                // Per case: errors, fitted IoU per view, the truth's IoU per view (the noise
-                // ceiling), with --refine-perturbed whether a start 2σ off converged, and the
-                // fitted IoU per view against the true body's noise-free silhouette, and the
-                // fitted outline offset (px).
-                type Refined = ([f64; 12], Vec<f64>, Vec<f64>, Option<bool>, Vec<f64>, (f64, Option<f64>));
                 // The held-out cases refined (positions in `test`), all unless --cases.
                 let cases: Vec<usize> = (0..test.len())
                     .filter(|&i| args.cases.as_ref().is_none_or(|c| c.contains(&test[i].params.index)))
@@ -1265,9 +1317,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 if cases.is_empty() {
                     bail!("--cases: none of the samples named is among the held-out cases of {}", setting.label());
                 }
-                let refined: Vec<Refined> = cases
+                let refined: Vec<RefinedCase> = cases
                     .par_iter()
-                    .map(|&i| -> Result<Refined> {
+                    .map(|&i| -> Result<RefinedCase> {
                         let started = std::time::Instant::now();
                         let mut starts = refinement_starts(
                             reg,
@@ -1367,23 +1419,26 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         } else {
                             None
                         };
-                        Ok((
+                        Ok(RefinedCase {
                             errors,
-                            fit.iou.iter().map(|v| v.1).collect(),
-                            truth_iou,
-                            converged,
-                            clean_iou,
-                            (fit.outline_offset_px, fit.outline_offset_seen_px),
-                        ))
+                            iou_vs_input: fit.iou.iter().map(|v| v.1).collect(),
+                            truth_iou_vs_input: truth_iou,
+                            converged_from_2_sigma: converged,
+                            iou_vs_true_silhouette: clean_iou,
+                            outline_offset_px: fit.outline_offset_px,
+                            outline_offset_seen_px: fit.outline_offset_seen_px,
+                            energy: fit.terms.start_free(),
+                            iterations: fit.iterations,
+                        })
                     })
                     .collect::<Result<_>>()?;
                 let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
                 let improved = before.map_or(f64::NAN, |b| {
-                    refined.iter().zip(&cases).filter(|(r, i)| r.0[0] < b[**i][0]).count() as f64
+                    refined.iter().zip(&cases).filter(|(r, i)| r.errors[0] < b[**i][0]).count() as f64
                         / refined.len().max(1) as f64
                 });
-                let col = |c: usize| refined.iter().map(|r| r.0[c]).collect::<Vec<f64>>();
-                let ious: Vec<f64> = refined.iter().flat_map(|r| r.1.iter().copied()).collect();
+                let col = |c: usize| refined.iter().map(|r| r.errors[c]).collect::<Vec<f64>>();
+                let ious: Vec<f64> = refined.iter().flat_map(|r| r.iou_vs_input.iter().copied()).collect();
                 let mut secs = col(10);
                 secs.sort_by(f64::total_cmp);
                 let mut row = serde_json::json!({
@@ -1400,15 +1455,15 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 // Signed: a biased mask shows as a biased volume, which the MAE hides.
                 row["volume_signed_pct"] = stats(col(11));
                 // The outline offset the fits found (px; 0 when it is not fitted).
-                row["outline_offset_px"] = stats(refined.iter().map(|r| r.5.0).collect());
-                let seen: Vec<f64> = refined.iter().filter_map(|r| r.5.1).collect();
+                row["outline_offset_px"] = stats(refined.iter().map(|r| r.outline_offset_px).collect());
+                let seen: Vec<f64> = refined.iter().filter_map(|r| r.outline_offset_seen_px).collect();
                 if !seen.is_empty() {
                     let mut row_seen = stats(seen.clone());
                     row_seen["max_abs"] = serde_json::json!(seen.iter().fold(0.0f64, |m, d| m.max(d.abs())));
                     // Per case, in sample order.
                     row_seen["cases"] = serde_json::json!(seen);
                     row_seen["kept_fraction"] = serde_json::json!(
-                        refined.iter().filter(|r| r.5.0 != 0.0).count() as f64 / refined.len() as f64
+                        refined.iter().filter(|r| r.outline_offset_px != 0.0).count() as f64 / refined.len() as f64
                     );
                     row["outline_offset_seen_px"] = row_seen;
                 }
@@ -1424,7 +1479,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         "fraction_at_least_0.98": v.iter().filter(|&&x| x >= 0.98).count() as f64 / v.len().max(1) as f64,
                     })
                 };
-                let clean: Vec<f64> = refined.iter().flat_map(|r| r.4.iter().copied()).collect();
+                let clean: Vec<f64> = refined.iter().flat_map(|r| r.iou_vs_true_silhouette.iter().copied()).collect();
                 row["iou_vs_true_silhouette"] = summary(&clean);
                 // In the rig's order, as the views were fitted.
                 let fitted_names: Vec<&String> = test
@@ -1435,7 +1490,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .iter()
                     .enumerate()
                     .map(|(v, name)| {
-                        let per: Vec<f64> = refined.iter().filter_map(|r| r.4.get(v).copied()).collect();
+                        let per: Vec<f64> =
+                            refined.iter().filter_map(|r| r.iou_vs_true_silhouette.get(v).copied()).collect();
                         (name.to_string(), summary(&per))
                     })
                     .collect::<serde_json::Map<_, _>>()
@@ -1446,7 +1502,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 let mut worst: Vec<(usize, usize, f64)> = refined
                     .iter()
                     .enumerate()
-                    .flat_map(|(i, r)| r.4.iter().enumerate().map(move |(v, &x)| (i, v, x)))
+                    .flat_map(|(i, r)| r.iou_vs_true_silhouette.iter().enumerate().map(move |(v, &x)| (i, v, x)))
                     .collect();
                 worst.sort_by(|a, b| a.2.total_cmp(&b.2));
                 row["worst_views"] = worst
@@ -1458,9 +1514,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             "view": fitted_names.get(v).map_or(String::new(), |n| n.to_string()),
                             "iou_vs_true_silhouette": x,
                             // Against the input mask: the fit's and the true body's.
-                            "iou_vs_input": refined[i].1.get(v),
-                            "iou_of_truth_vs_input": refined[i].2.get(v),
-                            "vertex_mm": refined[i].0[0],
+                            "iou_vs_input": refined[i].iou_vs_input.get(v),
+                            "iou_of_truth_vs_input": refined[i].truth_iou_vs_input.get(v),
+                            "vertex_mm": refined[i].errors[0],
                         })
                     })
                     .collect::<Vec<_>>()
@@ -1472,8 +1528,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     let mut kept: Vec<(usize, f64, f64)> = refined
                         .iter()
                         .zip(&cases)
-                        .filter(|(r, i)| r.0[0] >= b[**i][0])
-                        .map(|(r, &i)| (i, b[i][0], r.0[0]))
+                        .filter(|(r, i)| r.errors[0] >= b[**i][0])
+                        .map(|(r, &i)| (i, b[i][0], r.errors[0]))
                         .collect();
                     kept.sort_by(|a, b| (b.2 - b.1).total_cmp(&(a.2 - a.1)));
                     row["not_improved"] = kept
@@ -1487,16 +1543,22 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         .collect::<Vec<_>>()
                         .into();
                 }
-                let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.2.iter().copied()).collect();
+                let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.truth_iou_vs_input.iter().copied()).collect();
                 row["iou_of_truth"] = serde_json::json!({
                     "mean": truth_ious.iter().sum::<f64>() / truth_ious.len().max(1) as f64,
                     "min": truth_ious.iter().copied().fold(f64::INFINITY, f64::min),
                 });
                 if args.refine_perturbed {
-                    let c = refined.iter().filter(|r| r.3 == Some(true)).count();
+                    let c = refined.iter().filter(|r| r.converged_from_2_sigma == Some(true)).count();
                     row["converged_from_2_sigma_fraction"] = serde_json::json!(c as f64 / refined.len().max(1) as f64);
                 }
                 row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
+                row["cases"] = refined
+                    .iter()
+                    .zip(&cases)
+                    .map(|(r, &i)| r.to_json(test[i].params.index, &fitted_names, before.map(|b| b[i][0])))
+                    .collect::<Vec<_>>()
+                    .into();
                 table.push(row);
             }
         }

@@ -385,6 +385,21 @@ fn eval_refine_adds_refined_rows() {
         let (before, after) = (c["regression_vertex_mm"].as_f64(), c["refined_vertex_mm"].as_f64());
         assert!(before.zip(after).is_some_and(|(b, a)| a >= b), "{c}");
     }
+    // Each case is listed too, and the row's figures are theirs: the mean vertex error,
+    // the improved share, the worst view's IoU.
+    let cases = refined[0]["cases"].as_array().expect("cases");
+    assert_eq!(cases.len(), 2, "{v}");
+    let f = |c: &serde_json::Value, k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+    let mean_vertex = cases.iter().map(|c| f(c, "vertex_mm")).sum::<f64>() / 2.0;
+    assert!((mean_vertex - refined[0]["vertex_mm"]["mean"].as_f64().unwrap_or(0.0)).abs() < 1e-9, "{v}");
+    let better = cases.iter().filter(|c| f(c, "vertex_mm") < f(c, "regression_vertex_mm")).count();
+    assert_eq!(better as f64 / 2.0, improved, "{v}");
+    let lowest = cases
+        .iter()
+        .flat_map(|c| c["views"].as_object().expect("views").values().map(|x| f(x, "iou_vs_true_silhouette")))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(Some(lowest), refined[0]["iou_vs_true_silhouette"]["min"].as_f64(), "{v}");
+    assert!(cases.iter().all(|c| f(c, "energy") > 0.0 && c["iterations"].as_u64().is_some_and(|n| n > 0)), "{v}");
     // --cases refines only the samples named; --refine-from-truth starts there, and on
     // noise-free masks the fit stays at the truth.
     let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--cases", "1", "--clean", "--refine-from-truth"]);
