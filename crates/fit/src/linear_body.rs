@@ -38,6 +38,16 @@ pub const REFINED_JOINTS: [&str; 15] = [
     "pelvis",
 ];
 
+/// θ's part of every vertex's Jacobian ([`LinearBody::vertex_jacobian_setup`]).
+#[derive(Clone, Debug)]
+pub struct JacobianSetup {
+    /// `R_y(ψ)` and `dR_y/dψ`.
+    turn: Matrix3<f64>,
+    turn_derivative: Matrix3<f64>,
+    /// World joint turns `W_j ω_j` (rad) `[J]`.
+    joint_turns: Vec<Vector3<f64>>,
+}
+
 /// The linearisation of a SCAPE model at a pose.
 #[derive(Clone, Debug)]
 pub struct LinearBody {
@@ -245,24 +255,33 @@ impl LinearBody {
         posed_i: &Vector3<f64>,
         articulated_i: &Vector3<f64>,
     ) -> Vec<Vector3<f64>> {
-        let k = self.components();
-        let psi = theta[k + 3];
-        let r = turn(psi);
-        let turns = self.joint_turns(theta);
-        let mut cols: Vec<Vector3<f64>> = self
-            .basis
-            .iter()
-            .map(|d| {
-                // The joint turns act on P_i(β) too: d/dβ of ω × (P − J) is ω × D.
-                let mut c = d[i];
-                for &j in &self.drivers[i] {
-                    c += turns[j as usize].cross(&d[i]);
-                }
-                r * c
-            })
-            .collect();
+        self.vertex_jacobian_with(&self.vertex_jacobian_setup(theta), i, posed_i, articulated_i)
+    }
+
+    /// What [`Self::vertex_jacobian`] needs of θ for every vertex: `R_y(ψ)`, its
+    /// derivative and the world joint turns `W_j ω_j` `[J]`, computed once for many
+    /// vertices.
+    pub fn vertex_jacobian_setup(&self, theta: &[f64]) -> JacobianSetup {
+        let psi = theta[self.components() + 3];
+        JacobianSetup { turn: turn(psi), turn_derivative: turn_derivative(psi), joint_turns: self.joint_turns(theta) }
+    }
+
+    /// [`Self::vertex_jacobian`] with θ's [`JacobianSetup`].
+    pub fn vertex_jacobian_with(
+        &self,
+        setup: &JacobianSetup,
+        i: usize,
+        posed_i: &Vector3<f64>,
+        articulated_i: &Vector3<f64>,
+    ) -> Vec<Vector3<f64>> {
+        let r = setup.turn;
+        // The joint turns act on P_i(β) too: d/dβ of Σ_j ω_j × (P − J_j) is
+        // (Σ_j ω_j) × D, the turns of the joints driving the vertex summed.
+        let spin: Vector3<f64> = self.drivers[i].iter().map(|&j| setup.joint_turns[j as usize]).sum();
+        let mut cols: Vec<Vector3<f64>> = Vec::with_capacity(self.parameters());
+        cols.extend(self.basis.iter().map(|d| r * (d[i] + spin.cross(&d[i]))));
         cols.extend([Vector3::x(), Vector3::y(), Vector3::z()]);
-        cols.push(turn_derivative(psi) * (articulated_i - self.pivot));
+        cols.push(setup.turn_derivative * (articulated_i - self.pivot));
         let start = cols.len();
         cols.resize(start + 3 * self.joints.len(), Vector3::zeros());
         for &j in &self.drivers[i] {

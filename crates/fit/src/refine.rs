@@ -1012,8 +1012,11 @@ impl<'a> Problem<'a> {
         }
         needed.sort_unstable();
         needed.dedup();
-        let jacobians: std::collections::HashMap<usize, Vec<Vector3<f64>>> =
-            needed.par_iter().map(|&i| (i, self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]))).collect();
+        let setup = self.body.vertex_jacobian_setup(theta);
+        let jacobians: std::collections::HashMap<usize, Vec<Vector3<f64>>> = needed
+            .par_iter()
+            .map(|&i| (i, self.body.vertex_jacobian_with(&setup, i, &posed[i], &articulated[i])))
+            .collect();
         let jacobian = |i: usize| -> &[Vector3<f64>] { jacobians.get(&i).map_or(&[], |j| j.as_slice()) };
         for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
             if let Some(photo) = &terms.photo {
@@ -1107,7 +1110,7 @@ impl<'a> Problem<'a> {
         let k = self.body.components();
         let rows = self.residuals(theta, corr);
         // The stacked Jacobian `[m × n]` and residuals `[m]`: `JᵀJ` and `Jᵀr` by gemm.
-        let jacobian = faer::Mat::<f64>::from_fn(rows.len(), n, |r, c| rows[r].1.get(c).copied().unwrap_or(0.0));
+        let jacobian = stacked_jacobian(&rows, n);
         let residuals = faer::Mat::<f64>::from_fn(rows.len(), 1, |r, _| rows[r].0);
         let (jtj, jtr) = (jacobian.transpose() * &jacobian, jacobian.transpose() * &residuals);
         let mut h = DMatrix::<f64>::from_fn(n, n, |r, c| jtj[(r, c)]);
@@ -1167,6 +1170,25 @@ impl<'a> Problem<'a> {
         }
         None
     }
+}
+
+/// The Jacobian `[m × n]` (column-major) whose rows are `rows`' rows, each padded
+/// with zeros to `n` columns: filled in blocks of rows, so that each block's rows stay
+/// in cache while its columns are written.
+fn stacked_jacobian(rows: &[(f64, Vec<f64>)], n: usize) -> faer::Mat<f64> {
+    const BLOCK: usize = 64;
+    let mut jacobian = faer::Mat::<f64>::zeros(rows.len(), n);
+    for (b, block) in rows.chunks(BLOCK).enumerate() {
+        for c in 0..n {
+            let column = &mut jacobian.col_mut(c);
+            for (r, (_, row)) in block.iter().enumerate() {
+                if let Some(&x) = row.get(c) {
+                    column[b * BLOCK + r] = x;
+                }
+            }
+        }
+    }
+    jacobian
 }
 
 /// The triangles around each of `vertex_count` vertices.
