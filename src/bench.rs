@@ -11,9 +11,15 @@ use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
 use std::time::Instant;
 
-/// Median, 90th percentile and count of timings (s).
+/// The dataset seed `eval` holds out by default, whose bodies `estimate_two_views` times.
+const HELD_OUT_SEED: u64 = 999;
+
+/// Median, 90th percentile and count of timings (s); nulls when there are none.
 fn summary(mut t: Vec<f64>) -> serde_json::Value {
     t.sort_by(f64::total_cmp);
+    if t.is_empty() {
+        return serde_json::json!({ "median_s": null, "p90_s": null, "n": 0 });
+    }
     let q = |p: f64| t[((t.len() - 1) as f64 * p).round() as usize];
     serde_json::json!({ "median_s": q(0.5), "p90_s": q(0.9), "n": t.len() })
 }
@@ -113,57 +119,74 @@ pub fn run(
             });
             regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
         }
-        // Regression + refinement of the best two-view regressor, on every core.
-        let two_views = crate::learn_cmd::Setting {
-            views: vec!["front".into(), "side".into()],
-            blocks: vec![0, 1],
-            known_height: false,
-        };
-        if let Some(reg) = crate::learn_cmd::best_regressor(&set.entries, &two_views) {
-            let fit_views: Vec<bodyshape_fit::View> = params0
-                .rig
-                .views
-                .iter()
-                .zip(&masks)
-                .map(|((name, _), (c, m))| bodyshape_fit::View {
-                    name: name.clone(),
-                    camera: c.clone(),
-                    mask: m.clone(),
-                    photo: None,
-                })
-                .collect();
-            let (k, joints) = (scape.components(), scape.body.skeleton.len());
-            // Features, regression and refinement against `fit_views`; β[0] to the sink.
-            // As `estimate` refines: mask files checked for an outline offset, photos not.
-            let estimate = |fit_views: &[bodyshape_fit::View]| -> f64 {
-                let from_photos = fit_views.iter().any(|v| v.photo.is_some());
+        // Regression + refinement on every core, as `estimate` runs them (`fit_views`),
+        // of distinct held-out bodies drawn as `eval` draws them (seed 999, the default
+        // rig, ±1 px outline noise and small holes): each case estimated once, after one
+        // warm-up case, so the median is over bodies, poses and masks, not repetitions.
+        // The same bodies again from photos (shaded RGB over a textured background, the
+        // noisy masks as the silhouettes) with the edge and shading terms. Pictures are
+        // made off the clock.
+        let cases = n.clamp(11, 51) as u64;
+        let noise = bodyshape_synth::noise::MaskNoise::default();
+        let (mask_cases, photo_cases): (Vec<Vec<bodyshape_fit::View>>, Vec<Vec<bodyshape_fit::View>>) = (0..=cases)
+            .map(|i| {
+                let (params, body) = sample::draw_with_body(&scape, &config, HELD_OUT_SEED, i);
+                let masks = crate::learn_cmd::sample_masks(&scape, &params, HELD_OUT_SEED, Some(&noise));
+                let masked: Vec<bodyshape_fit::View> = params
+                    .rig
+                    .views
+                    .iter()
+                    .zip(masks)
+                    .map(|((name, camera), mask)| bodyshape_fit::View {
+                        name: name.clone(),
+                        camera: camera.clone(),
+                        mask,
+                        photo: None,
+                    })
+                    .collect();
+                let photographed = masked
+                    .iter()
+                    .map(|v| {
+                        let r = render(
+                            &body.mesh,
+                            &v.camera,
+                            &[Layer::Photo],
+                            &Lighting::default(),
+                            Background::Texture(5),
+                        );
+                        let photo = r.photo.map(|p| bodyshape_fit::photo_terms::intensity_of_rgb(&p));
+                        bodyshape_fit::View { photo, ..v.clone() }
+                    })
+                    .collect();
+                (masked, photographed)
+            })
+            .unzip();
+        // The wall time of one estimate per case (the last case a warm-up) and the
+        // cases whose estimate failed; β[0] to the sink. As `estimate`: mask files are
+        // checked for an outline offset, photos not.
+        let mut per_case = |all: &[Vec<bodyshape_fit::View>]| -> serde_json::Value {
+            let mut estimate = |views: &[bodyshape_fit::View]| {
+                let from_photos = views.iter().any(|v| v.photo.is_some());
                 let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(from_photos);
-                let Ok(f) = bodyshape_features::extract::mask_features(&views) else { return 0.0 };
-                let starts = crate::learn_cmd::refinement_starts(
-                    reg,
-                    &f.values,
-                    k,
-                    joints,
-                    &crate::learn_cmd::ground_offset(&f),
-                );
-                let Ok(images) = bodyshape_fit::Images::new(fit_views.to_vec()) else { return 0.0 };
-                bodyshape_fit::refine_best(&scape, &images, &starts, &options).map_or(0.0, |fit| fit.beta[0])
+                let started = Instant::now();
+                let fitted = crate::estimate_cmd::fit_views(&scape, &set, views, None, Some(&options)).ok()?;
+                sink += fitted.beta[0];
+                Some(started.elapsed().as_secs_f64())
             };
-            let t = time(n.min(5), || sink += estimate(&fit_views));
-            regression.insert("estimate_two_views".into(), summary(t));
-            // The same from photos (shaded RGB over a textured background) with the
-            // edge and shading terms.
-            let photo_views: Vec<bodyshape_fit::View> = fit_views
-                .iter()
-                .map(|v| {
-                    let r = render(&mesh0, &v.camera, &[Layer::Photo], &Lighting::default(), Background::Texture(5));
-                    let photo = r.photo.map(|p| bodyshape_fit::photo_terms::intensity_of_rgb(&p));
-                    bodyshape_fit::View { photo, ..v.clone() }
-                })
-                .collect();
-            let t = time(n.min(5), || sink += estimate(&photo_views));
-            regression.insert("estimate_two_views_photo_terms".into(), summary(t));
-        }
+            let (timed, warm_up) = all.split_at(all.len() - 1);
+            warm_up.iter().for_each(|v| {
+                let _ = estimate(v);
+            });
+            let seconds: Vec<Option<f64>> = timed.iter().map(|v| estimate(v)).collect();
+            let failed = seconds.iter().filter(|s| s.is_none()).count();
+            let mut v = summary(seconds.iter().copied().flatten().collect());
+            v["cases_s"] = seconds.into();
+            v["failed"] = failed.into();
+            v["held_out_seed"] = HELD_OUT_SEED.into();
+            v
+        };
+        regression.insert("estimate_two_views".into(), per_case(&mask_cases));
+        regression.insert("estimate_two_views_photo_terms".into(), per_case(&photo_cases));
         // Reshape one 600×1000 photo by +10 kg: fit (front regressor + refinement),
         // semantic edit, warp and resampling; and the warp alone given the fit.
         let front_view = vec![bodyshape_fit::View {
