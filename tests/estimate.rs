@@ -402,7 +402,7 @@ fn estimate_reads_a_side_camera_on_the_right() {
 /// back camera. The left view is regressed as the side view (its camera sees the body
 /// as the side camera does) and the back view joins the refinement; a front view and
 /// a back view alone (no side) measured 3.5 mm vertex error over 12 clean bodies,
-/// against 11.7 mm from the front view alone (README, "Commands").
+/// against 11.7 mm from the front view alone (docs/commands.md, "More views").
 #[test]
 fn estimate_takes_views_of_any_name() {
     let dir = scratch("named-views");
