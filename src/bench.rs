@@ -169,7 +169,15 @@ pub fn run(
                 let from_photos = views.iter().any(|v| v.photo.is_some());
                 let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(from_photos);
                 let started = Instant::now();
-                let fitted = crate::estimate_cmd::fit_views(&scape, &set, views, None, Some(&options)).ok()?;
+                let fitted = crate::estimate_cmd::fit_views(
+                    &scape,
+                    &set,
+                    views,
+                    None,
+                    Some(&options),
+                    crate::estimate_cmd::MAX_BODY_SPAN_PX,
+                )
+                .ok()?;
                 sink += fitted.beta[0];
                 Some(started.elapsed().as_secs_f64())
             };
@@ -211,7 +219,16 @@ pub fn run(
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
         // As `reshape --mask` fits (the mask's outline offset checked for).
         let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(false);
-        let fit_front = || crate::estimate_cmd::fit_views(&scape, &set, &front_view, None, Some(&options));
+        let fit_front = || {
+            crate::estimate_cmd::fit_views(
+                &scape,
+                &set,
+                &front_view,
+                None,
+                Some(&options),
+                crate::estimate_cmd::MAX_BODY_SPAN_PX,
+            )
+        };
         let t = time(n.min(5), || {
             if let Ok(fitted) = fit_front()
                 && let Ok(r) =

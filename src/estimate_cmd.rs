@@ -86,6 +86,14 @@ pub struct EstimateArgs {
     /// `off` takes the masks as exact. Written as `fit.mask_offset_px`.
     #[arg(long, value_enum, default_value_t = MaskOffset::Auto, conflicts_with = "no_refine")]
     pub mask_offset: MaskOffset,
+    /// The most pixels the body may span (its silhouette's longer side, in the view
+    /// where it is largest) in the pictures the fit works on: larger pictures are
+    /// fitted at 1/k of their resolution, k the smallest whole number that brings the
+    /// body within (masks by majority over k × k blocks, cameras scaled alike); the
+    /// IoU and the outline offset are still given at the pictures' own resolution.
+    /// 0 fits at full resolution (a 12-megapixel phone picture: ~35 s instead of ~4).
+    #[arg(long, default_value_t = MAX_BODY_SPAN_PX)]
+    pub max_body_px: u32,
     #[command(flatten)]
     pub models: ModelFiles,
 }
@@ -136,6 +144,9 @@ pub struct Fitted {
     /// was checked for ([`RefineOptions::outline_offset_keep_from_px`]), the offset
     /// the check found; None when the masks were taken as exact.
     pub outline_offset_px: Option<(f64, Option<f64>)>,
+    /// The factor the views were fitted at 1/k of their resolution by
+    /// ([`working_scale`]; 1: full resolution).
+    pub working_scale: u32,
     /// True when the views were regressed as their mirror image (a side camera at −x;
     /// [`crate::learn_cmd::seen_mirrored`]).
     pub mirrored: bool,
@@ -408,10 +419,72 @@ fn choose_side_reading(
     Ok(None)
 }
 
+/// The most pixels the body spans in the pictures a fit works on, by default
+/// (`estimate --max-body-px`): [`working_scale`]. The held-out accuracy was measured
+/// with the body ~480 px tall (the default rig). Six bodies in 12-megapixel pictures
+/// (~2000 px tall, noise-free masks; docs/commands.md, "Large pictures") took a
+/// median 20.5 s (up to 47 s) at full resolution and 3.6 s at a third (volume 0.08%
+/// against 0.27% mean absolute error); 1080 × 1920 pictures stay at full resolution.
+pub const MAX_BODY_SPAN_PX: u32 = 1000;
+
+/// The body's span in a mask `[H·W]` (> 127 body): the longer side of its bounding
+/// box (px; 0 for an empty mask).
+fn body_span_px(mask: &[u8], width: u32) -> u32 {
+    let w = width.max(1) as usize;
+    let (mut lo, mut hi) = ((usize::MAX, usize::MAX), (0, 0));
+    for (p, _) in mask.iter().enumerate().filter(|(_, m)| **m > 127) {
+        let (x, y) = (p % w, p / w);
+        lo = (lo.0.min(x), lo.1.min(y));
+        hi = (hi.0.max(x), hi.1.max(y));
+    }
+    if lo.0 == usize::MAX { 0 } else { ((hi.0 - lo.0).max(hi.1 - lo.1) + 1) as u32 }
+}
+
+/// The factor k ≥ 1 by which `views` are fitted at 1/k of their resolution
+/// ([`View::downscaled`]): the smallest with the body spanning at most
+/// `max_body_px` in every view (0: 1, full resolution).
+pub fn working_scale(views: &[View], max_body_px: u32) -> u32 {
+    let span = views.iter().map(|v| body_span_px(&v.mask, v.camera.width)).max().unwrap_or(0);
+    if max_body_px == 0 { 1 } else { span.div_ceil(max_body_px).max(1) }
+}
+
 /// Regresses β and the pose from the views' masks with the best regressor of `set`
 /// for these views (and a known height, if given), then refines with `refine`'s
-/// settings (None: regression only).
+/// settings (None: regression only). Views where the body spans more than
+/// `max_body_px` are fitted at reduced resolution ([`working_scale`]); the IoU and
+/// the outline offset are given at the views' own.
 pub fn fit_views(
+    model: &bodyshape_scape::ScapeModel,
+    set: &crate::learn_cmd::RegressorSet,
+    views: &[View],
+    height_m: Option<f64>,
+    refine: Option<&RefineOptions>,
+    max_body_px: u32,
+) -> Result<Fitted> {
+    let working_scale = working_scale(views, max_body_px);
+    if working_scale == 1 {
+        return fit_views_as_given(model, set, views, height_m, refine);
+    }
+    let working: Vec<View> = views.iter().map(|v| v.downscaled(working_scale)).collect();
+    let fitted = fit_views_as_given(model, set, &working, height_m, refine)?;
+    let k = f64::from(working_scale);
+    let outline_offset_px = fitted.outline_offset_px.map(|(kept, seen)| (kept * k, seen.map(|s| s * k)));
+    // As the refinement gives it: the fitted silhouette's outline moved by the offset.
+    let kept_px = outline_offset_px.map_or(0.0, |o| o.0);
+    let iou = views
+        .iter()
+        .map(|v| {
+            let (w, h) = (v.camera.width, v.camera.height);
+            let seen = bodyshape_synth::raster::rasterise_mask(&fitted.mesh, &v.camera);
+            let seen = bodyshape_fit::refine::outline_moved(seen, w, h, kept_px);
+            (v.name.clone(), bodyshape_fit::refine::iou(&seen, &v.mask))
+        })
+        .collect();
+    Ok(Fitted { iou, outline_offset_px, working_scale, ..fitted })
+}
+
+/// [`fit_views`] at the views' own resolution.
+fn fit_views_as_given(
     model: &bodyshape_scape::ScapeModel,
     set: &crate::learn_cmd::RegressorSet,
     views: &[View],
@@ -455,6 +528,7 @@ pub fn fit_views(
             regress_s,
             refine_s,
             outline_offset_px: None,
+            working_scale: 1,
             mirrored,
             warnings,
         });
@@ -473,6 +547,7 @@ pub fn fit_views(
         regress_s,
         refine_s: t1.elapsed().as_secs_f64(),
         outline_offset_px: options.outline_offset_sigma_px.map(|_| (fit.outline_offset_px, fit.outline_offset_seen_px)),
+        working_scale: 1,
         mirrored,
         warnings,
     })
@@ -1002,7 +1077,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
     let options = args.mask_offset.refine_options(from_photos);
-    let fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options)).map_err(|e| {
+    let fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)
+        .map_err(|e| {
         if any_segmented {
             e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
         } else {
@@ -1021,6 +1097,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         regress_s,
         refine_s,
         outline_offset_px,
+        working_scale,
         mirrored,
         warnings: fit_warnings,
     } = fitted;
@@ -1106,6 +1183,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         "regressor": regressor,
         "setting": setting,
         "regressed_mirrored": mirrored,
+        "working_scale": working_scale,
     });
     if let Some((kept, seen)) = outline_offset_px {
         result["fit"]["mask_offset_px"] = serde_json::json!(kept);
@@ -1142,6 +1220,12 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         m.hip_circ_m.map_or("–".into(), |v| format!("{v:.3} m")),
         iou.iter().map(|(n, v)| format!("{n} {v:.3}")).collect::<Vec<_>>().join(", ")
     );
+    if working_scale > 1 {
+        eprintln!(
+            "note: fitted at 1/{working_scale} of the pictures' resolution (the body spans over --max-body-px {}; 0 fits at full resolution)",
+            args.max_body_px
+        );
+    }
     for w in &warnings {
         eprintln!("warning: {w}");
     }

@@ -61,6 +61,10 @@ pub struct ReshapeArgs {
     /// `fit.mask_offset_px`.
     #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
     pub mask_offset: crate::estimate_cmd::MaskOffset,
+    /// The most pixels the person may span in the picture the fit works on, as
+    /// `estimate --max-body-px` (0: full resolution); the warp is at full resolution.
+    #[arg(long, default_value_t = crate::estimate_cmd::MAX_BODY_SPAN_PX)]
+    pub max_body_px: u32,
     #[command(flatten)]
     pub models: ModelFiles,
     /// Print the result as JSON.
@@ -170,7 +174,8 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     let (model, set) = args.models.load(body_model)?;
     let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let options = args.mask_offset.refine_options(args.mask.is_none());
-    let mut fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options))?;
+    let mut fitted =
+        fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)?;
     fitted.warnings.extend(crate::estimate_cmd::mask_offset_warning(fitted.outline_offset_px));
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
@@ -370,7 +375,8 @@ pub fn evaluate_photo(
     let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let t = std::time::Instant::now();
     let options = how.mask_offset.refine_options(false);
-    let fitted = fit_views(model, set, &views, None, how.refine.then_some(&options))?;
+    let fitted =
+        fit_views(model, set, &views, None, how.refine.then_some(&options), crate::estimate_cmd::MAX_BODY_SPAN_PX)?;
     let fit_s = t.elapsed().as_secs_f64();
     let beta_true = params.beta.clone().context("PCA sample without β")?;
     let (w, h) = (camera.width, camera.height);

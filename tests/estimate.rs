@@ -604,6 +604,74 @@ fn estimate_errors(sample: &Path, cameras: &Path, out: &Path) -> (f64, f64, f64)
     )
 }
 
+/// Pictures larger than the fit needs (the body spanning more than `--max-body-px`)
+/// are fitted at 1/k of their resolution, k whole: here the default rig at twice its
+/// resolution (the body ~960 px tall) under a cap of 500 px, so k = 2. The result is
+/// as close to the truth as at full resolution, its IoU is against the masks as given
+/// (written at their own size), and an offset of the masks' outlines is read and
+/// given in the pictures' own pixels: masks grown twice (1.4–2 px) read so.
+#[test]
+fn estimate_fits_large_pictures_at_reduced_resolution() {
+    let dir = scratch("large-pictures");
+    let mut rig = default_rig_json(&dir);
+    for view in rig["views"].as_object_mut().expect("views").values_mut() {
+        for key in ["width", "height", "fx", "fy", "cx", "cy"] {
+            view[key] = serde_json::json!(2.0 * view[key].as_f64().expect(key));
+        }
+    }
+    let rig_path = dir.join("rig.json");
+    std::fs::write(&rig_path, serde_json::to_string_pretty(&rig).expect("json")).expect("write");
+    let data = dir.join("data");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "11", "--cameras", s(&rig_path), "--out", s(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sample = data.join("000000");
+    let cap = ["--max-body-px", "500"];
+    let (est, _) = estimate_masks_with(&sample, &rig_path, &dir.join("estimate"), &cap);
+    assert_eq!(est["fit"]["working_scale"], 2, "{}", est["fit"]);
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sample.join("truth.json")).expect("readable")).expect("json");
+    let m = &truth["measurements"];
+    let q = |v: &serde_json::Value, k: &str| v[k].as_f64().expect(k);
+    assert_close_to_truth(
+        0,
+        (
+            (q(&est, "height_m") - q(m, "height_m")).abs(),
+            (q(&est, "volume_l") / q(m, "volume_l") - 1.0).abs(),
+            (q(&est, "waist_circ_m") - q(m, "waist_circ_m")).abs(),
+        ),
+    );
+    for view in ["front", "side"] {
+        let iou = est["fit"]["silhouette_iou"][view].as_f64().expect("iou");
+        assert!(iou > 0.98, "{view}: IoU {iou} against the full-resolution mask");
+        let written = image::open(dir.join(format!("estimate/mask_{view}.png"))).expect("mask written");
+        assert_eq!((written.width(), written.height()), (1200, 2000), "{view}: the mask as given");
+    }
+    let (grown, grown_twice) = (dir.join("grown"), dir.join("grown-twice"));
+    write_grown_masks(&sample, &grown);
+    write_grown_masks(&grown, &grown_twice);
+    let (est, warnings) = estimate_masks_with(&grown_twice, &rig_path, &dir.join("estimate-grown"), &cap);
+    let offset = est["fit"]["mask_offset_px"].as_f64().expect("mask_offset_px");
+    assert!((1.0..2.2).contains(&offset), "masks grown twice: offset {offset} px");
+    assert!(warnings.contains("px outside the fitted body's"), "{warnings}");
+    let off = ["--max-body-px", "500", "--mask-offset", "off"];
+    let (plain, _) = estimate_masks_with(&grown_twice, &rig_path, &dir.join("estimate-grown-plain"), &off);
+    let volume = |r: &serde_json::Value| q(r, "volume_l") / q(m, "volume_l") - 1.0;
+    eprintln!(
+        "masks grown twice: volume {:+.4} as exact, {:+.4} with {offset:.2} px taken out",
+        volume(&plain),
+        volume(&est)
+    );
+    // Most of it taken out: measured 0.32× at k = 2 (+9.1% → +2.9%), 0.21× at full
+    // resolution. Two dilations do not move an outline evenly (1.4 px along the
+    // diagonals, 2 px along the axes), and a coarser picture reads it less well.
+    assert!(volume(&plain) > 0.04, "grown masks, volume {:+.3}", volume(&plain));
+    assert!(volume(&est).abs() < 0.4 * volume(&plain), "offset taken out: volume {:+.3}", volume(&est));
+    for view in ["front", "side"] {
+        let iou = est["fit"]["silhouette_iou"][view].as_f64().expect("iou");
+        assert!(iou > 0.97, "{view}: IoU {iou} against the grown mask, the offset taken out");
+    }
+}
+
 /// People are photographed with their arms hanging down too, outside the 30–60°
 /// measurement-pose family: the regressor is trained on 5–90°. Trained on 30–60°
 /// only, the first of these bodies came out 112 mm too wide at the waist and 10.6%

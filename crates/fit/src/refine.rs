@@ -345,6 +345,56 @@ pub struct View {
     pub photo: Option<Vec<u8>>,
 }
 
+impl View {
+    /// The view at 1/`k` of its resolution (`k` ≥ 1; size ⌈W/k⌉ × ⌈H/k⌉ px): the
+    /// camera's focal lengths and principal point divided by `k`, so that its pixel
+    /// (i, j) covers the `k` × `k` block of pixels from (k·i, k·j) and the centres
+    /// keep the convention of CONVENTIONS.md (the block's centre is the pixel's).
+    /// The mask by majority over each block (pixels past the image's edge count as
+    /// background), a block exactly half body by a checkerboard of (i + j), so that
+    /// an outline along the blocks' middle moves neither out nor in on average; the
+    /// photo by each block's mean intensity.
+    pub fn downscaled(&self, k: u32) -> View {
+        let k = k.max(1);
+        let c = &self.camera;
+        let (w, h) = (c.width.div_ceil(k), c.height.div_ceil(k));
+        let s = f64::from(k);
+        let camera =
+            Camera { width: w, height: h, fx: c.fx / s, fy: c.fy / s, cx: c.cx / s, cy: c.cy / s, ..c.clone() };
+        let (full_w, full_h, k) = (c.width as usize, c.height as usize, k as usize);
+        // Sum of `value` over the block of pixel (i, j) at the new resolution, and
+        // how many of its pixels lie inside the image.
+        let block_sum = |image: &[u8], i: usize, j: usize, value: &dyn Fn(u8) -> u32| -> (u32, u32) {
+            let (mut sum, mut n) = (0, 0);
+            for y in (j * k)..((j + 1) * k).min(full_h) {
+                for x in (i * k)..((i + 1) * k).min(full_w) {
+                    sum += image.get(y * full_w + x).map_or(0, |&p| value(p));
+                    n += 1;
+                }
+            }
+            (sum, n)
+        };
+        let blocks = (0..(w * h) as usize).map(|p| (p % w as usize, p / w as usize));
+        let half = k * k;
+        let mask = blocks
+            .clone()
+            .map(|(i, j)| {
+                let body = 2 * block_sum(&self.mask, i, j, &|m| u32::from(m > 127)).0 as usize;
+                if body > half || (body == half && (i + j) % 2 == 0) { 255 } else { 0 }
+            })
+            .collect();
+        let photo = self.photo.as_ref().map(|gray| {
+            blocks
+                .map(|(i, j)| {
+                    let (sum, n) = block_sum(gray, i, j, &u32::from);
+                    (sum as f64 / f64::from(n.max(1))).round() as u8
+                })
+                .collect()
+        });
+        View { name: self.name.clone(), camera, mask, photo }
+    }
+}
+
 /// What the image side of a view contributes, computed once.
 #[derive(Debug)]
 struct ViewTerms {
@@ -362,38 +412,9 @@ pub struct Images {
 }
 
 impl Images {
-    /// The views at half the resolution: cameras with half the focal lengths and
-    /// principal point (pixel centres map onto pixel centres), masks by 2 × 2 blocks
-    /// (body where at least two of the four are), no photos.
+    /// The views at half the resolution ([`View::downscaled`] by 2), no photos.
     pub fn halved(&self) -> Result<Self, FitError> {
-        let views = self
-            .views
-            .iter()
-            .map(|v| {
-                let c = &v.camera;
-                let (w, h) = ((c.width / 2).max(1), (c.height / 2).max(1));
-                let camera = Camera {
-                    width: w,
-                    height: h,
-                    fx: c.fx / 2.0,
-                    fy: c.fy / 2.0,
-                    cx: c.cx / 2.0,
-                    cy: c.cy / 2.0,
-                    ..c.clone()
-                };
-                let full = c.width as usize;
-                let at = |i: usize, j: usize| v.mask.get(j * full + i).is_some_and(|&m| m > 127) as u8;
-                let mask = (0..(w * h) as usize)
-                    .map(|k| {
-                        let (i, j) = (2 * (k % w as usize), 2 * (k / w as usize));
-                        let n = at(i, j) + at(i + 1, j) + at(i, j + 1) + at(i + 1, j + 1);
-                        if n >= 2 { 255 } else { 0 }
-                    })
-                    .collect();
-                View { name: v.name.clone(), camera, mask, photo: None }
-            })
-            .collect();
-        Self::new(views)
+        Self::new(self.views.iter().map(|v| View { photo: None, ..v.downscaled(2) }).collect())
     }
 
     /// Fields and outlines of `views` (clear errors for an empty or mis-sized mask).
@@ -566,7 +587,7 @@ pub fn iou(a: &[u8], b: &[u8]) -> f64 {
 /// `mask` (`width × height`, > 127 is body) with its outline moved `offset` px out
 /// (< 0: in): body where the mask's signed distance at the pixel centre exceeds
 /// −`offset`. Unchanged for a zero offset or an empty mask.
-fn outline_moved(mask: Vec<u8>, width: u32, height: u32, offset: f64) -> Vec<u8> {
+pub fn outline_moved(mask: Vec<u8>, width: u32, height: u32, offset: f64) -> Vec<u8> {
     if offset == 0.0 {
         return mask;
     }
@@ -2063,6 +2084,36 @@ mod tests {
         assert_eq!(plain_pairs.len(), facing_pairs.len());
         for (a, b) in plain_pairs.iter().zip(&facing_pairs) {
             assert!(a.0 == b.0 && (a.2 - b.2).abs() < 1e-9, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
+    fn a_downscaled_view_is_what_its_camera_sees_unbiased() {
+        let front = bodyshape_synth::camera::Rig::default_rig().views[0].1.clone();
+        let count = |m: &[u8]| m.iter().filter(|&&p| p > 127).count() as f64;
+        for k in [2u32, 3, 4] {
+            let mut signed_px = Vec::new();
+            for step in 0..6 {
+                let centre = [0.013 * f64::from(step), 0.9 + 0.021 * f64::from(step), 0.0];
+                let sphere = bodyshape_geometry::primitives::uv_sphere(centre, 0.3, 48, 96);
+                let full = bodyshape_synth::raster::rasterise_mask(&sphere, &front);
+                let photo = vec![100u8; full.len()];
+                let view = View { name: "front".into(), camera: front.clone(), mask: full, photo: Some(photo) };
+                let small = view.downscaled(k);
+                assert_eq!((small.camera.width, small.camera.height), (600u32.div_ceil(k), 1000u32.div_ceil(k)));
+                let x = Vector3::new(0.2, 1.4, 0.1);
+                let (a, b) = (front.project(&x), small.camera.project(&x));
+                assert!((a.u / f64::from(k) - b.u).abs() < 1e-9 && (a.v / f64::from(k) - b.v).abs() < 1e-9);
+                assert!(small.photo.as_ref().is_some_and(|p| p.iter().all(|&v| v == 100)));
+                let direct = bodyshape_synth::raster::rasterise_mask(&sphere, &small.camera);
+                let iou = iou(&small.mask, &direct);
+                assert!(iou > 0.98, "k {k}: IoU {iou} against the mask its camera sees");
+                // Outline offset (px at the new resolution): area change over perimeter.
+                let radius_px = (count(&direct) / std::f64::consts::PI).sqrt();
+                signed_px.push((count(&small.mask) - count(&direct)) / (2.0 * std::f64::consts::PI * radius_px));
+            }
+            let mean = signed_px.iter().sum::<f64>() / signed_px.len() as f64;
+            assert!(mean.abs() < 0.05, "k {k}: outline offset {mean:.3} px ({signed_px:?})");
         }
     }
 }
