@@ -1253,6 +1253,19 @@ mod tests {
     }
 
     #[test]
+    fn the_working_scale_brings_the_body_within_the_cap() {
+        let mut view = view_round("front", 0.0);
+        let w = view.camera.width as usize;
+        assert_eq!(working_scale(std::slice::from_ref(&view), 10), 1, "an empty mask");
+        for (y, x) in (100..130).flat_map(|y| (50..60).map(move |x| (y, x))) {
+            view.mask[y * w + x] = 255;
+        }
+        assert_eq!(body_span_px(&view.mask, view.camera.width), 30);
+        let scale = |cap| working_scale(std::slice::from_ref(&view), cap);
+        assert_eq!([scale(0), scale(30), scale(29), scale(15), scale(10), scale(9)], [1, 1, 2, 2, 3, 4]);
+    }
+
+    #[test]
     fn views_are_read_by_where_their_cameras_stand() {
         assert!((angle_from_trained(&view_round("x", 90.0), "side")).abs() < 1e-6);
         assert!((angle_from_trained(&view_round("x", -90.0), "side")).abs() < 1e-6, "the side from either side");

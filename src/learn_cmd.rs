@@ -12,7 +12,7 @@ use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
 use bodyshape_synth::noise::{MaskNoise, perturb_mask};
 use bodyshape_synth::render::Layer;
-use bodyshape_synth::sample::{self, SampleParams, SamplerConfig};
+use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -155,6 +155,16 @@ pub struct EvalArgs {
     /// (`synth::sample::lighting`) instead of the default light.
     #[arg(long)]
     pub random_lighting: bool,
+    /// The held-out bodies: `pca`, drawn from the SCAPE model's shape prior (what the
+    /// regressors were trained on), or `phenotype`, MakeHuman adults drawn uniformly
+    /// over the macro box and posed by DQS skinning (bodies the SCAPE model did not
+    /// make, with no true β: --refine-perturbed and --refine-from-truth need `pca`).
+    #[arg(long, default_value = "pca", value_parser = ["pca", "phenotype"])]
+    pub shape: String,
+    /// With --refine: the weight of β's PCA prior (`fit::RefineOptions::prior_weight`;
+    /// default the refinement's own), to validate it on other bodies.
+    #[arg(long, requires = "refine", value_parser = parse_positive_weight)]
+    pub prior_weight: Option<f64>,
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
@@ -325,9 +335,19 @@ pub enum Pictures {
     Photos { random_lighting: bool },
 }
 
-/// How a dataset's bodies stand (`synth::SamplerConfig`'s fields of the same names, °).
+/// A weight given on the command line: a finite number ≥ 0.
+fn parse_positive_weight(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
+        _ => Err(format!("'{text}' is not a weight (a finite number ≥ 0)")),
+    }
+}
+
+/// How a dataset's bodies are drawn and stand (`synth::SamplerConfig`'s fields of
+/// the same names, °).
 #[derive(Clone, Copy, Debug)]
-struct PoseFamily {
+struct SampleFamily {
+    shape: ShapeSource,
     arm_abduction_deg: (f64, f64),
     leg_abduction_deg: (f64, f64),
     one_leg_out: bool,
@@ -343,7 +363,7 @@ fn dataset(
     n: u64,
     noise: Option<MaskNoise>,
     camera_jitter: Option<sample::CameraJitter>,
-    family: PoseFamily,
+    family: SampleFamily,
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
@@ -357,6 +377,7 @@ fn dataset(
         leg_abduction_deg: family.leg_abduction_deg,
         one_leg_out: family.one_leg_out,
         wrist_turn_deg: family.wrist_turn_deg,
+        shape: family.shape,
         ..SamplerConfig::default()
     };
     let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
@@ -918,7 +939,8 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let limbs = PoseFamily {
+    let limbs = SampleFamily {
+        shape: ShapeSource::Pca,
         arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
         leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
         one_leg_out: false,
@@ -1156,6 +1178,12 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.input == "photo" && (args.mask_noise != 1 || args.mask_bias != 0) {
         bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
+    let shape = if args.shape == "phenotype" { ShapeSource::Phenotype } else { ShapeSource::Pca };
+    if shape == ShapeSource::Phenotype && (args.refine_perturbed || args.refine_from_truth) {
+        bail!(
+            "--shape phenotype: the MakeHuman bodies have no true β to start from, so --refine-perturbed and --refine-from-truth need --shape pca"
+        );
+    }
     if let Some(bad) = args.cases.iter().flatten().find(|&&c| c >= args.n) {
         bail!("--cases {bad}: the held-out samples are 0..{} (--n {})", args.n - 1, args.n);
     }
@@ -1217,7 +1245,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         }
     );
     let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
-    let limbs = PoseFamily {
+    let limbs = SampleFamily {
+        shape,
         arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
         leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)
             .and_then(|legs| crate::synth_cmd::check_one_leg_out(args.one_leg_out, legs).map(|()| legs))?,
@@ -1363,10 +1392,12 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             })
                             .collect();
                         let images = Images::new(views)?;
+                        let base = args.mask_offset.refine_options(photo);
                         let options = RefineOptions {
                             pyramid_levels: args.pyramid_levels,
                             facing_phase: !args.no_facing_phase,
-                            ..args.mask_offset.refine_options(photo)
+                            prior_weight: args.prior_weight.unwrap_or(base.prior_weight),
+                            ..base
                         };
                         let fit = refine_best(model, &images, &starts, &options)?;
                         let refined_targets = |fit: &bodyshape_fit::Fit| {
@@ -1564,7 +1595,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         }
     }
     let doc = serde_json::json!({
-        "n": args.n, "seed": args.seed, "input": args.input, "camera_jitter": args.camera_jitter,
+        "n": args.n, "seed": args.seed, "shape": args.shape, "input": args.input, "camera_jitter": args.camera_jitter,
         "segmentation_failures": segmentation_failures,
         "regressed_mirrored": test.iter().filter(|e| e.mirrored).count(), "rows": table
     });

@@ -343,6 +343,35 @@ fn train_and_eval_produce_the_table() {
     );
 }
 
+/// `eval --shape phenotype`: held-out MakeHuman bodies (DQS-skinned, not made by
+/// the SCAPE model) instead of SCAPE-prior ones; they have no true β, so the
+/// β-perturbed starts are refused.
+#[test]
+fn eval_on_makehuman_bodies() {
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let o = bodyshape(&[&["eval", "--json", "--n", "2", "--views", "front,side"], extra].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let row = |v: &serde_json::Value, method: &str, refined: bool| -> serde_json::Value {
+        let rows = v["rows"].as_array().expect("rows");
+        rows.iter().find(|r| r["method"] == method && r["refined"] == refined).cloned().expect("row")
+    };
+    let mean = |r: &serde_json::Value, k: &str| r[k]["mean"].as_f64().unwrap_or(f64::NAN);
+    let (pca, makehuman) = (eval(&[]), eval(&["--shape", "phenotype", "--refine"]));
+    assert_eq!((pca["shape"].as_str(), makehuman["shape"].as_str()), (Some("pca"), Some("phenotype")));
+    // Other bodies: the mean body misses them by other amounts.
+    let (a, b) =
+        (mean(&row(&pca, "mean-body", false), "height_mm"), mean(&row(&makehuman, "mean-body", false), "height_mm"));
+    assert!((a - b).abs() > 1.0, "the same bodies? mean-body height errors {a} and {b} mm");
+    let (regressed, refined) = (row(&makehuman, "moe", false), row(&makehuman, "moe", true));
+    assert!(mean(&refined, "vertex_mm") < 8.0, "{refined}");
+    assert!(refined["iou"]["min"].as_f64().is_some_and(|x| x > 0.9), "{refined}");
+    assert!(mean(&regressed, "vertex_mm").is_finite(), "{regressed}");
+    let o = bodyshape(&["eval", "--n", "2", "--shape", "phenotype", "--refine", "--refine-perturbed"]);
+    assert!(!o.status.success() && stderr(&o).contains("--shape phenotype"), "{}", stderr(&o));
+}
+
 /// `eval --refine` with the committed regressor (a good start, so the fits are short):
 /// refined rows, the overlays of poorly fitted views, biased masks and photos.
 #[test]
