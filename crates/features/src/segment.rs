@@ -213,8 +213,8 @@ pub fn segment_person(
         let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
         largest_region_filled(&unreached, w, h)
     };
-    let plain = person(None);
-    let guarded = person(Some(&colour_slope(&px, w, h)));
+    // The two floods are independent: one per core.
+    let (plain, guarded) = rayon::join(|| person(None), || person(Some(&colour_slope(&px, w, h))));
     let area = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64;
     let person = if area(&guarded) > LEAK_AREA_RATIO * area(&plain) { guarded } else { plain };
     Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
