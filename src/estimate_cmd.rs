@@ -615,9 +615,12 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
         let base = default.views.iter().find(|v| v.0 == *name).map(|v| v.1.clone()).context("default view")?;
         let mut camera =
             Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
+        // Where the person can stand is not known before the camera is placed: a
+        // photo is segmented from its border alone (the box of the default rig's
+        // distance would cut off a person photographed from nearer).
         let mask = match plate {
             Some(plate) => mask_from_photo(path, plate, name, &camera)?.0,
-            None => read_mask_or_segment(path, name, &camera)?.0,
+            None => read_mask_or_segment(path, name, &camera, None)?.0,
         };
         let rows: Vec<usize> =
             (0..h as usize).filter(|&j| mask[j * w as usize..(j + 1) * w as usize].iter().any(|&m| m > 127)).collect();
@@ -669,15 +672,21 @@ pub fn person_box(camera: &Camera) -> (usize, usize, usize, usize) {
 }
 
 /// The mask at `path`, or, when the file is a photo, the person segmented from it
-/// ([`bodyshape_features::segment::segment_person`]); the source says which.
-pub fn read_mask_or_segment(path: &Path, view: &str, camera: &Camera) -> Result<(Vec<u8>, MaskSource)> {
+/// ([`bodyshape_features::segment::segment_person`]; the background seeded outside
+/// `person_box` too, where given: [`person_box`]); the source says which.
+pub fn read_mask_or_segment(
+    path: &Path,
+    view: &str,
+    camera: &Camera,
+    person_box: Option<(usize, usize, usize, usize)>,
+) -> Result<(Vec<u8>, MaskSource)> {
     let img = read_image(path, view, camera)?;
     let (grey, reading) = bodyshape_features::image_input::mask_grey(&img);
     let (w, h) = (camera.width, camera.height);
     match bodyshape_features::contour::kept_body(&grey, w, h) {
         Err(bodyshape_features::contour::MaskError::NotAMask { .. }) => {
             let rgb = img.to_rgb8();
-            let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, Some(person_box(camera)))
+            let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, person_box)
                 .with_context(|| format!("{} ({view} photo): automatic segmentation", path.display()))?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
                 format!("{} ({view} photo, segmented automatically; a background plate may help)", path.display())
@@ -1024,7 +1033,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
                 (mask, true)
             }
             None => {
-                let (mask, source) = read_mask_or_segment(path, name, &camera)?;
+                let (mask, source) = read_mask_or_segment(path, name, &camera, Some(person_box(&camera)))?;
                 let segmented = source == MaskSource::Segmented;
                 if let MaskSource::Mask(Some(note)) = source {
                     warnings.push(note);

@@ -672,6 +672,50 @@ fn estimate_fits_large_pictures_at_reduced_resolution() {
     }
 }
 
+/// An uncalibrated photo taken nearer than the default rig's 4 m (docs/rigs/phone.json:
+/// 2.6 m, f = 1000 px), segmented automatically: the camera is placed from the
+/// person's silhouette, so the photo is segmented before anyone knows where a person
+/// can stand in it. Segmented inside the default rig's person box instead (a camera
+/// 4 m away), the person came out cut to a third of her height (rows 631–838 of
+/// 542–1165) and the fit was refused (IoU 0.53).
+#[test]
+fn uncalibrated_photo_from_nearer_than_the_default_rig() {
+    let dir = scratch("uncalibrated-near");
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
+    let data = dir.join("d");
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        "11",
+        "--cameras",
+        s(&rig),
+        "--render",
+        "mask,photo",
+        "--views",
+        "front",
+        "--out",
+        s(&data),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = data.join("000000");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let m = &truth["measurements"];
+    let h = format!("{}", m["height_m"].as_f64().expect("height"));
+    let out = dir.join("est");
+    let photo = d.join("photo_front.png");
+    let o = bodyshape(&["estimate", "--front", s(&photo), "--focal-px", "1000", "--height-m", &h, "--out", s(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    let iou = r["fit"]["silhouette_iou"]["front"].as_f64().expect("iou");
+    let dv = r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0;
+    // Measured: IoU 0.991, volume −0.2% (with the true camera +0.4%, two views).
+    assert!(iou > 0.97 && dv.abs() < 0.03, "IoU {iou}, volume {:+.1}%", dv * 100.0);
+}
+
 /// People are photographed with their arms hanging down too, outside the 30–60°
 /// measurement-pose family: the regressor is trained on 5–90°. Trained on 30–60°
 /// only, the first of these bodies came out 112 mm too wide at the waist and 10.6%
