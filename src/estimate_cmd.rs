@@ -646,6 +646,97 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
     Ok(Rig { views })
 }
 
+/// How far (m) [`cameras_placed_by_body`] must move a camera before the body is
+/// fitted again.
+const PLACED_AGAIN_FROM_M: f64 = 0.005;
+
+/// The worst view's IoU under which an uncalibrated side picture is fitted from the
+/// other side of the body too: fits read from the right side score 0.96–0.99 on
+/// eight phone-rig photo pairs, the one read from the wrong side 0.81.
+const SIDE_RECHECK_IOU: f64 = 0.9;
+
+/// The fitted body's height (m) standing in the measurement pose: its standard
+/// mesh's vertical extent.
+fn standing_height_m(model: &bodyshape_scape::ScapeModel, fitted: &Fitted) -> f64 {
+    let standing = SampleParams {
+        index: 0,
+        beta: Some(fitted.beta.clone()),
+        phenotype: None,
+        pose: fitted.pose.clone(),
+        rig: Rig { views: Vec::new() },
+    };
+    let ys: Vec<f64> = sample::standard_body(model, &standing).mesh.vertices_f64().iter().map(|x| x.y).collect();
+    ys.iter().copied().fold(f64::NEG_INFINITY, f64::max) - ys.iter().copied().fold(f64::INFINITY, f64::min)
+}
+
+/// Places each estimated (level) camera of `views` again from the fitted body
+/// `mesh` (world, m) instead of [`estimated_rig`]'s nearer-foot guess: moved along
+/// its optical axis and up or down so that the body's topmost and bottommost points,
+/// as the camera sees them, project onto its mask's top and bottom edges. The body
+/// is first scaled about its lowest point from its standing height `fitted_height_m`
+/// to the person's `height_m`, the one scale uncalibrated pictures have, and stood on
+/// the floor (y = 0), where the refinement's ground term wants it. With a point at height y and depth z projecting to row v = c_y − f (y − h)/z,
+/// the top (y_t, z_t → v_t) and bottom (y_b, z_b → v_b) give the move back Δ and the
+/// new height h linearly:
+/// Δ = [f (y_t − y_b) − (c_y − v_t) z_t + (c_y − v_b) z_b] / (v_b − v_t),
+/// h = y_t − (c_y − v_t)(z_t + Δ)/f. A camera that is not level, a mask under 50 rows
+/// or a move over 1 m leaves the view's camera as it was. Returns the largest move (m).
+fn cameras_placed_by_body(
+    views: &mut [View],
+    mesh: &bodyshape_geometry::Mesh,
+    fitted_height_m: f64,
+    height_m: f64,
+) -> f64 {
+    let vertices = mesh.vertices_f64();
+    let n = vertices.len().max(1) as f64;
+    let ground = Vector3::new(
+        vertices.iter().map(|x| x.x).sum::<f64>() / n,
+        vertices.iter().map(|x| x.y).fold(f64::INFINITY, f64::min),
+        vertices.iter().map(|x| x.z).sum::<f64>() / n,
+    );
+    let scale = height_m / fitted_height_m;
+    let on_floor = Vector3::new(ground.x, 0.0, ground.z);
+    let scaled: Vec<Vector3<f64>> = vertices.iter().map(|x| on_floor + (x - ground) * scale).collect();
+    let mut largest = 0.0f64;
+    for view in views.iter_mut() {
+        let c = &view.camera;
+        let forward = c.rotation.row(2).transpose();
+        let w = c.width as usize;
+        let rows: Vec<usize> =
+            (0..c.height as usize).filter(|&j| view.mask[j * w..(j + 1) * w].iter().any(|&m| m > 127)).collect();
+        let (Some(&top), Some(&bottom)) = (rows.first(), rows.last()) else { continue };
+        if forward.y.abs() > 1e-6 || bottom - top < 50 || scaled.is_empty() {
+            continue;
+        }
+        // The mask's top and bottom edges (rows), the body's extreme points.
+        let (v_t, v_b) = (top as f64, bottom as f64 + 1.0);
+        let seen: Vec<(f64, f64, f64)> = scaled
+            .iter()
+            .map(|x| {
+                let p = c.to_camera(x);
+                (c.fy * p.y / p.z + c.cy, x.y, p.z)
+            })
+            .collect();
+        let highest = seen.iter().min_by(|a, b| a.0.total_cmp(&b.0)).copied();
+        let lowest = seen.iter().max_by(|a, b| a.0.total_cmp(&b.0)).copied();
+        let (Some((_, y_t, z_t)), Some((_, y_b, z_b))) = (highest, lowest) else { continue };
+        let (f, cy) = (c.fy, c.cy);
+        let back = (f * (y_t - y_b) - (cy - v_t) * z_t + (cy - v_b) * z_b) / (v_b - v_t);
+        let h = y_t - (cy - v_t) * (z_t + back) / f;
+        if !(back.is_finite() && h.is_finite() && back.abs() < 1.0) {
+            continue;
+        }
+        let mut placed = c.clone();
+        placed.position = c.position - forward * back;
+        placed.position.y = h;
+        if placed.validate().is_ok() {
+            largest = largest.max((placed.position - c.position).norm());
+            view.camera = placed;
+        }
+    }
+    largest
+}
+
 /// Where a standing person can appear in `camera`'s image: the projection of the
 /// box x, z ∈ ±0.8 m, y ∈ 0–2.3 m around the world origin (px, clamped; exclusive ends).
 pub fn person_box(camera: &Camera) -> (usize, usize, usize, usize) {
@@ -1086,14 +1177,61 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     }
     let any_segmented = warnings.iter().any(|w| w.contains("segmented automatically"));
     let options = args.mask_offset.refine_options(from_photos);
-    let fitted = fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)
-        .map_err(|e| {
-        if any_segmented {
-            e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
-        } else {
-            e
+    let fit = |views: &[View]| {
+        fit_views(&model, &set, views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px).map_err(|e| {
+            if any_segmented {
+                e.context("the person was segmented automatically from a photo and the result looks wrong: give a background plate (--front-bg/--side-bg) or a mask")
+            } else {
+                e
+            }
+        })
+    };
+    let estimated_cameras = warnings.iter().any(|w| w.starts_with("cameras estimated"));
+    // Cameras estimated each from its own silhouette are placed again from the body
+    // both views fitted, so that they agree, and the body is fitted once more.
+    let fit_placed = |views: &mut [View]| -> Result<(Fitted, f64)> {
+        let fitted = fit(views)?;
+        let (true, Some(h)) = (estimated_cameras && views.len() >= 2 && !args.no_refine, args.height_m) else {
+            return Ok((fitted, 0.0));
+        };
+        let moved = cameras_placed_by_body(views, &fitted.mesh, standing_height_m(&model, &fitted), h);
+        if moved > PLACED_AGAIN_FROM_M { Ok((fit(views)?, moved)) } else { Ok((fitted, 0.0)) }
+    };
+    let (mut fitted, mut moved) = fit_placed(&mut views)?;
+    // An uncalibrated side picture read from the wrong side fits poorly where the
+    // regressor's starts could not tell (both read poorly): the other side is fitted
+    // too, and the better kept.
+    let worst = |f: &Fitted| f.iou.iter().map(|x| x.1).fold(1.0, f64::min);
+    let side = views.iter().position(|v| v.name == "side");
+    if let (true, Some(k)) = (args.cameras.is_none() && !args.no_refine && worst(&fitted) < SIDE_RECHECK_IOU, side) {
+        let mut other = views.clone();
+        other[k].camera = other[k].camera.opposite_side();
+        if let Ok((other_fit, other_moved)) = fit_placed(&mut other)
+            && worst(&other_fit) > worst(&fitted) + OTHER_SIDE_MARGIN
+        {
+            warnings.retain(|w| !w.starts_with("the side picture shows the body's"));
+            warnings.push(format!(
+                    "the side picture was fitted from both sides of the body (the fit read {:.2} from one, {:.2} from the other): its camera was taken at {}x",
+                    worst(&fitted),
+                    worst(&other_fit),
+                    if other[k].camera.position.x < 0.0 { "−" } else { "+" }
+                ));
+            (fitted, moved, views) = (other_fit, other_moved, other);
         }
-    })?;
+    }
+    if args.cameras.is_none() {
+        for (name, camera) in &mut rig.views {
+            if let Some(v) = views.iter().find(|v| &v.name == name) {
+                *camera = v.camera.clone();
+            }
+        }
+    }
+    if moved > PLACED_AGAIN_FROM_M {
+        warnings.push(format!(
+            "the estimated cameras were placed again from the body fitted to both views (moved up to {:.0} mm) and the body fitted again",
+            moved * 1e3
+        ));
+    }
     let Fitted {
         mut beta,
         mut pose,

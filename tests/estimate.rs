@@ -716,6 +716,65 @@ fn uncalibrated_photo_from_nearer_than_the_default_rig() {
     assert!(iou > 0.97 && dv.abs() < 0.03, "IoU {iou}, volume {:+.1}%", dv * 100.0);
 }
 
+/// Two uncalibrated photos (front and side, docs/rigs/phone.json: 2.6 m, 1.3 m up):
+/// each camera is placed from its own silhouette first, which put this front camera
+/// 11 cm too near (the nearer foot's depth is a guess), so the two views disagreed
+/// and the volume read −4.0%. Placed again from the body fitted to both views, both
+/// cameras come within 2 cm of where they stood.
+#[test]
+fn uncalibrated_front_and_side_photos_agree_on_their_cameras() {
+    let dir = scratch("uncalibrated-two");
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
+    let data = dir.join("d");
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        "2024",
+        "--cameras",
+        s(&rig),
+        "--render",
+        "mask,photo",
+        "--out",
+        s(&data),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = data.join("000000");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let m = &truth["measurements"];
+    let h = format!("{}", m["height_m"].as_f64().expect("height"));
+    let out = dir.join("est");
+    let (front, side) = (d.join("photo_front.png"), d.join("photo_side.png"));
+    let o = bodyshape(&[
+        "estimate",
+        "--front",
+        s(&front),
+        "--side",
+        s(&side),
+        "--focal-px",
+        "1000",
+        "--height-m",
+        &h,
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("placed again from the body"), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    for (view, at) in [("front", [0.0, 1.3, 2.6]), ("side", [2.6, 1.3, 0.0])] {
+        let p: Vec<f64> = serde_json::from_value(r["cameras"]["views"][view]["position"].clone()).expect("position");
+        let off = p.iter().zip(at).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        assert!(off < 0.03, "{view} camera at {p:?}, {:.0} mm from where it stood", off * 1e3);
+        let iou = r["fit"]["silhouette_iou"][view].as_f64().expect("iou");
+        assert!(iou > 0.98, "{view}: IoU {iou}");
+    }
+    let dv = r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0;
+    assert!(dv.abs() < 0.02, "volume {:+.1}%", dv * 100.0);
+}
+
 /// People are photographed with their arms hanging down too, outside the 30–60°
 /// measurement-pose family: the regressor is trained on 5–90°. Trained on 30–60°
 /// only, the first of these bodies came out 112 mm too wide at the waist and 10.6%
