@@ -91,7 +91,7 @@ pub struct EstimateArgs {
     /// fitted at 1/k of their resolution, k the smallest whole number that brings the
     /// body within (masks by majority over k × k blocks, cameras scaled alike); the
     /// IoU and the outline offset are still given at the pictures' own resolution.
-    /// 0 fits at full resolution (a 12-megapixel phone picture: ~35 s instead of ~4).
+    /// 0 fits at full resolution (a 12-megapixel phone picture: ~20 s instead of ~4).
     #[arg(long, default_value_t = MAX_BODY_SPAN_PX)]
     pub max_body_px: u32,
     #[command(flatten)]
@@ -651,7 +651,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
 const PLACED_AGAIN_FROM_M: f64 = 0.005;
 
 /// The worst view's IoU under which an uncalibrated side picture is fitted from the
-/// other side of the body too: fits read from the right side score 0.96–0.99 on
+/// other side of the body too: fits read from the correct side score 0.96–0.99 on
 /// eight phone-rig photo pairs, the one read from the wrong side 0.81.
 const SIDE_RECHECK_IOU: f64 = 0.9;
 
