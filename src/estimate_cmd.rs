@@ -647,8 +647,9 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
 }
 
 /// How far (m) [`cameras_placed_by_body`] must move a camera before the body is
-/// fitted again.
+/// fitted again, and at most how many times.
 const PLACED_AGAIN_FROM_M: f64 = 0.005;
+const PLACEMENT_ROUNDS: usize = 2;
 
 /// The worst view's IoU under which an uncalibrated side picture is fitted from the
 /// other side of the body too: fits read from the correct side score 0.96–0.99 on
@@ -1194,8 +1195,16 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         let (true, Some(h)) = (estimated_cameras && views.len() >= 2 && !args.no_refine, args.height_m) else {
             return Ok((fitted, 0.0));
         };
-        let moved = cameras_placed_by_body(views, &fitted.mesh, standing_height_m(&model, &fitted), h);
-        if moved > PLACED_AGAIN_FROM_M { Ok((fit(views)?, moved)) } else { Ok((fitted, 0.0)) }
+        let (mut fitted, mut largest) = (fitted, 0.0f64);
+        for _ in 0..PLACEMENT_ROUNDS {
+            let moved = cameras_placed_by_body(views, &fitted.mesh, standing_height_m(&model, &fitted), h);
+            if moved <= PLACED_AGAIN_FROM_M {
+                break;
+            }
+            largest = largest.max(moved);
+            fitted = fit(views)?;
+        }
+        Ok((fitted, largest))
     };
     let (mut fitted, mut moved) = fit_placed(&mut views)?;
     // An uncalibrated side picture read from the wrong side fits poorly where the
