@@ -672,6 +672,52 @@ fn estimate_fits_large_pictures_at_reduced_resolution() {
     }
 }
 
+/// `estimate` on uncalibrated synthetic photos of one body (`synth --seed SEED`)
+/// seen by docs/rigs/phone.json (2.6 m away, 1.3 m up, f = 1000 px) in `views`
+/// (front, or front and side), segmented automatically, with `--focal-px 1000` and
+/// the true height: its result.json, the true measurements and its standard error.
+fn estimate_uncalibrated_phone_photos(
+    name: &str,
+    seed: &str,
+    views: &[&str],
+) -> (serde_json::Value, serde_json::Value, String) {
+    let dir = scratch(name);
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
+    let data = dir.join("d");
+    let rendered = views.join(",");
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        seed,
+        "--cameras",
+        s(&rig),
+        "--render",
+        "mask,photo",
+        "--views",
+        &rendered,
+        "--out",
+        s(&data),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = data.join("000000");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let h = format!("{}", truth["measurements"]["height_m"].as_f64().expect("height"));
+    let out = dir.join("est");
+    let photos: Vec<(String, PathBuf)> =
+        views.iter().map(|v| (format!("--{v}"), d.join(format!("photo_{v}.png")))).collect();
+    let mut args = vec!["estimate", "--focal-px", "1000", "--height-m", &h, "--out", s(&out)];
+    for (flag, photo) in &photos {
+        args.extend([flag.as_str(), s(photo)]);
+    }
+    let o = bodyshape(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    (r, truth["measurements"].clone(), stderr(&o))
+}
+
 /// An uncalibrated photo taken nearer than the default rig's 4 m (docs/rigs/phone.json:
 /// 2.6 m, f = 1000 px), segmented automatically: the camera is placed from the
 /// person's silhouette, so the photo is segmented before anyone knows where a person
@@ -680,36 +726,7 @@ fn estimate_fits_large_pictures_at_reduced_resolution() {
 /// 542–1165) and the fit was refused (IoU 0.53).
 #[test]
 fn uncalibrated_photo_from_nearer_than_the_default_rig() {
-    let dir = scratch("uncalibrated-near");
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
-    let data = dir.join("d");
-    let o = bodyshape(&[
-        "synth",
-        "--n",
-        "1",
-        "--seed",
-        "11",
-        "--cameras",
-        s(&rig),
-        "--render",
-        "mask,photo",
-        "--views",
-        "front",
-        "--out",
-        s(&data),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let d = data.join("000000");
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
-    let m = &truth["measurements"];
-    let h = format!("{}", m["height_m"].as_f64().expect("height"));
-    let out = dir.join("est");
-    let photo = d.join("photo_front.png");
-    let o = bodyshape(&["estimate", "--front", s(&photo), "--focal-px", "1000", "--height-m", &h, "--out", s(&out)]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    let (r, m, _) = estimate_uncalibrated_phone_photos("uncalibrated-near", "11", &["front"]);
     let iou = r["fit"]["silhouette_iou"]["front"].as_f64().expect("iou");
     let dv = r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0;
     // Measured: IoU 0.991, volume −0.2% (with the true camera +0.4%, two views).
@@ -723,47 +740,8 @@ fn uncalibrated_photo_from_nearer_than_the_default_rig() {
 /// cameras come within 2 cm of where they stood.
 #[test]
 fn uncalibrated_front_and_side_photos_agree_on_their_cameras() {
-    let dir = scratch("uncalibrated-two");
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
-    let data = dir.join("d");
-    let o = bodyshape(&[
-        "synth",
-        "--n",
-        "1",
-        "--seed",
-        "2024",
-        "--cameras",
-        s(&rig),
-        "--render",
-        "mask,photo",
-        "--out",
-        s(&data),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let d = data.join("000000");
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
-    let m = &truth["measurements"];
-    let h = format!("{}", m["height_m"].as_f64().expect("height"));
-    let out = dir.join("est");
-    let (front, side) = (d.join("photo_front.png"), d.join("photo_side.png"));
-    let o = bodyshape(&[
-        "estimate",
-        "--front",
-        s(&front),
-        "--side",
-        s(&side),
-        "--focal-px",
-        "1000",
-        "--height-m",
-        &h,
-        "--out",
-        s(&out),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("placed again from the body"), "{}", stderr(&o));
-    let r: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
+    let (r, m, err) = estimate_uncalibrated_phone_photos("uncalibrated-two", "2024", &["front", "side"]);
+    assert!(err.contains("placed again from the body"), "{err}");
     for (view, at) in [("front", [0.0, 1.3, 2.6]), ("side", [2.6, 1.3, 0.0])] {
         let p: Vec<f64> = serde_json::from_value(r["cameras"]["views"][view]["position"].clone()).expect("position");
         let off = p.iter().zip(at).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
