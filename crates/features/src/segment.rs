@@ -188,7 +188,6 @@ pub fn segment_person(
     if w <= 4 * BORDER_PX || h <= 4 * BORDER_PX {
         return Err(MaskError::TooSmall { percent: 0.0 });
     }
-    let px: Vec<[f64; 3]> = photo.chunks_exact(3).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
     let (b0, c0, b1, c1) = person_box.unwrap_or((0, 0, w, h));
     let seed = |k: usize| {
         let (i, j) = (k % w, k / w);
@@ -196,25 +195,27 @@ pub fn segment_person(
     };
     // The step the flood may take: SMOOTH_STEP, or three noise deviations where the
     // background is noisier (σ from the median neighbour difference over the seeds).
-    let mut diffs: Vec<f64> = (0..w * h)
+    let mut diffs: Vec<u8> = (0..w * h)
         .filter(|&k| seed(k) && k % w + 1 < w)
-        .map(|k| (0..3).map(|c| (px[k][c] - px[k + 1][c]).abs()).fold(0.0, f64::max))
+        .map(|k| (0..3).map(|c| photo[3 * k + c].abs_diff(photo[3 * k + 3 + c])).max().unwrap_or(0))
         .collect();
-    diffs.sort_by(f64::total_cmp);
-    let sigma = diffs.get(diffs.len() / 2).copied().unwrap_or(0.0) / 0.6745 / std::f64::consts::SQRT_2;
+    diffs.sort_unstable();
+    let median = diffs.get(diffs.len() / 2).copied().map_or(0.0, f64::from);
+    let sigma = median / 0.6745 / std::f64::consts::SQRT_2;
     let limit = SMOOTH_STEP.max(3.0 * sigma);
     let seeds: Vec<bool> = (0..w * h).map(seed).collect();
     // The flood comparing neighbours only, and the one also kept off blurred
     // outlines: the second reaches a subset of the first's background, so its person
     // is as large or larger; clearly larger, the first leaked into the person.
-    let person = |slope: Option<&[f64]>| {
-        let mut reached = flood_smooth(&px, &seeds, w, h, limit, slope);
-        peel_blurred_rim(&mut reached, &px, w, h);
-        let unreached: Vec<bool> = reached.iter().map(|r| !r).collect();
-        largest_region_filled(&unreached, w, h)
+    let person = |steep: Option<&[bool]>| {
+        let mut reached = flood_smooth(photo, &seeds, w, h, limit, steep);
+        peel_blurred_rim(&mut reached, photo, w, h);
+        reached.iter_mut().for_each(|r| *r = !*r);
+        largest_region_filled(&reached, w, h)
     };
     // The two floods are independent: one per core.
-    let (plain, guarded) = rayon::join(|| person(None), || person(Some(&colour_slope(&px, w, h))));
+    let (plain, guarded) =
+        rayon::join(|| person(None), || person(Some(&steeper_than(photo, w, h, RAMP_FACTOR * limit))));
     let area = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64;
     let person = if area(&guarded) > LEAK_AREA_RATIO * area(&plain) { guarded } else { plain };
     Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
@@ -227,15 +228,21 @@ pub fn segment_person(
 /// leaked, 19 of them by 5% to 25× (the person then being a head or an arm).
 const LEAK_AREA_RATIO: f64 = 1.03;
 
-/// The background reached from `seeds` (`[H·W]`) across 4-neighbours whose colours
-/// differ by at most `limit` in every channel, entering no pixel whose
-/// [`colour_slope`] (`slope`, when given) exceeds [`RAMP_FACTOR`] × `limit`.
-fn flood_smooth(px: &[[f64; 3]], seeds: &[bool], w: usize, h: usize, limit: f64, slope: Option<&[f64]>) -> Vec<bool> {
+/// Pixel `k`'s colour in an `[H·W·3]` RGB photo (grey levels).
+#[inline]
+fn rgb(photo: &[u8], k: usize) -> [f64; 3] {
+    [0, 1, 2].map(|c| f64::from(photo[3 * k + c]))
+}
+
+/// The background reached from `seeds` (`[H·W]`) across 4-neighbours of `photo`
+/// (`[H·W·3]` RGB) whose colours differ by at most `limit` (grey levels) in every
+/// channel, entering no pixel marked in `steep` (`[H·W]`, when given; see
+/// [`steeper_than`]).
+fn flood_smooth(photo: &[u8], seeds: &[bool], w: usize, h: usize, limit: f64, steep: Option<&[bool]>) -> Vec<bool> {
     let mut reached = seeds.to_vec();
     let mut stack: Vec<usize> = (0..w * h).filter(|&k| reached[k]).collect();
-    let ramp_limit = RAMP_FACTOR * limit;
     let smooth = |a: usize, b: usize| {
-        slope.is_none_or(|s| s[b] <= ramp_limit) && (0..3).all(|c| (px[a][c] - px[b][c]).abs() <= limit)
+        steep.is_none_or(|s| !s[b]) && (0..3).all(|c| f64::from(photo[3 * a + c].abs_diff(photo[3 * b + c])) <= limit)
     };
     while let Some(k) = stack.pop() {
         for n in neighbours(k, w, h) {
@@ -249,20 +256,15 @@ fn flood_smooth(px: &[[f64; 3]], seeds: &[bool], w: usize, h: usize, limit: f64,
 }
 
 /// How much steeper than the flood's step limit the colour may slope where the
-/// flood enters a pixel (see [`colour_slope`]).
+/// flood enters a pixel (see [`steeper_than`]).
 const RAMP_FACTOR: f64 = 1.0;
 
-/// Per pixel `[H·W]`, the steepest colour slope (grey levels per pixel, largest over
-/// R, G, B) of the image smoothed by a 3 × 3 binomial, by central differences. A
-/// flood that compares neighbours only walks across an outline blurred over a few
-/// pixels (JPEG's chroma, anti-aliasing) in small steps along it; every pixel of
-/// the blurred outline still slopes by the contrast over the blur's width, so the
-/// flood does not enter pixels sloping more than [`RAMP_FACTOR`] × its step limit.
-fn colour_slope(px: &[[f64; 3]], w: usize, h: usize) -> Vec<f64> {
-    let at = |i: usize, j: usize| &px[j.min(h - 1) * w + i.min(w - 1)];
-    let mut smoothed = vec![[0.0; 3]; w * h];
-    for j in 0..h {
-        for i in 0..w {
+/// Row `j` (`[W]`) of `photo` (`[H·W·3]` RGB) smoothed by a 3 × 3 binomial, the
+/// border repeated (grey levels).
+fn smoothed_row(photo: &[u8], w: usize, h: usize, j: usize) -> Vec<[f64; 3]> {
+    let at = |i: usize, j: usize| rgb(photo, j.min(h - 1) * w + i.min(w - 1));
+    (0..w)
+        .map(|i| {
             let mut sum = [0.0; 3];
             for (b, wb) in [(j.saturating_sub(1), 1.0), (j, 2.0), (j + 1, 1.0)] {
                 for (a, wa) in [(i.saturating_sub(1), 1.0), (i, 2.0), (i + 1, 1.0)] {
@@ -270,29 +272,44 @@ fn colour_slope(px: &[[f64; 3]], w: usize, h: usize) -> Vec<f64> {
                     (0..3).for_each(|c| sum[c] += wa * wb * p[c] / 16.0);
                 }
             }
-            smoothed[j * w + i] = sum;
-        }
-    }
-    let s = |i: usize, j: usize| &smoothed[j.min(h - 1) * w + i.min(w - 1)];
-    (0..w * h)
-        .map(|k| {
-            let (i, j) = (k % w, k / w);
-            (0..3)
-                .map(|c| {
-                    let gx = (s(i + 1, j)[c] - s(i.saturating_sub(1), j)[c]) / 2.0;
-                    let gy = (s(i, j + 1)[c] - s(i, j.saturating_sub(1))[c]) / 2.0;
-                    gx.hypot(gy)
-                })
-                .fold(0.0, f64::max)
+            sum
         })
         .collect()
 }
 
+/// Per pixel `[H·W]`, whether the steepest colour slope (grey levels per pixel,
+/// largest over R, G, B) of `photo` (`[H·W·3]` RGB) smoothed by a 3 × 3 binomial,
+/// by central differences, exceeds `limit`. A flood that compares neighbours only
+/// walks across an outline blurred over a few pixels (JPEG's chroma, anti-aliasing)
+/// in small steps along it; every pixel of the blurred outline still slopes by the
+/// contrast over the blur's width, so the flood does not enter pixels sloping more
+/// than [`RAMP_FACTOR`] × its step limit. Three smoothed rows are held at a time.
+fn steeper_than(photo: &[u8], w: usize, h: usize, limit: f64) -> Vec<bool> {
+    let mut steep = Vec::with_capacity(w * h);
+    let (mut above, mut row) = (smoothed_row(photo, w, h, 0), smoothed_row(photo, w, h, 0));
+    for j in 0..h {
+        let below = smoothed_row(photo, w, h, (j + 1).min(h - 1));
+        steep.extend((0..w).map(|i| {
+            let slope = (0..3)
+                .map(|c| {
+                    let gx = (row[(i + 1).min(w - 1)][c] - row[i.saturating_sub(1)][c]) / 2.0;
+                    let gy = (below[i][c] - above[i][c]) / 2.0;
+                    gx.hypot(gy)
+                })
+                .fold(0.0, f64::max);
+            slope > limit
+        }));
+        above = std::mem::replace(&mut row, below);
+    }
+    steep
+}
+
 /// Compression and defocus blur an outline over a few pixels, where the flood
 /// stops early. Peel that rim: an unreached pixel beside the background whose colour
-/// is nearer the mean of its background neighbours (7 × 7) than the mean of its
-/// unreached ones joins the background; up to [`PEEL_PX`] layers.
-fn peel_blurred_rim(reached: &mut [bool], px: &[[f64; 3]], w: usize, h: usize) {
+/// (in `photo`, `[H·W·3]` RGB) is nearer the mean of its background neighbours
+/// (7 × 7) than the mean of its unreached ones joins the background; up to
+/// [`PEEL_PX`] layers.
+fn peel_blurred_rim(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
     let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
     for _ in 0..PEEL_PX {
         let mut peel = Vec::new();
@@ -309,15 +326,16 @@ fn peel_blurred_rim(reached: &mut [bool], px: &[[f64; 3]], w: usize, h: usize) {
                 for a in i - 3..=i + 3 {
                     let n = b * w + a;
                     let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
+                    let p = rgb(photo, n);
                     for c in 0..3 {
-                        sum[c] += px[n][c];
+                        sum[c] += p[c];
                     }
                     *count += 1.0;
                 }
             }
             if nb > 0.0 && nf > 1.0 {
                 let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
-                if d2(&px[k], &bg) < d2(&px[k], &fg) {
+                if d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg) {
                     peel.push(k);
                 }
             }
@@ -334,32 +352,40 @@ fn peel_blurred_rim(reached: &mut [bool], px: &[[f64; 3]], w: usize, h: usize) {
 /// Layers [`peel_blurred_rim`] may remove (px).
 const PEEL_PX: usize = 8;
 
-/// The largest 4-connected region of `set` with its holes filled.
+/// The largest 4-connected region of `set` (`[H·W]`) with its holes filled.
 fn largest_region_filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let mut id = vec![usize::MAX; w * h];
-    let (mut best, mut best_size) = (usize::MAX, 0usize);
+    let mut seen = vec![false; w * h];
     let mut stack = Vec::new();
-    for start in 0..w * h {
-        if !set[start] || id[start] != usize::MAX {
-            continue;
-        }
-        let mut size = 0;
-        id[start] = start;
+    // Each region's size, from the pixel it was first entered at.
+    let mut flood = |start: usize, seen: &mut [bool]| {
+        let mut size = 0usize;
+        seen[start] = true;
         stack.push(start);
         while let Some(k) = stack.pop() {
             size += 1;
             for n in neighbours(k, w, h) {
-                if set[n] && id[n] == usize::MAX {
-                    id[n] = start;
+                if set[n] && !seen[n] {
+                    seen[n] = true;
                     stack.push(n);
                 }
             }
         }
-        if size > best_size {
-            (best, best_size) = (start, size);
+        size
+    };
+    let (mut best, mut best_size) = (None, 0usize);
+    for start in 0..w * h {
+        if set[start] && !seen[start] {
+            let size = flood(start, &mut seen);
+            if size > best_size {
+                (best, best_size) = (Some(start), size);
+            }
         }
     }
-    let region: Vec<bool> = id.iter().map(|&r| r == best && best != usize::MAX).collect();
+    // The largest region again, alone.
+    let mut region = vec![false; w * h];
+    if let Some(start) = best {
+        flood(start, &mut region);
+    }
     filled(&region, w, h)
 }
 
