@@ -52,6 +52,12 @@ pub struct EstimateArgs {
     /// and placed from the silhouette and --height-m (required).
     #[arg(long)]
     pub focal_px: Option<f64>,
+    /// How far uncalibrated cameras (--focal-px or EXIF) look down (°; negative: up),
+    /// or `auto`: searched, the tilt whose fit agrees best with the pictures. A phone
+    /// held at chest height and aimed at the middle of the body looks down 5–10°, which
+    /// a level camera reads as a body with a larger trunk and smaller legs.
+    #[arg(long, default_value = "auto", value_parser = parse_camera_tilt)]
+    pub camera_tilt: CameraTilt,
     /// The person's height (m), if known: a regressor input, and β is conditioned on it.
     #[arg(long)]
     pub height_m: Option<f64>,
@@ -152,6 +158,11 @@ pub struct Fitted {
     pub mirrored: bool,
     /// What the user should know about the start (cameras far from the training rig).
     pub warnings: Vec<String>,
+    /// The refinement's energy at the answer, less the terms centred on its start
+    /// ([`bodyshape_fit::refine::Terms::start_free`]; at the working resolution; NaN
+    /// without refinement): what fits of the same pictures through other cameras are
+    /// compared by.
+    pub energy: f64,
 }
 
 /// The best regressor of `set` for these views (and a known height, if given; else
@@ -232,6 +243,35 @@ fn angle_from_trained(view: &View, name: &str) -> f64 {
 /// poses far from a measurement pose (`synth --wide-poses`: kneeling, lunging) score
 /// 0.00–0.78, with heights up to 0.9 m off (12 bodies, session 16).
 const FAILED_FIT_IOU: f64 = 0.8;
+
+/// The tilt of uncalibrated cameras (`--camera-tilt`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CameraTilt {
+    /// Searched ([`searched_tilt`]).
+    Auto,
+    /// Given: looking down by this much (rad).
+    Down(f64),
+}
+
+/// How the estimated cameras' tilt was chosen, in words.
+fn tilt_said(tilt: CameraTilt) -> String {
+    match tilt {
+        CameraTilt::Auto => "their tilt searched".to_string(),
+        CameraTilt::Down(0.0) => "level".to_string(),
+        CameraTilt::Down(t) => format!("tilted {:.1}° down (--camera-tilt)", t.to_degrees()),
+    }
+}
+
+/// `--camera-tilt`: `auto` or degrees down (within ±45).
+fn parse_camera_tilt(text: &str) -> Result<CameraTilt, String> {
+    if text.eq_ignore_ascii_case("auto") {
+        return Ok(CameraTilt::Auto);
+    }
+    match text.parse::<f64>() {
+        Ok(deg) if deg.is_finite() && deg.abs() <= 45.0 => Ok(CameraTilt::Down(deg.to_radians())),
+        _ => Err(format!("'{text}': give `auto` or the tilt down in degrees, within ±45 (negative: looking up)")),
+    }
+}
 
 /// How the masks' outline offset is treated (`--mask-offset`;
 /// [`RefineOptions::outline_offset_sigma_px`]).
@@ -531,6 +571,7 @@ fn fit_views_as_given(
             working_scale: 1,
             mirrored,
             warnings,
+            energy: f64::NAN,
         });
     };
     let images = Images::new(views.to_vec())?;
@@ -550,6 +591,7 @@ fn fit_views_as_given(
         working_scale: 1,
         mirrored,
         warnings,
+        energy: fit.terms.start_free(),
     })
 }
 
@@ -599,11 +641,10 @@ fn read_at_most(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
 }
 
 /// Cameras for uncalibrated pictures of a person `height_m` tall: focal length
-/// `focal_px`, principal point at the image centre, level, looking as the default
-/// rig's view of the same name looks; the distance d and camera height h_c follow
-/// from the silhouette's top and bottom rows (v_t, v_b), the bottom being
-/// [`NEARER_FOOT_M`] nearer than the crown.
-fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&Path>)]) -> Result<Rig> {
+/// `focal_px`, principal point at the image centre, looking as the default rig's
+/// view of the same name looks, tilted down by `tilt` (rad; 0: level), placed by
+/// [`camera_placed_by_mask`] from each picture's silhouette.
+fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path, Option<&Path>)]) -> Result<Rig> {
     let default = Rig::default_rig();
     let mut views = Vec::new();
     for (name, path, plate) in inputs {
@@ -613,37 +654,252 @@ fn estimated_rig(focal_px: f64, height_m: f64, inputs: &[(&str, &Path, Option<&P
             .and_then(|b| Ok(bodyshape_features::image_input::shown_dimensions(&b)?))
             .with_context(|| format!("{}: not a readable PNG or JPEG image", path.display()))?;
         let base = default.views.iter().find(|v| v.0 == *name).map(|v| v.1.clone()).context("default view")?;
-        let mut camera =
+        let level =
             Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
         // Where the person can stand is not known before the camera is placed: a
         // photo is segmented from its border alone (the box of the default rig's
         // distance would cut off a person photographed from nearer).
         let mask = match plate {
-            Some(plate) => mask_from_photo(path, plate, name, &camera)?.0,
-            None => read_mask_or_segment(path, name, &camera, None)?.0,
+            Some(plate) => mask_from_photo(path, plate, name, &level)?.0,
+            None => read_mask_or_segment(path, name, &level, None)?.0,
         };
-        let rows: Vec<usize> =
-            (0..h as usize).filter(|&j| mask[j * w as usize..(j + 1) * w as usize].iter().any(|&m| m > 127)).collect();
-        let (Some(&top), Some(&bottom)) = (rows.first(), rows.last()) else { bail!("{}: empty mask", path.display()) };
-        let (v_t, v_b) = (top as f64, bottom as f64 + 1.0);
-        // The silhouette's bottom is the nearer foot, about NEARER_FOOT_M in front of
-        // the plane of the crown: v_b − c_y = f h_c / (d − δ), c_y − v_t = f (H − h_c) / d.
-        let delta = NEARER_FOOT_M;
-        let d = (focal_px * height_m + (v_b - camera.cy) * delta) / (v_b - v_t);
-        let h_c = (d - delta) * (v_b - camera.cy) / focal_px;
-        if h_c.is_nan() || h_c <= 0.05 {
-            bail!(
-                "{}: the feet are above the image centre; with a level camera that puts the camera below the floor (tilted pictures need --cameras)",
-                path.display()
-            );
-        }
-        // Along the default view's optical axis, backwards from the origin.
-        let back = -camera.rotation.row(2).transpose();
-        camera.position = back * d + nalgebra::Vector3::y() * h_c;
-        camera.validate().map_err(|e| anyhow::anyhow!("estimated camera for {}: {e}", path.display()))?;
+        let camera = camera_placed_by_mask(&level, &mask, height_m, tilt)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         views.push((name.to_string(), camera));
     }
     Ok(Rig { views })
+}
+
+/// The first and last rows (top, bottom) of `mask` (`width` px wide, > 127 body)
+/// that hold body.
+fn body_rows(mask: &[u8], width: u32) -> Option<(usize, usize)> {
+    let w = width as usize;
+    let rows: Vec<usize> =
+        (0..mask.len() / w.max(1)).filter(|&j| mask[j * w..(j + 1) * w].iter().any(|&m| m > 127)).collect();
+    Some((*rows.first()?, *rows.last()?))
+}
+
+/// `camera` moved back along its horizontal viewing direction by a and up by b
+/// (m) so that the world points `top` and `bottom` project onto the image rows `v_t`
+/// and `v_b` (px), whatever its tilt; returns it and the move `(a, b)`. With
+/// `p = R (X − C)`, the row v of X satisfies `g(p) = f_y p_y − (v − c_y) p_z = 0`,
+/// which is linear in p and so in (a, b): `g(p) − a g(R b̂) − b g(R ŷ) = 0` for
+/// each point, b̂ the backward horizontal direction — two equations. `None` where
+/// they are singular or a point ends up behind the camera.
+fn placed_on_rows(
+    camera: &Camera,
+    (top, v_t): (&Vector3<f64>, f64),
+    (bottom, v_b): (&Vector3<f64>, f64),
+) -> Option<(Camera, (f64, f64))> {
+    let forward = camera.rotation.row(2).transpose();
+    let back = -Vector3::new(forward.x, 0.0, forward.z).try_normalize(1e-9)?;
+    let g = |p: &Vector3<f64>, v: f64| camera.fy * p.y - (v - camera.cy) * p.z;
+    let (r, up) = (&camera.rotation, Vector3::y());
+    let (pt, pb) = (camera.to_camera(top), camera.to_camera(bottom));
+    let m = nalgebra::Matrix2::new(g(&(r * back), v_t), g(&(r * up), v_t), g(&(r * back), v_b), g(&(r * up), v_b));
+    let ab = m.try_inverse()? * nalgebra::Vector2::new(g(&pt, v_t), g(&pb, v_b));
+    let placed = Camera { position: camera.position + back * ab.x + up * ab.y, ..camera.clone() };
+    let in_front = [top, bottom].iter().all(|x| placed.to_camera(x).z > 0.0);
+    (ab.iter().all(|x| x.is_finite()) && in_front).then_some((placed, (ab.x, ab.y)))
+}
+
+/// `level` (a level camera looking at the world's vertical axis, its intrinsics
+/// those of the picture) tilted down by `tilt` (rad) and placed from the silhouette
+/// of a person `height_m` tall in `mask`: its top row is the crown (on the vertical
+/// axis), its bottom row the nearer foot, [`NEARER_FOOT_M`] nearer the camera
+/// ([`placed_on_rows`]). Refused where that puts the camera under 5 cm above the
+/// floor (the feet above a level camera's image centre).
+fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f64) -> Result<Camera, String> {
+    let (top, bottom) = body_rows(mask, level.width).ok_or("empty mask")?;
+    let start = Camera { position: Vector3::zeros(), ..level.tilted_down(tilt) };
+    let forward = start.rotation.row(2).transpose();
+    let toward = -Vector3::new(forward.x, 0.0, forward.z).normalize();
+    let crown = Vector3::new(0.0, height_m, 0.0);
+    let foot = toward * NEARER_FOOT_M;
+    let placed = placed_on_rows(&start, (&crown, top as f64), (&foot, bottom as f64 + 1.0))
+        .map(|p| p.0)
+        .filter(|c| c.position.y > 0.05)
+        .ok_or_else(|| {
+            let camera = if tilt == 0.0 { "a level camera".to_string() } else { format!("a camera tilted {:.1}° down", tilt.to_degrees()) };
+            format!(
+                "the feet lie too high in the picture: with {camera} that puts the camera below the floor (give the tilt with --camera-tilt, or --cameras)"
+            )
+        })?;
+    placed.validate().map_err(|e| format!("estimated camera: {e}"))?;
+    Ok(placed)
+}
+
+/// [`searched_tilt`]'s first step, its bound and the resolution its fits run at
+/// ([`fit_views`]'s `max_body_px`).
+const TILT_STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
+const TILT_MAX: f64 = 20.0 * std::f64::consts::PI / 180.0;
+const TILT_SEARCH_BODY_PX: u32 = 400;
+
+/// The tilt (rad) in `[−TILT_MAX, TILT_MAX]` that maximises `score` (higher is
+/// better; the fit's mean IoU at that tilt, `−∞` where no fit could be made), and
+/// every (tilt, score) tried: 0 and [`TILT_STEP`] down (and up, where down scores
+/// no better), then steps outward while the best lies at an end, then two vertices
+/// of the parabola through the best and its nearest tried neighbours on either
+/// side, each tried and the best kept.
+fn searched_tilt(mut score: impl FnMut(f64) -> f64) -> (f64, Vec<(f64, f64)>) {
+    let mut tried: Vec<(f64, f64)> = Vec::new();
+    let mut try_at = |t: f64, tried: &mut Vec<(f64, f64)>| {
+        if tried.iter().all(|x| (x.0 - t).abs() > 1e-6) {
+            let s = score(t);
+            tried.push((t, if s.is_finite() { s } else { f64::NEG_INFINITY }));
+            tried.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+    };
+    // Level, then a step down (phones are mostly held above the body's middle),
+    // and a step up only where down fits worse.
+    try_at(0.0, &mut tried);
+    try_at(TILT_STEP, &mut tried);
+    if tried[1].1 <= tried[0].1 {
+        // Worse or no better down: up too, so the level answer is bracketed.
+        try_at(-TILT_STEP, &mut tried);
+    }
+    let best = |tried: &[(f64, f64)]| (0..tried.len()).max_by(|&a, &b| tried[a].1.total_cmp(&tried[b].1)).unwrap_or(0);
+    loop {
+        let (b, n) = (best(&tried), tried.len());
+        let next = if b + 1 == n {
+            tried[b].0 + TILT_STEP
+        } else if b == 0 {
+            tried[b].0 - TILT_STEP
+        } else {
+            break;
+        };
+        if next.abs() > TILT_MAX + 1e-9 || !tried[b].1.is_finite() {
+            break;
+        }
+        try_at(next, &mut tried);
+    }
+    for _ in 0..2 {
+        let b = best(&tried);
+        if b == 0 || b + 1 == tried.len() {
+            break;
+        }
+        let ((x0, f0), (x1, f1), (x2, f2)) = (tried[b - 1], tried[b], tried[b + 1]);
+        if !(f0.is_finite() && f2.is_finite()) {
+            break;
+        }
+        // Eq. of the parabola's vertex through three points.
+        let (p, q) = ((x1 - x0) * (f1 - f2), (x1 - x2) * (f1 - f0));
+        let denominator = p - q;
+        if denominator.abs() < 1e-15 {
+            break;
+        }
+        let vertex = x1 - 0.5 * ((x1 - x0) * p - (x1 - x2) * q) / denominator;
+        try_at(vertex.clamp(x0 + 1e-3, x2 - 1e-3), &mut tried);
+    }
+    (tried[best(&tried)].0, tried)
+}
+
+/// The search for uncalibrated cameras' tilt (`--camera-tilt auto`): what its fits
+/// need.
+struct TiltSearch<'a> {
+    model: &'a bodyshape_scape::ScapeModel,
+    set: &'a crate::learn_cmd::RegressorSet,
+    height_m: f64,
+    options: &'a RefineOptions,
+    max_body_px: u32,
+}
+
+/// What [`TiltSearch::run`] found.
+struct TiltFound {
+    /// Looking down (rad), the same for every view.
+    tilt: f64,
+    /// The views with their cameras at that tilt (the side camera on the side that
+    /// fitted better).
+    views: Vec<View>,
+    /// Mean IoU of the rough fits there and level.
+    iou: f64,
+    level_iou: f64,
+    /// Rough fits made.
+    fits: usize,
+}
+
+impl TiltSearch<'_> {
+    /// The search's fits skip the phases that polish an answer (limb set-back, wrist
+    /// proposals, hand search, facing phase, outline offset), stop sooner (10 outer
+    /// iterations, 0.1%, patience 1) and run at reduced resolution
+    /// ([`TILT_SEARCH_BODY_PX`]). On eight 7°-down phone pairs they find the same
+    /// tilts as full fits do, within 0.6° of the truth (6.6–7.4°), and the estimates
+    /// read volume MAE 0.38% against 0.56%, median 23 s against 27 s.
+    fn rough_options(&self) -> RefineOptions {
+        RefineOptions {
+            limb_reset_rad: 0.0,
+            wrist_proposal_rad: 0.0,
+            hand_search_rad: 0.0,
+            facing_phase: false,
+            outline_offset_sigma_px: None,
+            outline_offset_keep_from_px: None,
+            iterations: 10,
+            tolerance: 1e-3,
+            patience: 1,
+            ..self.options.clone()
+        }
+    }
+
+    /// `views` with every camera tilted down by `tilt` (rad) from level and placed
+    /// from its mask ([`camera_placed_by_mask`]); None where one cannot be.
+    fn at_tilt(&self, views: &[View], tilt: f64) -> Option<Vec<View>> {
+        let mut trial = views.to_vec();
+        for v in &mut trial {
+            let level = v.camera.tilted_down(-v.camera.tilt_down());
+            v.camera = camera_placed_by_mask(&level, &v.mask, self.height_m, tilt).ok()?;
+        }
+        Some(trial)
+    }
+
+    /// A rough fit of `views`, their cameras then placed again from its body
+    /// ([`cameras_placed_by_body`], with two views or more) and fitted again: its mean
+    /// IoU, energy and the views as placed. (Without the placement the nearer-foot
+    /// guess leaves the cameras a few centimetres off, which read as a tilt: level
+    /// phone pictures came out 0–2° up.)
+    fn rough_fit(&self, mut views: Vec<View>) -> Option<(f64, f64, Vec<View>)> {
+        let px = if self.max_body_px == 0 { TILT_SEARCH_BODY_PX } else { self.max_body_px.min(TILT_SEARCH_BODY_PX) };
+        let rough = self.rough_options();
+        let fit = |views: &[View]| fit_views(self.model, self.set, views, Some(self.height_m), Some(&rough), px).ok();
+        let mut fitted = fit(&views)?;
+        if views.len() >= 2 {
+            cameras_placed_by_body(&mut views, &fitted.mesh, standing_height_m(self.model, &fitted), self.height_m);
+            fitted = fit(&views)?;
+        }
+        let mean_iou = fitted.iou.iter().map(|x| x.1).sum::<f64>() / fitted.iou.len().max(1) as f64;
+        Some((mean_iou, fitted.energy, views))
+    }
+
+    /// The tilt, shared by every view, whose rough fit has the lowest energy
+    /// ([`searched_tilt`]; the energy, not the IoU, since it is smooth about its
+    /// minimum where the IoU has a corner). At each tilt a side picture whose fit
+    /// reads under [`SIDE_RECHECK_IOU`] is fitted from the other side of the body
+    /// too, and the better IoU kept (the side reading was chosen with level cameras,
+    /// which a tilted picture can mislead). None where no tilt could be fitted.
+    fn run(&self, views: &[View]) -> Option<TiltFound> {
+        let mut fitted: Vec<(f64, f64, Vec<View>)> = Vec::new();
+        let mut fits = 0;
+        let score = |tilt: f64| -> f64 {
+            let Some(trial) = self.at_tilt(views, tilt) else { return f64::NEG_INFINITY };
+            fits += 1;
+            let side = trial.iter().position(|v| v.name == "side");
+            let mut best = self.rough_fit(trial.clone());
+            if let (true, Some(k)) = (best.as_ref().is_none_or(|b| b.0 < SIDE_RECHECK_IOU), side) {
+                let mut other = trial;
+                other[k].camera = other[k].camera.opposite_side();
+                fits += 1;
+                if let Some(r) = self.rough_fit(other).filter(|r| best.as_ref().is_none_or(|b| r.0 > b.0)) {
+                    best = Some(r);
+                }
+            }
+            let Some((iou, energy, chosen)) = best else { return f64::NEG_INFINITY };
+            fitted.push((tilt, iou, chosen));
+            -energy
+        };
+        let (tilt, _) = searched_tilt(score);
+        let level_iou = fitted.iter().find(|x| x.0 == 0.0).map_or(f64::NAN, |x| x.1);
+        let (tilt, iou, views) = fitted.into_iter().find(|x| x.0 == tilt)?;
+        Some(TiltFound { tilt, views, iou, level_iou, fits })
+    }
 }
 
 /// How far (m) [`cameras_placed_by_body`] must move a camera before the body is
@@ -670,18 +926,15 @@ fn standing_height_m(model: &bodyshape_scape::ScapeModel, fitted: &Fitted) -> f6
     ys.iter().copied().fold(f64::NEG_INFINITY, f64::max) - ys.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
-/// Places each estimated (level) camera of `views` again from the fitted body
-/// `mesh` (world, m) instead of [`estimated_rig`]'s nearer-foot guess: moved along
-/// its optical axis and up or down so that the body's topmost and bottommost points,
-/// as the camera sees them, project onto its mask's top and bottom edges. The body
-/// is first scaled about its lowest point from its standing height `fitted_height_m`
-/// to the person's `height_m`, the one scale uncalibrated pictures have, and stood on
-/// the floor (y = 0), where the refinement's ground term wants it. With a point at height y and depth z projecting to row v = c_y − f (y − h)/z,
-/// the top (y_t, z_t → v_t) and bottom (y_b, z_b → v_b) give the move back Δ and the
-/// new height h linearly:
-/// Δ = [f (y_t − y_b) − (c_y − v_t) z_t + (c_y − v_b) z_b] / (v_b − v_t),
-/// h = y_t − (c_y − v_t)(z_t + Δ)/f. A camera that is not level, a mask under 50 rows
-/// or a move over 1 m leaves the view's camera as it was. Returns the largest move (m).
+/// Places each estimated camera of `views` again from the fitted body `mesh`
+/// (world, m) instead of [`camera_placed_by_mask`]'s nearer-foot guess: moved along
+/// its horizontal viewing direction and up or down, its tilt kept, so that the
+/// body's topmost and bottommost points, as the camera sees them, project onto its
+/// mask's top and bottom edges ([`placed_on_rows`]). The body is first scaled about
+/// its lowest point from its standing height `fitted_height_m` to the person's
+/// `height_m`, the one scale uncalibrated pictures have, and stood on the floor
+/// (y = 0), where the refinement's ground term wants it. A mask under 50 rows or a
+/// move over 1 m leaves the view's camera as it was. Returns the largest move (m).
 fn cameras_placed_by_body(
     views: &mut [View],
     mesh: &bodyshape_geometry::Mesh,
@@ -701,36 +954,19 @@ fn cameras_placed_by_body(
     let mut largest = 0.0f64;
     for view in views.iter_mut() {
         let c = &view.camera;
-        let forward = c.rotation.row(2).transpose();
-        let w = c.width as usize;
-        let rows: Vec<usize> =
-            (0..c.height as usize).filter(|&j| view.mask[j * w..(j + 1) * w].iter().any(|&m| m > 127)).collect();
-        let (Some(&top), Some(&bottom)) = (rows.first(), rows.last()) else { continue };
-        if forward.y.abs() > 1e-6 || bottom - top < 50 || scaled.is_empty() {
+        let Some((top, bottom)) = body_rows(&view.mask, c.width) else { continue };
+        if bottom - top < 50 {
             continue;
         }
-        // The mask's top and bottom edges (rows), the body's extreme points.
-        let (v_t, v_b) = (top as f64, bottom as f64 + 1.0);
-        let seen: Vec<(f64, f64, f64)> = scaled
-            .iter()
-            .map(|x| {
-                let p = c.to_camera(x);
-                (c.fy * p.y / p.z + c.cy, x.y, p.z)
-            })
-            .collect();
-        let highest = seen.iter().min_by(|a, b| a.0.total_cmp(&b.0)).copied();
-        let lowest = seen.iter().max_by(|a, b| a.0.total_cmp(&b.0)).copied();
-        let (Some((_, y_t, z_t)), Some((_, y_b, z_b))) = (highest, lowest) else { continue };
-        let (f, cy) = (c.fy, c.cy);
-        let back = (f * (y_t - y_b) - (cy - v_t) * z_t + (cy - v_b) * z_b) / (v_b - v_t);
-        let h = y_t - (cy - v_t) * (z_t + back) / f;
-        if !(back.is_finite() && h.is_finite() && back.abs() < 1.0) {
+        // The body's points seen highest and lowest.
+        let row = |x: &Vector3<f64>| c.project(x).v;
+        let highest = scaled.iter().min_by(|a, b| row(a).total_cmp(&row(b)));
+        let lowest = scaled.iter().max_by(|a, b| row(a).total_cmp(&row(b)));
+        let (Some(highest), Some(lowest)) = (highest, lowest) else { continue };
+        let Some((placed, (back, up))) = placed_on_rows(c, (highest, top as f64), (lowest, bottom as f64 + 1.0)) else {
             continue;
-        }
-        let mut placed = c.clone();
-        placed.position = c.position - forward * back;
-        placed.position.y = h;
-        if placed.validate().is_ok() {
+        };
+        if back.abs() < 1.0 && up.abs() < 1.0 && placed.validate().is_ok() {
             largest = largest.max((placed.position - c.position).norm());
             view.camera = placed;
         }
@@ -1064,6 +1300,10 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let inputs: Vec<(&str, &Path, Option<&Path>)> =
         named_inputs.iter().map(|(n, p, b)| (n.as_str(), p.as_path(), b.as_deref())).collect();
     let first_picture = inputs[0].1;
+    let start_tilt = match args.camera_tilt {
+        CameraTilt::Down(t) => t,
+        CameraTilt::Auto => 0.0,
+    };
     let rig = match (&args.cameras, args.focal_px) {
         (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
         (Some(p), None) => {
@@ -1080,9 +1320,10 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
                 bail!("--focal-px {f}: must be a positive focal length in pixels");
             }
             warnings.push(format!(
-                "cameras estimated from --focal-px {f} and --height-m {h}: level cameras with the principal point at the image centre, placed so the person spans their height"
+                "cameras estimated from --focal-px {f} and --height-m {h}: the principal point at the image centre, {}, placed so the person spans their height",
+                tilt_said(args.camera_tilt)
             ));
-            estimated_rig(f, h, &inputs)?
+            estimated_rig(f, h, start_tilt, &inputs)?
         }
         (None, None) => {
             let exif = std::fs::read(first_picture)
@@ -1092,10 +1333,11 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             match (exif, args.height_m) {
                 (Some(f), Some(h)) => {
                     warnings.push(format!(
-                        "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: level cameras with the principal point at the image centre",
-                        first_picture.display()
+                        "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: the principal point at the image centre, {}",
+                        first_picture.display(),
+                        tilt_said(args.camera_tilt)
                     ));
-                    estimated_rig(f, h, &inputs)?
+                    estimated_rig(f, h, start_tilt, &inputs)?
                 }
                 (Some(f), None) => bail!(
                     "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
@@ -1188,6 +1430,20 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         })
     };
     let estimated_cameras = warnings.iter().any(|w| w.starts_with("cameras estimated"));
+    if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_cameras && !args.no_refine, args.height_m) {
+        let search =
+            TiltSearch { model: &model, set: &set, height_m: h, options: &options, max_body_px: args.max_body_px };
+        if let Some(found) = search.run(&views) {
+            warnings.push(format!(
+                "the estimated cameras' tilt was searched ({} rough fits): {:.1}° down fitted best (IoU {:.3} there at reduced resolution, {:.3} level; --camera-tilt fixes it)",
+                found.fits,
+                found.tilt.to_degrees(),
+                found.iou,
+                found.level_iou
+            ));
+            views = found.views;
+        }
+    }
     // Cameras estimated each from its own silhouette are placed again from the body
     // both views fitted, so that they agree, and the body is fitted once more.
     let fit_placed = |views: &mut [View]| -> Result<(Fitted, f64)> {
@@ -1256,6 +1512,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         working_scale,
         mirrored,
         warnings: fit_warnings,
+        energy: _,
     } = fitted;
     warnings.extend(fit_warnings);
     let offset_warning = mask_offset_warning(outline_offset_px);
@@ -1406,6 +1663,46 @@ mod tests {
 
     fn read(views: &[View]) -> Vec<String> {
         regression_views(views).0.iter().map(|v| v.name.clone()).collect()
+    }
+
+    #[test]
+    fn a_camera_placed_on_two_rows_sees_them_there_at_any_tilt() {
+        let front = Rig::default_rig().views[0].1.clone();
+        let (crown, toe) = (Vector3::new(0.0, 1.72, 0.0), Vector3::new(0.0, 0.0, 0.1));
+        for degrees in [0.0, 7.0, -4.0] {
+            let tilted = front.tilted_down(f64::to_radians(degrees));
+            let (placed, (back, up)) = placed_on_rows(&tilted, (&crown, 150.0), (&toe, 820.0)).expect("placed");
+            assert!((placed.project(&crown).v - 150.0).abs() < 1e-9 && (placed.project(&toe).v - 820.0).abs() < 1e-9);
+            // Moved back along the horizontal and up only; the tilt kept.
+            let moved = placed.position - tilted.position;
+            assert!((moved - Vector3::new(0.0, up, back)).norm() < 1e-12, "{moved:?}");
+            assert!((placed.tilt_down() - f64::to_radians(degrees)).abs() < 1e-12);
+        }
+        // Level, it is the closed form the level placement used: d = (f H + (v_b − c_y) δ) / (v_b − v_t).
+        let mut mask = vec![0u8; (front.width * front.height) as usize];
+        for j in 150..820 {
+            mask[j * front.width as usize + 300] = 255;
+        }
+        let placed = camera_placed_by_mask(&front, &mask, 1.72, 0.0).expect("placed");
+        let d = (front.fy * 1.72 + (820.0 - front.cy) * NEARER_FOOT_M) / (820.0 - 150.0);
+        assert!((placed.position.z - d).abs() < 1e-9, "{} against {d}", placed.position.z);
+        assert!((placed.position.y - (d - NEARER_FOOT_M) * (820.0 - front.cy) / front.fy).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_tilt_search_finds_a_smooth_or_cornered_best() {
+        for truth in [7.0f64, 0.0, -3.0, 13.5] {
+            let t0 = truth.to_radians();
+            for (shape, within) in [("smooth", 0.05), ("cornered", 0.6)] {
+                let score = |t: f64| if shape == "smooth" { -(t - t0).powi(2) } else { -(t - t0).abs() };
+                let (found, tried) = searched_tilt(score);
+                assert!((found - t0).abs().to_degrees() < within, "{shape} {truth}°: {:.2}°", found.to_degrees());
+                assert!(tried.len() <= 8, "{} tries", tried.len());
+            }
+        }
+        // A tilt no camera can take scores −∞: never chosen.
+        let (found, _) = searched_tilt(|t| if t < 0.0 { f64::NEG_INFINITY } else { -t });
+        assert_eq!(found, 0.0);
     }
 
     #[test]

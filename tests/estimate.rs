@@ -681,8 +681,18 @@ fn estimate_uncalibrated_phone_photos(
     seed: &str,
     views: &[&str],
 ) -> (serde_json::Value, serde_json::Value, String) {
+    estimate_uncalibrated_photos(name, "phone.json", seed, views)
+}
+
+/// [`estimate_uncalibrated_phone_photos`] through another rig of docs/rigs.
+fn estimate_uncalibrated_photos(
+    name: &str,
+    rig: &str,
+    seed: &str,
+    views: &[&str],
+) -> (serde_json::Value, serde_json::Value, String) {
     let dir = scratch(name);
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone.json");
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs").join(rig);
     let data = dir.join("d");
     let rendered = views.join(",");
     let o = bodyshape(&[
@@ -742,12 +752,36 @@ fn uncalibrated_photo_from_nearer_than_the_default_rig() {
 fn uncalibrated_front_and_side_photos_agree_on_their_cameras() {
     let (r, m, err) = estimate_uncalibrated_phone_photos("uncalibrated-two", "2024", &["front", "side"]);
     assert!(err.contains("placed again from the body"), "{err}");
+    assert_phone_cameras_and_volume(&r, &m, 0.03, 0.98);
+}
+
+/// Two uncalibrated photos from a phone tilted 7° down (docs/rigs/phone-tilted.json).
+/// Read as level cameras, the feet seen 8% further away than the head made a body with
+/// a larger trunk and smaller legs: volume +5.4% (8 pairs; waist +41 mm), IoU
+/// 0.90–0.95. The tilt is searched (`--camera-tilt auto`, the default) and found
+/// (measured: 6.65°, cameras within 1.8 cm, IoU 0.995, volume +0.45%).
+#[test]
+fn uncalibrated_photos_from_a_tilted_phone_find_the_tilt() {
+    let (r, m, err) =
+        estimate_uncalibrated_photos("uncalibrated-tilted", "phone-tilted.json", "2024", &["front", "side"]);
+    let said = err.lines().find(|l| l.contains("tilt was searched")).unwrap_or_else(|| panic!("{err}"));
+    let rows: Vec<Vec<f64>> =
+        serde_json::from_value(r["cameras"]["views"]["front"]["rotation"].clone()).expect("rotation");
+    let tilt = (-rows[2][1]).asin().to_degrees();
+    assert!((tilt - 7.0).abs() < 1.5, "front camera tilted {tilt:.1}° down: {said}");
+    assert_phone_cameras_and_volume(&r, &m, 0.04, 0.97);
+}
+
+/// The phone rig's cameras (front at (0, 1.3, 2.6) m, side at (2.6, 1.3, 0)) as an
+/// uncalibrated estimate `r` placed them, each within `within_m` and fitting at IoU
+/// over `min_iou`, and its volume within 2% of the truth's measurements `m`.
+fn assert_phone_cameras_and_volume(r: &serde_json::Value, m: &serde_json::Value, within_m: f64, min_iou: f64) {
     for (view, at) in [("front", [0.0, 1.3, 2.6]), ("side", [2.6, 1.3, 0.0])] {
         let p: Vec<f64> = serde_json::from_value(r["cameras"]["views"][view]["position"].clone()).expect("position");
         let off = p.iter().zip(at).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
-        assert!(off < 0.03, "{view} camera at {p:?}, {:.0} mm from where it stood", off * 1e3);
+        assert!(off < within_m, "{view} camera at {p:?}, {:.0} mm from where it stood", off * 1e3);
         let iou = r["fit"]["silhouette_iou"][view].as_f64().expect("iou");
-        assert!(iou > 0.98, "{view}: IoU {iou}");
+        assert!(iou > min_iou, "{view}: IoU {iou}");
     }
     let dv = r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0;
     assert!(dv.abs() < 0.02, "volume {:+.1}%", dv * 100.0);

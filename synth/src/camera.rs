@@ -141,6 +141,22 @@ impl Camera {
         Self { cx: self.cx, ..self.mirrored() }
     }
 
+    /// This camera turned about its own x axis (the image's rows), its centre and
+    /// intrinsics kept: `angle` (rad) > 0 tilts its view down, as a phone held above
+    /// the middle of the body is. `R' = T R` with `T = [[1, 0, 0], [0, cos, −sin],
+    /// [0, sin, cos]]`: the new down axis `cos·y − sin·z`, the new viewing direction
+    /// `sin·y + cos·z`.
+    pub fn tilted_down(&self, angle: f64) -> Self {
+        let (s, c) = angle.sin_cos();
+        let turn = Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c);
+        Self { rotation: turn * self.rotation, ..self.clone() }
+    }
+
+    /// How far (rad) the viewing direction points below the horizontal (world y up).
+    pub fn tilt_down(&self) -> f64 {
+        (-self.rotation[(2, 1)]).clamp(-1.0, 1.0).asin()
+    }
+
     /// JSON object of this view (the CONVENTIONS.md layout).
     pub fn to_json(&self) -> Value {
         let r = &self.rotation;
@@ -289,6 +305,23 @@ mod tests {
         };
         assert_eq!(down.validate(), Ok(()));
         assert_eq!(down.faces_person(), Ok(()));
+    }
+
+    #[test]
+    fn a_camera_tilted_down_looks_below_the_horizontal() {
+        let angle = 7f64.to_radians();
+        for (_, camera) in Rig::default_rig().views {
+            let tilted = camera.tilted_down(angle);
+            assert_eq!(tilted.validate(), Ok(()));
+            assert!(camera.tilt_down().abs() < 1e-12 && (tilted.tilt_down() - angle).abs() < 1e-12);
+            assert_eq!(tilted.position, camera.position);
+            // A point straight ahead at the camera's height now lies above the image
+            // centre, by f tan(angle).
+            let ahead = camera.position + camera.rotation.row(2).transpose() * 3.0;
+            let p = tilted.project(&ahead);
+            assert!((p.v - (camera.cy - camera.fy * angle.tan())).abs() < 1e-9, "{}", p.v);
+            assert!((p.u - camera.cx).abs() < 1e-9);
+        }
     }
 
     #[test]
