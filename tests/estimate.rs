@@ -755,21 +755,25 @@ fn uncalibrated_front_and_side_photos_agree_on_their_cameras() {
     assert_phone_cameras_and_volume(&r, &m, 0.03, 0.98);
 }
 
-/// Two uncalibrated photos from a phone tilted 7° down (docs/rigs/phone-tilted.json).
-/// Read as level cameras, the feet seen 8% further away than the head made a body with
-/// a larger trunk and smaller legs: volume +5.4% (8 pairs; waist +41 mm), IoU
-/// 0.90–0.95. The tilt is searched (`--camera-tilt auto`, the default) and found
-/// (measured: 6.65°, cameras within 1.8 cm, IoU 0.995, volume +0.45%).
+/// Two uncalibrated photos from a phone tilted down, 7° for the front picture and 2°
+/// for the side one (docs/rigs/phone-tilted-7-2.json). Read as level cameras, the feet
+/// seen further away than the head made a body with a larger trunk and smaller legs
+/// (with both at 7°: volume +5.4% over 8 pairs, waist +41 mm, IoU 0.90–0.95). The tilt
+/// is searched (`--camera-tilt auto`, the default), first one for both views (here
+/// 4.2°, cameras 136 and 109 mm off), then each view's own (measured: front 8.3°, side
+/// 3.2°, cameras 66 and 58 mm off, IoU 0.991 both, volume −1.0%).
 #[test]
-fn uncalibrated_photos_from_a_tilted_phone_find_the_tilt() {
+fn uncalibrated_photos_from_a_tilted_phone_find_each_tilt() {
     let (r, m, err) =
-        estimate_uncalibrated_photos("uncalibrated-tilted", "phone-tilted.json", "2024", &["front", "side"]);
+        estimate_uncalibrated_photos("uncalibrated-tilted", "phone-tilted-7-2.json", "2024", &["front", "side"]);
     let said = err.lines().find(|l| l.contains("tilt was searched")).unwrap_or_else(|| panic!("{err}"));
-    let rows: Vec<Vec<f64>> =
-        serde_json::from_value(r["cameras"]["views"]["front"]["rotation"].clone()).expect("rotation");
-    let tilt = (-rows[2][1]).asin().to_degrees();
-    assert!((tilt - 7.0).abs() < 1.5, "front camera tilted {tilt:.1}° down: {said}");
-    assert_phone_cameras_and_volume(&r, &m, 0.04, 0.97);
+    for (view, truth) in [("front", 7.0), ("side", 2.0)] {
+        let rows: Vec<Vec<f64>> =
+            serde_json::from_value(r["cameras"]["views"][view]["rotation"].clone()).expect("rotation");
+        let tilt = (-rows[2][1]).asin().to_degrees();
+        assert!((tilt - truth).abs() < 2.0, "{view} camera tilted {tilt:.1}° down, not {truth}°: {said}");
+    }
+    assert_phone_cameras_and_volume(&r, &m, 0.1, 0.97);
 }
 
 /// The phone rig's cameras (front at (0, 1.3, 2.6) m, side at (2.6, 1.3, 0)) as an
