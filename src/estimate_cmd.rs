@@ -48,14 +48,15 @@ pub struct EstimateArgs {
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// Focal length (px) of uncalibrated phone pictures (instead of --cameras): the
-    /// cameras are then taken as level, with the principal point at the image centre,
-    /// and placed from the silhouette and --height-m (required).
+    /// cameras then have the principal point at the image centre, the tilt of
+    /// --camera-tilt, and are placed from the silhouette and --height-m (required).
     #[arg(long)]
     pub focal_px: Option<f64>,
     /// How far uncalibrated cameras (--focal-px or EXIF) look down (°; negative: up),
-    /// or `auto`: searched, the tilt whose fit agrees best with the pictures. A phone
-    /// held at chest height and aimed at the middle of the body looks down 5–10°, which
-    /// a level camera reads as a body with a larger trunk and smaller legs.
+    /// the same for every view, or `auto`: searched, one tilt for every view and then
+    /// each view's own, those whose fit agrees best with the pictures. A phone held at
+    /// chest height and aimed at the middle of the body looks down 5–10°, which a
+    /// level camera reads as a body with a larger trunk and smaller legs.
     #[arg(long, default_value = "auto", value_parser = parse_camera_tilt)]
     pub camera_tilt: CameraTilt,
     /// The person's height (m), if known: a regressor input, and β is conditioned on it.
