@@ -400,7 +400,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             photo_terms: false,
             allow_poor_fit: false,
             mask_offset: crate::estimate_cmd::MaskOffset::Auto,
-            camera_tilt: crate::estimate_cmd::CameraTilt::Down(0.0),
+            camera_tilt: crate::estimate_cmd::CameraTilt::Auto,
             max_body_px: crate::estimate_cmd::MAX_BODY_SPAN_PX,
             models: Default::default(),
         },

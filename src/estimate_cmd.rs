@@ -264,7 +264,7 @@ fn tilt_said(tilt: CameraTilt) -> String {
 }
 
 /// `--camera-tilt`: `auto` or degrees down (within ±45).
-fn parse_camera_tilt(text: &str) -> Result<CameraTilt, String> {
+pub fn parse_camera_tilt(text: &str) -> Result<CameraTilt, String> {
     if text.eq_ignore_ascii_case("auto") {
         return Ok(CameraTilt::Auto);
     }
@@ -641,12 +641,90 @@ fn read_at_most(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// The cameras of `inputs` (view name, picture or mask, background plate): the camera
+/// file `cameras`; without one, cameras estimated ([`estimated_rig`]) from the focal
+/// length `focal_px` (else the EXIF focal length of `exif_picture`) and `height_m`,
+/// tilted by `tilt` (searched later where `auto`: level here); else the default rig.
+/// `warnings` says which; also returns whether the cameras were estimated.
+pub fn pictures_rig(
+    cameras: Option<&Path>,
+    focal_px: Option<f64>,
+    height_m: Option<f64>,
+    tilt: CameraTilt,
+    exif_picture: &Path,
+    inputs: &[(&str, &Path, Option<&Path>)],
+    warnings: &mut Vec<String>,
+) -> Result<(Rig, bool)> {
+    let start_tilt = match tilt {
+        CameraTilt::Down(t) => t,
+        CameraTilt::Auto => 0.0,
+    };
+    Ok(match (cameras, focal_px) {
+        (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
+        (Some(p), None) => {
+            if let CameraTilt::Down(t) = tilt {
+                bail!(
+                    "--camera-tilt {:.1}: the tilt is for estimated cameras; the camera file {} gives its cameras' own rotation",
+                    t.to_degrees(),
+                    p.display()
+                );
+            }
+            let text = crate::cli::read_json_text(p)?;
+            (Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?, false)
+        }
+        (None, Some(f)) => {
+            let Some(h) = height_m else {
+                bail!(
+                    "--focal-px needs --height-m: without calibrated cameras one picture cannot tell a small person near the camera from a tall one far away"
+                );
+            };
+            if !(f.is_finite() && f > 0.0) {
+                bail!("--focal-px {f}: must be a positive focal length in pixels");
+            }
+            warnings.push(format!(
+                "cameras estimated from --focal-px {f} and --height-m {h}: the principal point at the image centre, {}, placed so the person spans their height",
+                tilt_said(tilt)
+            ));
+            (estimated_rig(f, h, start_tilt, inputs)?, true)
+        }
+        (None, None) => {
+            let exif = std::fs::read(exif_picture)
+                .ok()
+                .and_then(|b| bodyshape_synth::exif::focal_tags(&b))
+                .and_then(|t| image::image_dimensions(exif_picture).ok().and_then(|(w, h)| t.focal_px(w, h)));
+            match (exif, height_m) {
+                (Some(f), Some(h)) => {
+                    warnings.push(format!(
+                        "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: the principal point at the image centre, {}",
+                        exif_picture.display(),
+                        tilt_said(tilt)
+                    ));
+                    (estimated_rig(f, h, start_tilt, inputs)?, true)
+                }
+                (Some(f), None) => bail!(
+                    "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
+                    exif_picture.display()
+                ),
+                (None, _) => {
+                    warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
+                    if let CameraTilt::Down(t) = tilt {
+                        warnings.push(format!(
+                            "--camera-tilt {:.1} was not used: without --focal-px, an EXIF focal length or a camera file the default rig's cameras are taken as they are",
+                            t.to_degrees()
+                        ));
+                    }
+                    (Rig::default_rig(), false)
+                }
+            }
+        }
+    })
+}
+
 /// Cameras for uncalibrated pictures of a person `height_m` tall: focal length
 /// `focal_px`, principal point at the image centre, looking as the default rig's
 /// view of the same name looks, tilted down by `tilt` (rad; 0: level), placed by
 /// [`camera_placed_by_mask`] from each picture's silhouette.
 fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path, Option<&Path>)]) -> Result<Rig> {
-    let default = Rig::default_rig();
     let mut views = Vec::new();
     for (name, path, plate) in inputs {
         // As shown: a portrait phone photo stored landscape is turned by its EXIF.
@@ -654,9 +732,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path
             .map_err(anyhow::Error::from)
             .and_then(|b| Ok(bodyshape_features::image_input::shown_dimensions(&b)?))
             .with_context(|| format!("{}: not a readable PNG or JPEG image", path.display()))?;
-        let base = default.views.iter().find(|v| v.0 == *name).map(|v| v.1.clone()).context("default view")?;
-        let level =
-            Camera { width: w, height: h, fx: focal_px, fy: focal_px, cx: w as f64 / 2.0, cy: h as f64 / 2.0, ..base };
+        let level = level_camera(name, w, h, focal_px)?;
         // Where the person can stand is not known before the camera is placed: a
         // photo is segmented from its border alone (the box of the default rig's
         // distance would cut off a person photographed from nearer).
@@ -669,6 +745,21 @@ fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path
         views.push((name.to_string(), camera));
     }
     Ok(Rig { views })
+}
+
+/// A level camera for an uncalibrated picture `width` × `height` px: focal length
+/// `focal_px`, principal point at the image centre, looking as the default rig's
+/// view `name` (front or side) looks, from where that view's camera stands (to be
+/// placed by [`camera_placed_by_mask`]).
+pub fn level_camera(name: &str, width: u32, height: u32, focal_px: f64) -> Result<Camera> {
+    let default = Rig::default_rig();
+    let base = default.views.iter().find(|v| v.0 == name).map(|v| v.1.clone()).with_context(|| {
+        format!(
+            "view '{name}': cameras are estimated for the views front and side only; give a camera file (--cameras)"
+        )
+    })?;
+    let (cx, cy) = (f64::from(width) / 2.0, f64::from(height) / 2.0);
+    Ok(Camera { width, height, fx: focal_px, fy: focal_px, cx, cy, ..base })
 }
 
 /// The first and last rows (top, bottom) of `mask` (`width` px wide, > 127 body)
@@ -710,7 +801,7 @@ fn placed_on_rows(
 /// axis), its bottom row the nearer foot, [`NEARER_FOOT_M`] nearer the camera
 /// ([`placed_on_rows`]). Refused where that puts the camera under 5 cm above the
 /// floor (the feet above a level camera's image centre).
-fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f64) -> Result<Camera, String> {
+pub fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f64) -> Result<Camera, String> {
     let (top, bottom) = body_rows(mask, level.width).ok_or("empty mask")?;
     let start = Camera { position: Vector3::zeros(), ..level.tilted_down(tilt) };
     let forward = start.rotation.row(2).transpose();
@@ -799,6 +890,30 @@ fn searched_angle(step: f64, max: f64, mut score: impl FnMut(f64) -> f64) -> (f6
         try_at(vertex.clamp(x0 + 1e-3, x2 - 1e-3), &mut tried);
     }
     (tried[best(&tried)].0, tried)
+}
+
+/// Searches the tilt of estimated cameras ([`TiltSearch::run`]) and tilts `views`'
+/// cameras so; returns the warning that says what was found (none where no tilt
+/// could be fitted: the views are then left as they were).
+pub fn searched_tilts(
+    model: &bodyshape_scape::ScapeModel,
+    set: &crate::learn_cmd::RegressorSet,
+    height_m: f64,
+    options: &RefineOptions,
+    max_body_px: u32,
+    views: &mut Vec<View>,
+) -> Option<String> {
+    let found = TiltSearch { model, set, height_m, options, max_body_px }.run(views)?;
+    let tilts: Vec<String> =
+        found.views.iter().zip(&found.tilts).map(|(v, t)| format!("{} {:.1}°", v.name, t.to_degrees())).collect();
+    *views = found.views;
+    Some(format!(
+        "the estimated cameras' tilt was searched ({} rough fits): {} down fitted best (IoU {:.3} there at reduced resolution, {:.3} level; --camera-tilt fixes one tilt for every view)",
+        found.fits,
+        tilts.join(", "),
+        found.iou,
+        found.level_iou
+    ))
 }
 
 /// The search for uncalibrated cameras' tilt (`--camera-tilt auto`): what its fits
@@ -1351,57 +1466,15 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let named_inputs = view_inputs(&args)?;
     let inputs: Vec<(&str, &Path, Option<&Path>)> =
         named_inputs.iter().map(|(n, p, b)| (n.as_str(), p.as_path(), b.as_deref())).collect();
-    let first_picture = inputs[0].1;
-    let start_tilt = match args.camera_tilt {
-        CameraTilt::Down(t) => t,
-        CameraTilt::Auto => 0.0,
-    };
-    let rig = match (&args.cameras, args.focal_px) {
-        (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
-        (Some(p), None) => {
-            let text = crate::cli::read_json_text(p)?;
-            Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
-        }
-        (None, Some(f)) => {
-            let Some(h) = args.height_m else {
-                bail!(
-                    "--focal-px needs --height-m: without calibrated cameras one picture cannot tell a small person near the camera from a tall one far away"
-                );
-            };
-            if !(f.is_finite() && f > 0.0) {
-                bail!("--focal-px {f}: must be a positive focal length in pixels");
-            }
-            warnings.push(format!(
-                "cameras estimated from --focal-px {f} and --height-m {h}: the principal point at the image centre, {}, placed so the person spans their height",
-                tilt_said(args.camera_tilt)
-            ));
-            estimated_rig(f, h, start_tilt, &inputs)?
-        }
-        (None, None) => {
-            let exif = std::fs::read(first_picture)
-                .ok()
-                .and_then(|b| bodyshape_synth::exif::focal_tags(&b))
-                .and_then(|t| image::image_dimensions(first_picture).ok().and_then(|(w, h)| t.focal_px(w, h)));
-            match (exif, args.height_m) {
-                (Some(f), Some(h)) => {
-                    warnings.push(format!(
-                        "cameras estimated from the EXIF focal length of {} ({f:.0} px) and --height-m {h}: the principal point at the image centre, {}",
-                        first_picture.display(),
-                        tilt_said(args.camera_tilt)
-                    ));
-                    estimated_rig(f, h, start_tilt, &inputs)?
-                }
-                (Some(f), None) => bail!(
-                    "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
-                    first_picture.display()
-                ),
-                (None, _) => {
-                    warnings.push("no --cameras given: assumed the default rig of CONVENTIONS.md".into());
-                    Rig::default_rig()
-                }
-            }
-        }
-    };
+    let (rig, estimated_cameras) = pictures_rig(
+        args.cameras.as_deref(),
+        args.focal_px,
+        args.height_m,
+        args.camera_tilt,
+        inputs[0].1,
+        &inputs,
+        &mut warnings,
+    )?;
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
     let mut views: Vec<View> = Vec::new();
     let mut from_photos = false;
@@ -1481,26 +1554,8 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             }
         })
     };
-    let estimated_cameras = warnings.iter().any(|w| w.starts_with("cameras estimated"));
     if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_cameras && !args.no_refine, args.height_m) {
-        let search =
-            TiltSearch { model: &model, set: &set, height_m: h, options: &options, max_body_px: args.max_body_px };
-        if let Some(found) = search.run(&views) {
-            let tilts: Vec<String> = found
-                .views
-                .iter()
-                .zip(&found.tilts)
-                .map(|(v, t)| format!("{} {:.1}°", v.name, t.to_degrees()))
-                .collect();
-            warnings.push(format!(
-                "the estimated cameras' tilt was searched ({} rough fits): {} down fitted best (IoU {:.3} there at reduced resolution, {:.3} level; --camera-tilt fixes one tilt for every view)",
-                found.fits,
-                tilts.join(", "),
-                found.iou,
-                found.level_iou
-            ));
-            views = found.views;
-        }
+        warnings.extend(searched_tilts(&model, &set, h, &options, args.max_body_px, &mut views));
     }
     // Cameras estimated each from its own silhouette are placed again from the body
     // both views fitted, so that they agree, and the body is fitted once more.

@@ -3,7 +3,7 @@
 //! follows the changed body (crates/reshape). `bodyshape reshape-eval`: the same on
 //! synthetic photos, against direct renders of the changed true body.
 
-use crate::estimate_cmd::{Fitted, ModelFiles, fit_views, read_mask};
+use crate::estimate_cmd::{CameraTilt, Fitted, ModelFiles, fit_views, read_mask};
 use crate::learn_cmd::RegressorSet;
 use anyhow::{Context, Result, bail};
 use bodyshape_fit::View;
@@ -23,13 +23,27 @@ pub struct ReshapeArgs {
     /// segmented automatically (plain or moderately cluttered backgrounds).
     #[arg(long)]
     pub mask: Option<PathBuf>,
-    /// Camera file (CONVENTIONS.md) with the photo's view.
+    /// Camera file (CONVENTIONS.md) with the photo's view; default: the camera is
+    /// estimated from --focal-px (or the photo's EXIF focal length) and --height-m,
+    /// as `estimate` does, else the default rig's (said in the warnings).
     #[arg(long)]
-    pub cameras: PathBuf,
-    /// The view of the camera file the photo was taken from.
+    pub cameras: Option<PathBuf>,
+    /// Focal length (px) of an uncalibrated phone photo (instead of --cameras): the
+    /// camera then has the principal point at the image centre, the tilt of
+    /// --camera-tilt, and is placed from the silhouette and --height-m (required).
+    #[arg(long)]
+    pub focal_px: Option<f64>,
+    /// How far an uncalibrated camera (--focal-px or EXIF) looks down (°; negative:
+    /// up), or `auto`: searched by rough fits, as `estimate --camera-tilt`. One photo
+    /// tells its tilt less well than two: give 0 for a phone held level (a tripod).
+    #[arg(long, default_value = "auto", value_parser = crate::estimate_cmd::parse_camera_tilt)]
+    pub camera_tilt: crate::estimate_cmd::CameraTilt,
+    /// The view the photo was taken from: a view of the camera file, or, for an
+    /// estimated camera, front or side.
     #[arg(long, default_value = "front")]
     pub view: String,
-    /// The person's height (m), if known (a regressor input).
+    /// The person's height (m), if known: a regressor input, and needed to place an
+    /// estimated camera.
     #[arg(long)]
     pub height_m: Option<f64>,
     /// Mass change (kg).
@@ -138,14 +152,26 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some(p) = &args.side_by_side {
         check_png_path(p, "--side-by-side")?;
     }
-    let text = crate::cli::read_json_text(&args.cameras)?;
-    let rig = Rig::from_json_str(&text).with_context(|| format!("{}", args.cameras.display()))?;
-    let camera = rig
+    let mut warnings: Vec<String> = Vec::new();
+    // An estimated camera is placed from the mask where one is given, else from the
+    // person segmented from the photo; its focal length may come from the photo's EXIF.
+    let placed_from = args.mask.as_deref().unwrap_or(&args.photo);
+    let (rig, estimated_camera) = crate::estimate_cmd::pictures_rig(
+        args.cameras.as_deref(),
+        args.focal_px,
+        args.height_m,
+        args.camera_tilt,
+        &args.photo,
+        &[(args.view.as_str(), placed_from, None)],
+        &mut warnings,
+    )?;
+    let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
+    let mut camera = rig
         .views
         .iter()
         .find(|v| v.0 == args.view)
         .map(|v| v.1.clone())
-        .with_context(|| format!("{} has no view named '{}'", args.cameras.display(), args.view))?;
+        .with_context(|| format!("{cameras_name} has no view named '{}'", args.view))?;
     let photo = read_photo(&args.photo, &args.view, &camera)?;
     let mask = match &args.mask {
         Some(mask_path) => {
@@ -172,11 +198,16 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         }
     };
     let (model, set) = args.models.load(body_model)?;
-    let views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
+    let mut views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let options = args.mask_offset.refine_options(args.mask.is_none());
+    if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_camera && !args.no_refine, args.height_m) {
+        warnings.extend(crate::estimate_cmd::searched_tilts(&model, &set, h, &options, args.max_body_px, &mut views));
+        camera = views[0].camera.clone();
+    }
     let mut fitted =
         fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)?;
     fitted.warnings.extend(crate::estimate_cmd::mask_offset_warning(fitted.outline_offset_px));
+    warnings.append(&mut fitted.warnings);
     let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
     let out_png = png_bytes(&r.photo, w, h)?;
@@ -194,7 +225,14 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         "before": r.edit.before,
         "after": r.edit.after,
         "density_kg_per_l": args.density,
-        "fit": { "silhouette_iou": iou, "refined": !args.no_refine, "regressor": fitted.regressor, "setting": fitted.setting },
+        "fit": {
+            "silhouette_iou": iou,
+            "refined": !args.no_refine,
+            "regressor": fitted.regressor,
+            "setting": fitted.setting,
+            "camera": camera.to_json(),
+            "camera_estimated": estimated_camera,
+        },
         "warp": {
             "min_jacobian_det": r.field.min_jacobian,
             "constraints": r.field.constraints,
@@ -202,7 +240,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             "smoothness": r.field.smoothness,
         },
         "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
-        "warnings": fitted.warnings,
+        "warnings": warnings,
     });
     if let Some((kept, seen)) = fitted.outline_offset_px {
         summary["fit"]["mask_offset_px"] = serde_json::json!(kept);
@@ -226,7 +264,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             r.field.min_jacobian
         );
     }
-    for w in &fitted.warnings {
+    for w in &warnings {
         eprintln!("warning: {w}");
     }
     if iou < 0.95 {
@@ -265,6 +303,17 @@ pub struct ReshapeEvalArgs {
     /// How the masks' outline offset is treated, as `reshape --mask-offset` does.
     #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
     pub mask_offset: crate::estimate_cmd::MaskOffset,
+    /// Camera file whose front view photographs the bodies (default: the default rig).
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// Fit and warp through a camera estimated as `reshape` estimates one without a
+    /// camera file: from the true focal length and the true body's height, its tilt
+    /// searched (implies --known-height). The photos are still made by the true camera.
+    #[arg(long)]
+    pub estimated_camera: bool,
+    /// Give the fit the true body's height (as `reshape --height-m`).
+    #[arg(long)]
+    pub known_height: bool,
     #[command(flatten)]
     pub models: ModelFiles,
     #[arg(long)]
@@ -280,6 +329,11 @@ pub struct EvalPhotos {
     /// Whole pixels the fit's mask is grown (+) or shrunk (−) by.
     pub mask_bias: i32,
     pub mask_offset: crate::estimate_cmd::MaskOffset,
+    /// Fit and warp through a camera estimated from the mask, the true focal length
+    /// and the true height (`reshape` without a camera file).
+    pub estimated_camera: bool,
+    /// The fit is given the true body's height.
+    pub known_height: bool,
 }
 
 /// The acceptance changes: +10 kg, −10 kg, +5 cm.
@@ -305,6 +359,8 @@ pub struct CaseResult {
     pub iou_person: f64,
     /// The fitted body's mass before the change minus the true body's (kg).
     pub mass_before_error_kg: f64,
+    /// How far the fit's camera stands from the true one (m; 0 where it was given).
+    pub camera_error_m: f64,
     /// The outline offset taken out of the mask (px), where it was.
     pub mask_offset_px: Option<f64>,
     /// Mean |Δ grey| of background pixels farther than 30 px from both bodies.
@@ -324,6 +380,7 @@ impl CaseResult {
             "iou_unwarped": self.iou_unwarped,
             "iou_person": self.iou_person,
             "mass_before_error_kg": self.mass_before_error_kg,
+            "camera_error_m": self.camera_error_m,
             "mask_offset_px": self.mask_offset_px,
             "background_grey_change": self.background_grey_change,
             "min_jacobian_det": self.min_jacobian_det,
@@ -339,6 +396,7 @@ impl CaseResult {
 pub fn evaluate_photo(
     model: &ScapeModel,
     set: &RegressorSet,
+    rig: &Rig,
     seed: u64,
     index: u64,
     how: EvalPhotos,
@@ -346,9 +404,9 @@ pub fn evaluate_photo(
 ) -> Result<Vec<CaseResult>> {
     use bodyshape_synth::render::{Background, Layer, Lighting, render};
     use bodyshape_synth::sample::{self, SamplerConfig};
-    let config = SamplerConfig { camera_jitter: how.camera_jitter, ..SamplerConfig::default() };
+    let config = SamplerConfig { camera_jitter: how.camera_jitter, rig: rig.clone(), ..SamplerConfig::default() };
     let params = sample::draw(model, &config, seed, index);
-    let camera = params.rig.views[0].1.clone();
+    let camera = params.rig.views.iter().find(|v| v.0 == "front").context("the rig has no front view")?.1.clone();
     let truth = sample::body(model, &params).mesh;
     let images = render(
         &truth,
@@ -372,11 +430,26 @@ pub fn evaluate_photo(
     } else {
         images.mask.clone()
     };
-    let views = vec![View { name: "front".into(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let t = std::time::Instant::now();
     let options = how.mask_offset.refine_options(false);
+    let height_m = (how.known_height || how.estimated_camera)
+        .then(|| bodyshape_measure::measure_body(&truth, &model.body, DEFAULT_DENSITY_KG_PER_L).map(|m| m.height_m))
+        .transpose()?;
+    let fit_camera = match (how.estimated_camera, height_m) {
+        (true, Some(h)) => {
+            let level = crate::estimate_cmd::level_camera("front", camera.width, camera.height, camera.fx)?;
+            crate::estimate_cmd::camera_placed_by_mask(&level, &mask, h, 0.0).map_err(|e| anyhow::anyhow!("{e}"))?
+        }
+        _ => camera.clone(),
+    };
+    let mut views = vec![View { name: "front".into(), camera: fit_camera, mask: mask.clone(), photo: None }];
+    if let (true, true, Some(h)) = (how.estimated_camera, how.refine, height_m) {
+        let max_px = crate::estimate_cmd::MAX_BODY_SPAN_PX;
+        crate::estimate_cmd::searched_tilts(model, set, h, &options, max_px, &mut views);
+    }
+    let fit_camera = views[0].camera.clone();
     let fitted =
-        fit_views(model, set, &views, None, how.refine.then_some(&options), crate::estimate_cmd::MAX_BODY_SPAN_PX)?;
+        fit_views(model, set, &views, height_m, how.refine.then_some(&options), crate::estimate_cmd::MAX_BODY_SPAN_PX)?;
     let fit_s = t.elapsed().as_secs_f64();
     let beta_true = params.beta.clone().context("PCA sample without β")?;
     let (w, h) = (camera.width, camera.height);
@@ -391,7 +464,7 @@ pub fn evaluate_photo(
             }
             other => other?,
         };
-        let r = match reshape_fitted(model, &fitted, &camera, &photo, &mask, change, DEFAULT_DENSITY_KG_PER_L) {
+        let r = match reshape_fitted(model, &fitted, &fit_camera, &photo, &mask, change, DEFAULT_DENSITY_KG_PER_L) {
             Err(e)
                 if matches!(
                     e.downcast_ref::<EditError>(),
@@ -414,6 +487,7 @@ pub fn evaluate_photo(
             iou_unwarped: bodyshape_fit::refine::iou(&mask, &direct),
             iou_person: bodyshape_fit::refine::iou(&r.field.apply_mask(&images.mask)?, &direct),
             mass_before_error_kg: r.edit.before.mass_kg - edit_true.before.mass_kg,
+            camera_error_m: (fit_camera.position - camera.position).norm(),
             mask_offset_px: fitted.outline_offset_px.map(|o| o.0),
             background_grey_change: background,
             min_jacobian_det: r.field.min_jacobian,
@@ -430,6 +504,17 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
         bail!("--n must be in 1–10000, got {}", args.n);
     }
     let (model, set) = args.models.load(body_model)?;
+    let rig = match &args.cameras {
+        None => Rig::default_rig(),
+        Some(p) => {
+            let rig =
+                Rig::from_json_str(&crate::cli::read_json_text(p)?).with_context(|| format!("{}", p.display()))?;
+            if !rig.views.iter().any(|v| v.0 == "front") {
+                bail!("{}: no view named 'front', which reshape-eval photographs the bodies with", p.display());
+            }
+            rig
+        }
+    };
     let progress = indicatif::ProgressBar::new(args.n);
     let (mut cases, mut skipped) = (Vec::new(), Vec::new());
     for i in 0..args.n {
@@ -439,8 +524,10 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
             camera_jitter: args.camera_jitter,
             mask_bias: args.mask_bias,
             mask_offset: args.mask_offset,
+            estimated_camera: args.estimated_camera,
+            known_height: args.known_height,
         };
-        cases.extend(evaluate_photo(&model, &set, args.seed, i, how, &mut skipped)?);
+        cases.extend(evaluate_photo(&model, &set, &rig, args.seed, i, how, &mut skipped)?);
         progress.inc(1);
     }
     progress.finish_and_clear();
@@ -460,6 +547,7 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
             "iou_person_min": min(&|x| x.iou_person),
             "mass_before_error_kg_mean": mean(&|x| x.mass_before_error_kg),
             "mass_before_abs_error_kg_mean": mean(&|x| x.mass_before_error_kg.abs()),
+            "camera_error_m_mean": mean(&|x| x.camera_error_m),
             "background_grey_change_mean": mean(&|x| x.background_grey_change),
             "background_grey_change_max": max(&|x| x.background_grey_change),
             "min_jacobian_det": min(&|x| x.min_jacobian_det),
@@ -470,6 +558,8 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
     let report = serde_json::json!({ "seed": args.seed, "n": args.n, "refined": !args.no_refine,
         "mask_noise": args.mask_noise, "camera_jitter": args.camera_jitter, "mask_bias_px": args.mask_bias,
         "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(), "changes": rows,
+        "cameras": args.cameras.as_ref().map(|p| p.display().to_string()),
+        "estimated_camera": args.estimated_camera, "known_height": args.known_height || args.estimated_camera,
         "skipped_out_of_range": skipped,
         "cases": cases.iter().map(CaseResult::to_json).collect::<Vec<_>>() });
     if args.json {

@@ -63,6 +63,7 @@ fn reshape_writes_the_changed_photo_and_refuses_bad_requests() {
     refused(&run(&["--delta-mass-kg", "200"], &base), "must lie in", &bad);
     refused(&run(&["--delta-mass-kg", "2", "--delta-waist-m", "0.02"], &base), "not both", &bad);
     refused(&run(&[], &base), "nothing to change", &bad);
+    refused(&run(&["--camera-tilt", "5", "--delta-mass-kg", "2"], &base), "the tilt is for estimated cameras", &bad);
     // Without --mask the person is segmented from the photo: the same change results.
     let no_mask = ["reshape", "--photo", s(&photo), "--cameras", s(&cameras)];
     let auto = dir.join("auto.png");
@@ -134,4 +135,100 @@ fn reshape_eval_meets_the_acceptance_numbers_on_held_out_photos() {
         assert!(f("background_grey_change_max") <= 2.0, "{row}");
         assert!(f("min_jacobian_det") > 0.0, "{row}");
     }
+}
+
+/// The front camera's position (m) and how far it looks down (rad) in a camera JSON
+/// object (CONVENTIONS.md).
+fn camera_pose(c: &serde_json::Value) -> ([f64; 3], f64) {
+    let p: Vec<f64> = (0..3).map(|i| c["position"][i].as_f64().expect("position")).collect();
+    let forward_y = c["rotation"][2][1].as_f64().expect("rotation");
+    ([p[0], p[1], p[2]], (-forward_y).asin())
+}
+
+/// An uncalibrated phone photo (docs/rigs/phone-tilted.json: 2.6 m away, f = 1000 px,
+/// 7° down), reshaped without a camera file: the camera is estimated from --focal-px
+/// and --height-m, as `estimate` estimates one, and its tilt searched. One photo tells
+/// the tilt less well than two (docs/commands.md, "Tilted phones"; here 10° is found),
+/// but the camera lands nearer the true one than a level camera does (0.20 against
+/// 0.34 m), the silhouette fits better, and the change lands.
+#[test]
+fn reshape_estimates_the_camera_of_an_uncalibrated_photo() {
+    let dir = scratch("uncalibrated");
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone-tilted.json");
+    let data = dir.join("d");
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        "5",
+        "--cameras",
+        s(&rig),
+        "--views",
+        "front",
+        "--render",
+        "mask,photo",
+        "--out",
+        s(&data),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = data.join("000000");
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
+    };
+    let (truth, cameras) = (read(&d.join("truth.json")), read(&d.join("cameras.json")));
+    let h = format!("{}", truth["measurements"]["height_m"].as_f64().expect("height"));
+    let true_kg = truth["measurements"]["mass_kg"].as_f64().expect("mass");
+    let photo = d.join("photo_front.png");
+    let (truth_at, true_tilt) = camera_pose(&cameras["views"]["front"]);
+    let reshape = |tilt: &str| {
+        let out = dir.join(format!("heavier_{tilt}.png"));
+        let o = bodyshape(&[
+            "reshape",
+            "--photo",
+            s(&photo),
+            "--focal-px",
+            "1000",
+            "--height-m",
+            &h,
+            "--camera-tilt",
+            tilt,
+            "--delta-mass-kg",
+            "10",
+            "--json",
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(image::image_dimensions(&out).expect("png"), (720, 1280));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(r["fit"]["camera_estimated"], true, "{r}");
+        let (at, tilt) = camera_pose(&r["fit"]["camera"]);
+        let off = (0..3).map(|i| (at[i] - truth_at[i]).powi(2)).sum::<f64>().sqrt();
+        (r, off, tilt)
+    };
+    let ((r, off, tilt), (level, level_off, level_tilt)) = (reshape("auto"), reshape("0"));
+    let warnings = r["warnings"].to_string();
+    assert!(warnings.contains("cameras estimated from --focal-px 1000"), "{warnings}");
+    assert!(warnings.contains("tilt was searched"), "{warnings}");
+    assert_eq!(level_tilt, 0.0);
+    assert!(
+        (tilt - true_tilt).abs() < true_tilt.abs() && off < level_off,
+        "searched: {:.1}° down, {off:.3} m off; level: {level_off:.3} m off; truth {:.1}°",
+        tilt.to_degrees(),
+        true_tilt.to_degrees()
+    );
+    let iou = |r: &serde_json::Value| r["fit"]["silhouette_iou"].as_f64().expect("iou");
+    assert!(iou(&r) > iou(&level) && iou(&r) > 0.97, "IoU {} against {} level", iou(&r), iou(&level));
+    let mass = |k: &str| r[k]["mass_kg"].as_f64().expect("mass");
+    assert!((mass("after") - mass("before") - 10.0).abs() < 0.06, "{r}");
+    assert!((mass("before") - true_kg).abs() / true_kg < 0.05, "{} kg against {true_kg} kg", mass("before"));
+
+    // Without the height the camera cannot be placed; a view an estimated camera does
+    // not know is named.
+    let bad = dir.join("bad.png");
+    let base = ["reshape", "--photo", s(&photo), "--focal-px", "1000", "--delta-mass-kg", "5", "--out", s(&bad)];
+    refused(&bodyshape(&base), "--focal-px needs --height-m", &bad);
+    refused(&bodyshape(&[&base[..], &["--height-m", &h, "--view", "back"]].concat()), "front and side only", &bad);
+    let _ = std::fs::remove_dir_all(&dir);
 }
