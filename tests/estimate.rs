@@ -987,4 +987,15 @@ fn phone_picture_jpeg_with_exif_focal_length() {
     // (measured 5.8% here; 1.1% from the exact mask with the true camera).
     let dv = (r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0).abs();
     assert!(dv < 0.08, "volume off by {:.1}% ({})", dv * 100.0, dir.display());
+    // `reshape` reads the same focal length from the photo's EXIF.
+    let reshaped = dir.join("heavier.png");
+    let reshape = ["reshape", "--photo", s(&phone), "--delta-mass-kg", "5", "--json", "--out", s(&reshaped)];
+    assert_bad_input(&bodyshape(&reshape), &["phone.jpg", "EXIF", "--height-m"], &reshaped);
+    let o = bodyshape(&[&reshape[..], &["--height-m", &h]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(r["fit"]["camera_estimated"], true, "{r}");
+    let fx = r["fit"]["camera"]["fx"].as_f64().expect("fx");
+    assert!((fx - 1100.0).abs() < 15.0, "reshape: focal {fx} px from EXIF");
+    assert_eq!(image::image_dimensions(&reshaped).expect("png"), (600, 1000));
 }
