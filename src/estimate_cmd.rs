@@ -185,7 +185,11 @@ fn pick_regressor<'a>(
                 trained.push(views);
             }
         }
-        let hint = if names.iter().any(|n| n == "front") { "" } else { "; give the front view too (--front)" };
+        let hint = if names.iter().any(|n| n == "front") {
+            ""
+        } else {
+            "; a front view is needed (estimate --front; reshape --view front)"
+        };
         format!(
             "the regressor file has no regressor for the {} view{} (it reads {}){hint}",
             names.join("+"),

@@ -28,8 +28,24 @@ pub struct WarpOptions {
     pub cell_px: u32,
     /// Membrane weight λ relative to one vertex constraint.
     pub smoothness: f64,
-    /// Nodes farther than this from both bodies' silhouettes are fixed (px).
+    /// Nodes farther than this from both bodies' silhouettes are fixed (px); at least
+    /// [`MARGIN_PER_PX_MOVED`] times the largest displacement ([`fixed_margin_px`]).
     pub margin_px: f64,
+}
+
+/// How many pixels of free membrane a pixel of the person's outline moved needs
+/// around the silhouettes. The membrane takes a displacement d at the outline down to
+/// 0 at the fixed nodes over the margin m, so it compresses (or stretches) the
+/// background there by d / m: det J ≈ 1 − d / m, 0.5 at twice the displacement. With
+/// a fixed margin of 24 px a head moved up 57 px (+5 cm in a 12-megapixel photo)
+/// folded over and could not be warped, and a 1080 × 1920 photo's warp (22 px) was
+/// stiffened until it missed the outline by 3 px.
+pub const MARGIN_PER_PX_MOVED: f64 = 2.0;
+
+/// The margin (px) beyond which nodes are fixed: `margin_px`, or
+/// [`MARGIN_PER_PX_MOVED`] times the largest of the `moves` (px) where that is more.
+pub fn fixed_margin_px(margin_px: f64, moves: impl Iterator<Item = f64>) -> f64 {
+    moves.fold(margin_px, |m, d| m.max(MARGIN_PER_PX_MOVED * d))
 }
 
 impl Default for WarpOptions {
@@ -282,7 +298,8 @@ pub fn displacement_field(old: &Mesh, new: &Mesh, camera: &Camera, options: &War
     };
     // Fixed: beyond the margin, less thin strips and specks (a morphological opening
     // of the fixed set): a membrane pinned along a thin line between limbs folds.
-    let far: Vec<bool> = (0..nx * ny).map(|k| node_distance(k % nx, k / nx) > options.margin_px).collect();
+    let margin = fixed_margin_px(options.margin_px, constraints.iter().map(|(_, d)| d.norm()));
+    let far: Vec<bool> = (0..nx * ny).map(|k| node_distance(k % nx, k / nx) > margin).collect();
     let fixed = opened(&far, nx, ny, OPENING_NODES);
     let mut unknown = vec![usize::MAX; nx * ny];
     let mut count = 0;

@@ -90,3 +90,31 @@ fn warped_photo_follows_the_changed_body_and_keeps_the_background() {
         }
     }
 }
+
+/// A 12-megapixel phone photo (3024 × 4032 px, f = 3200 px, 2.8 m away): +5 cm moves
+/// the head up ~57 px, more than twice the default 24 px margin of free membrane, which
+/// folded over; the margin grows with the displacement, so the warp neither folds nor
+/// is stiffened off the outline.
+#[test]
+fn a_large_move_in_a_large_photo_warps_without_folding() {
+    let m = model();
+    let rig = bodyshape_synth::Rig::from_json_str(
+        r#"{ "views": { "front": { "width": 3024, "height": 4032, "fx": 3200, "fy": 3200, "cx": 1512, "cy": 2016,
+             "position": [0.0, 1.3, 2.8], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]] } } }"#,
+    )
+    .expect("rig");
+    let camera = rig.views[0].1.clone();
+    let params = sample::draw(m, &SamplerConfig::default(), 4242, 0);
+    let beta = params.beta.clone().expect("β");
+    let body = sample::body(m, &params).mesh;
+    let e = edit_shape(m, &beta, Change { height_m: Some(0.05), ..Default::default() }, 0.985).expect("edit");
+    let changed = body_in_photo(m, &body, &beta, &e.beta, &params.pose, 0.0);
+    let options = WarpOptions::default();
+    let field = displacement_field(&body, &changed, &camera, &options).expect("warp");
+    assert!(field.min_jacobian > 0.0, "det J {}", field.min_jacobian);
+    assert_eq!(field.smoothness, options.smoothness, "stiffened");
+    assert!(field.residual_rms_px < 1.0, "misses the outline by {} px", field.residual_rms_px);
+    let (mask, direct) = (rasterise_mask(&body, &camera), rasterise_mask(&changed, &camera));
+    let after = iou(&field.apply_mask(&mask).expect("size"), &direct);
+    assert!(after >= 0.98 && after > iou(&mask, &direct), "IoU {after:.3} warped");
+}
