@@ -692,28 +692,7 @@ fn estimate_uncalibrated_photos(
     views: &[&str],
 ) -> (serde_json::Value, serde_json::Value, String) {
     let dir = scratch(name);
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs").join(rig);
-    let data = dir.join("d");
-    let rendered = views.join(",");
-    let o = bodyshape(&[
-        "synth",
-        "--n",
-        "1",
-        "--seed",
-        seed,
-        "--cameras",
-        s(&rig),
-        "--render",
-        "mask,photo",
-        "--views",
-        &rendered,
-        "--out",
-        s(&data),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let d = data.join("000000");
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("truth.json")).expect("truth")).expect("json");
+    let (d, truth) = common::synth_on_rig(&dir, rig, seed, views);
     let h = format!("{}", truth["measurements"]["height_m"].as_f64().expect("height"));
     let out = dir.join("est");
     let photos: Vec<(String, PathBuf)> =

@@ -154,29 +154,8 @@ fn camera_pose(c: &serde_json::Value) -> ([f64; 3], f64) {
 #[test]
 fn reshape_estimates_the_camera_of_an_uncalibrated_photo() {
     let dir = scratch("uncalibrated");
-    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs/phone-tilted.json");
-    let data = dir.join("d");
-    let o = bodyshape(&[
-        "synth",
-        "--n",
-        "1",
-        "--seed",
-        "5",
-        "--cameras",
-        s(&rig),
-        "--views",
-        "front",
-        "--render",
-        "mask,photo",
-        "--out",
-        s(&data),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let d = data.join("000000");
-    let read = |p: &Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
-    };
-    let (truth, cameras) = (read(&d.join("truth.json")), read(&d.join("cameras.json")));
+    let (d, truth) = common::synth_on_rig(&dir, "phone-tilted.json", "5", &["front"]);
+    let cameras = common::read_json(&d.join("cameras.json"));
     let h = format!("{}", truth["measurements"]["height_m"].as_f64().expect("height"));
     let true_kg = truth["measurements"]["mass_kg"].as_f64().expect("mass");
     let photo = d.join("photo_front.png");

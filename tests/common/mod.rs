@@ -79,3 +79,37 @@ pub fn assert_bad_input(o: &Output, needles: &[&str], out: Option<&Path>) {
         assert!(!out.exists(), "partial output {} left behind", out.display());
     }
 }
+
+/// The JSON file at `path`.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// One synthetic photo set (`synth --n 1 --render mask,photo`) of `seed` seen by the
+/// camera file `docs/rigs/<rig>` in `views`, written under `dir/d`: its folder and
+/// its truth.json.
+pub fn synth_on_rig(dir: &Path, rig: &str, seed: &str, views: &[&str]) -> (PathBuf, serde_json::Value) {
+    let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/rigs").join(rig);
+    let (data, rendered) = (dir.join("d"), views.join(","));
+    let (rig, out) = (rig.to_str().expect("utf8 path"), data.to_str().expect("utf8 path"));
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "1",
+        "--seed",
+        seed,
+        "--cameras",
+        rig,
+        "--render",
+        "mask,photo",
+        "--views",
+        &rendered,
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d = data.join("000000");
+    let truth = read_json(&d.join("truth.json"));
+    (d, truth)
+}
