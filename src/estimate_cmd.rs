@@ -830,20 +830,29 @@ pub fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f
 const TILT_STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
 const TILT_MAX: f64 = 20.0 * std::f64::consts::PI / 180.0;
 const TILT_SEARCH_BODY_PX: u32 = 400;
+/// How many steps past the best tilt, away from level, [`searched_tilt`] tries
+/// before it keeps it. A rough fit can fail at one tilt (an arm held forward, seen
+/// from the side, put in the wrong place) and score worse than the tilts either side
+/// of it: on a 15°-down pair the rough fits read 3640 level, 1800 at 5°, 1928 at 10°,
+/// and with one step the search kept 5.9° (IoU 0.90, volume +3.8%); 15° fits it at
+/// IoU 0.99, volume −0.3%.
+const TILT_CONFIRM_STEPS: usize = 2;
 
 /// The tilt (rad) in `[−TILT_MAX, TILT_MAX]` that maximises `score` (higher is
 /// better; `−∞` where no fit could be made), and every (tilt, score) tried
 /// ([`searched_angle`] in steps of [`TILT_STEP`]).
 fn searched_tilt(score: impl FnMut(f64) -> f64) -> (f64, Vec<(f64, f64)>) {
-    searched_angle(TILT_STEP, TILT_MAX, score)
+    searched_angle(TILT_STEP, TILT_MAX, TILT_CONFIRM_STEPS, score)
 }
 
 /// The angle (rad) in `[−max, max]` that maximises `score` (higher is better, `−∞`
 /// where it cannot be scored), and every (angle, score) tried: 0 and `step` (and
 /// `−step`, where `step` scores no better), then steps outward while the best lies
-/// at an end, then two vertices of the parabola through the best and its nearest
-/// tried neighbours on either side, each tried and the best kept.
-fn searched_angle(step: f64, max: f64, mut score: impl FnMut(f64) -> f64) -> (f64, Vec<(f64, f64)>) {
+/// at an end, or while fewer than `beyond` steps past the best on its side away
+/// from 0 (down, for the best at 0) have been tried, then two vertices of the
+/// parabola through the best and its nearest tried neighbours on either side, each
+/// tried and the best kept.
+fn searched_angle(step: f64, max: f64, beyond: usize, mut score: impl FnMut(f64) -> f64) -> (f64, Vec<(f64, f64)>) {
     let mut tried: Vec<(f64, f64)> = Vec::new();
     let mut try_at = |t: f64, tried: &mut Vec<(f64, f64)>| {
         if tried.iter().all(|x| (x.0 - t).abs() > 1e-6) {
@@ -863,10 +872,20 @@ fn searched_angle(step: f64, max: f64, mut score: impl FnMut(f64) -> f64) -> (f6
     let best = |tried: &[(f64, f64)]| (0..tried.len()).max_by(|&a, &b| tried[a].1.total_cmp(&tried[b].1)).unwrap_or(0);
     loop {
         let (b, n) = (best(&tried), tried.len());
+        let at = tried[b].0;
+        let away = if at < 0.0 { -1.0 } else { 1.0 };
+        // The first of the `beyond` steps past the best, away from 0, not yet tried
+        // (within the bound).
+        let unconfirmed = (1..=beyond)
+            .map(|k| at + away * step * k as f64)
+            .filter(|t| t.abs() <= max + 1e-9)
+            .find(|t| tried.iter().all(|x| (x.0 - t).abs() > 1e-6));
         let next = if b + 1 == n {
-            tried[b].0 + step
+            at + step
         } else if b == 0 {
-            tried[b].0 - step
+            at - step
+        } else if let Some(t) = unconfirmed {
+            t
         } else {
             break;
         };
@@ -1056,7 +1075,7 @@ impl TiltSearch<'_> {
                 fitted.push((d, iou, e, placed));
                 -e
             };
-            let (d, _) = searched_angle(TILT_VIEW_STEP, TILT_VIEW_MAX, score);
+            let (d, _) = searched_angle(TILT_VIEW_STEP, TILT_VIEW_MAX, 1, score);
             if let Some((_, iou, e, views)) = fitted.into_iter().find(|x| x.0 == d) {
                 found.tilts[k] += d;
                 found.views = views;
@@ -1082,6 +1101,29 @@ const PLACEMENT_ROUNDS: usize = 2;
 /// other side of the body too: fits read from the correct side score 0.96–0.99 on
 /// eight phone-rig photo pairs, the one read from the wrong side 0.81.
 const SIDE_RECHECK_IOU: f64 = 0.9;
+
+/// Whether the "side" view's camera stands at +x (sees the body's left side); None
+/// without a side view.
+fn side_camera_at_plus_x(views: &[View]) -> Option<bool> {
+    views.iter().find(|v| v.name == "side").map(|v| v.camera.position.x > 0.0)
+}
+
+/// The tilt search fits a poorly fitting side picture from both sides at each tilt
+/// and keeps the better ([`TiltSearch::run`]), which can undo the reading
+/// [`choose_side_reading`] made with level cameras: where the side camera moved
+/// (`before`, `after`: [`side_camera_at_plus_x`]), the level reading's warning is
+/// replaced by one that says where the camera ended.
+fn side_reading_after_search(before: Option<bool>, after: Option<bool>, warnings: &mut Vec<String>) {
+    let (Some(was), Some(now)) = (before, after) else { return };
+    if was == now {
+        return;
+    }
+    warnings.retain(|w| !w.starts_with("the side picture shows the body's"));
+    let (seen, level, sign) = if now { ("left", "right", "+") } else { ("right", "left", "−") };
+    warnings.push(format!(
+        "the side picture was read from the body's {seen} side at the searched tilt (with level cameras the regressor's start read it from the {level}): its camera was taken at {sign}x"
+    ));
+}
 
 /// The fitted body's height (m) standing in the measurement pose: its standard
 /// mesh's vertical extent.
@@ -1559,7 +1601,9 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         })
     };
     if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_cameras && !args.no_refine, args.height_m) {
+        let before = side_camera_at_plus_x(&views);
         warnings.extend(searched_tilts(&model, &set, h, &options, args.max_body_px, &mut views));
+        side_reading_after_search(before, side_camera_at_plus_x(&views), &mut warnings);
     }
     // Cameras estimated each from its own silhouette are placed again from the body
     // both views fitted, so that they agree, and the body is fitted once more.
@@ -1591,7 +1635,9 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
         if let Ok((other_fit, other_moved)) = fit_placed(&mut other)
             && worst(&other_fit) > worst(&fitted) + OTHER_SIDE_MARGIN
         {
-            warnings.retain(|w| !w.starts_with("the side picture shows the body's"));
+            warnings.retain(|w| {
+                !w.starts_with("the side picture shows the body's") && !w.starts_with("the side picture was read from")
+            });
             warnings.push(format!(
                     "the side picture was fitted from both sides of the body (the fit read {:.2} from one, {:.2} from the other): its camera was taken at {}x",
                     worst(&fitted),
@@ -1817,15 +1863,47 @@ mod tests {
                 assert!(tried.len() <= 8, "{} tries", tried.len());
             }
         }
+        // A rough fit that failed at one tilt (10°) hides a better one past it (15°,
+        // the session-36 eye-level pair's energies): the search steps on past the
+        // best and finds it.
+        let energy = |t: f64| match t.to_degrees().round() as i64 {
+            0 => 3640.0,
+            5 => 1800.0,
+            10 => 1928.0,
+            d => 142.0 + 60.0 * (t.to_degrees() - 15.0).powi(2) + if d > 20 { 1e4 } else { 0.0 },
+        };
+        let (found, _) = searched_tilt(|t| -energy(t));
+        assert!((found.to_degrees() - 15.0).abs() < 0.5, "{:.2}°", found.to_degrees());
         // A tilt no camera can take scores −∞: never chosen.
         let (found, _) = searched_tilt(|t| if t < 0.0 { f64::NEG_INFINITY } else { -t });
         assert_eq!(found, 0.0);
         // A view's own tilt, searched about the shared one: within its bound, or at it.
         let (step, max) = (TILT_VIEW_STEP, TILT_VIEW_MAX);
-        let (found, _) = searched_angle(step, max, |d| -(d + 5f64.to_radians()).powi(2));
+        let (found, _) = searched_angle(step, max, 1, |d| -(d + 5f64.to_radians()).powi(2));
         assert!((found.to_degrees() + 5.0).abs() < 0.05, "{:.2}°", found.to_degrees());
-        let (found, _) = searched_angle(step, max, |d| -(d - 20f64.to_radians()).powi(2));
+        let (found, _) = searched_angle(step, max, 1, |d| -(d - 20f64.to_radians()).powi(2));
         assert!((found - max).abs() < 1e-9, "{:.2}°", found.to_degrees());
+    }
+
+    #[test]
+    fn a_side_reading_the_tilt_search_undid_is_reported_as_it_ended() {
+        let level = "the side picture shows the body's right side, not the left one the uncalibrated rig assumes (…): its camera was taken at −x";
+        let mut warnings = vec!["cameras estimated …".to_string(), level.to_string()];
+        side_reading_after_search(Some(false), Some(false), &mut warnings);
+        assert_eq!(warnings.len(), 2, "kept where the search kept the side");
+        side_reading_after_search(Some(false), Some(true), &mut warnings);
+        assert_eq!(warnings.len(), 2);
+        assert!(!warnings.iter().any(|w| w == level), "{warnings:?}");
+        assert!(
+            warnings[1].contains("left side at the searched tilt") && warnings[1].ends_with("+x"),
+            "{}",
+            warnings[1]
+        );
+        let mut warnings = Vec::new();
+        side_reading_after_search(Some(true), Some(false), &mut warnings);
+        assert!(warnings[0].contains("right side") && warnings[0].ends_with("−x"), "{}", warnings[0]);
+        side_reading_after_search(None, Some(true), &mut warnings);
+        assert_eq!(warnings.len(), 1);
     }
 
     #[test]
