@@ -689,7 +689,7 @@ pub fn pictures_rig(
                 "cameras estimated from --focal-px {f} and --height-m {h}: the principal point at the image centre, {}, placed so the person spans their height",
                 tilt_said(tilt)
             ));
-            (estimated_rig(f, h, start_tilt, inputs)?, true)
+            (estimated_rig(f, h, start_tilt, matches!(tilt, CameraTilt::Auto), inputs)?, true)
         }
         (None, None) => {
             let exif = std::fs::read(exif_picture)
@@ -703,7 +703,7 @@ pub fn pictures_rig(
                         exif_picture.display(),
                         tilt_said(tilt)
                     ));
-                    (estimated_rig(f, h, start_tilt, inputs)?, true)
+                    (estimated_rig(f, h, start_tilt, matches!(tilt, CameraTilt::Auto), inputs)?, true)
                 }
                 (Some(f), None) => bail!(
                     "{} has no camera file but its EXIF gives a focal length of {f:.0} px: give --height-m to fix the scale (one picture cannot tell a small person near the camera from a tall one far away), or --cameras",
@@ -727,8 +727,16 @@ pub fn pictures_rig(
 /// Cameras for uncalibrated pictures of a person `height_m` tall: focal length
 /// `focal_px`, principal point at the image centre, looking as the default rig's
 /// view of the same name looks, tilted down by `tilt` (rad; 0: level), placed by
-/// [`camera_placed_by_mask`] from each picture's silhouette.
-fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path, Option<&Path>)]) -> Result<Rig> {
+/// [`camera_placed_by_mask`] from each picture's silhouette. `searched`: the tilt is
+/// to be searched (`--camera-tilt auto`), and a picture that cannot be placed at
+/// `tilt` is placed at the first step of [`TILT_STEP`] further down that it can be.
+fn estimated_rig(
+    focal_px: f64,
+    height_m: f64,
+    tilt: f64,
+    searched: bool,
+    inputs: &[(&str, &Path, Option<&Path>)],
+) -> Result<Rig> {
     let mut views = Vec::new();
     for (name, path, plate) in inputs {
         // As shown: a portrait phone photo stored landscape is turned by its EXIF.
@@ -744,8 +752,18 @@ fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, inputs: &[(&str, &Path
             Some(plate) => mask_from_photo(path, plate, name, &level)?.0,
             None => read_mask_or_segment(path, name, &level, None)?.0,
         };
-        let camera = camera_placed_by_mask(&level, &mask, height_m, tilt)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut placed = camera_placed_by_mask(&level, &mask, height_m, tilt);
+        if searched {
+            // A steep picture (a phone held high and near, tilted 20° or more) cannot
+            // be placed level: the feet lie too high for a camera above the floor.
+            // The search places every candidate again; it needs a start.
+            let mut next = tilt;
+            while placed.is_err() && next + TILT_STEP <= TILT_MAX + 1e-9 {
+                next += TILT_STEP;
+                placed = placed.or_else(|e| camera_placed_by_mask(&level, &mask, height_m, next).map_err(|_| e));
+            }
+        }
+        let camera = placed.map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         views.push((name.to_string(), camera));
     }
     Ok(Rig { views })
@@ -828,7 +846,7 @@ pub fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f
 /// [`searched_tilt`]'s first step, its bound and the resolution its fits run at
 /// ([`fit_views`]'s `max_body_px`).
 const TILT_STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
-const TILT_MAX: f64 = 20.0 * std::f64::consts::PI / 180.0;
+const TILT_MAX: f64 = 30.0 * std::f64::consts::PI / 180.0;
 const TILT_SEARCH_BODY_PX: u32 = 400;
 /// How many steps past the best tilt, away from level, [`searched_tilt`] tries
 /// before it keeps it. A rough fit can fail at one tilt (an arm held forward, seen
@@ -880,7 +898,11 @@ fn searched_angle(step: f64, max: f64, beyond: usize, mut score: impl FnMut(f64)
             .map(|k| at + away * step * k as f64)
             .filter(|t| t.abs() <= max + 1e-9)
             .find(|t| tried.iter().all(|x| (x.0 - t).abs() > 1e-6));
-        let next = if b + 1 == n {
+        let next = if !tried[b].1.is_finite() {
+            // Nothing could be scored yet (a steep picture no camera can see level):
+            // further down.
+            tried[n - 1].0 + step
+        } else if b + 1 == n {
             at + step
         } else if b == 0 {
             at - step
@@ -889,7 +911,7 @@ fn searched_angle(step: f64, max: f64, beyond: usize, mut score: impl FnMut(f64)
         } else {
             break;
         };
-        if next.abs() > max + 1e-9 || !tried[b].1.is_finite() {
+        if next.abs() > max + 1e-9 {
             break;
         }
         try_at(next, &mut tried);
@@ -930,12 +952,16 @@ pub fn searched_tilts(
     let tilts: Vec<String> =
         found.views.iter().zip(&found.tilts).map(|(v, t)| format!("{} {:.1}°", v.name, t.to_degrees())).collect();
     *views = found.views;
+    let level = if found.level_iou.is_finite() {
+        format!("{:.3} level", found.level_iou)
+    } else {
+        "none level: a level camera could not be placed".to_string()
+    };
     Some(format!(
-        "the estimated cameras' tilt was searched ({} rough fits): {} down fitted best (IoU {:.3} there at reduced resolution, {:.3} level; --camera-tilt fixes one tilt for every view)",
+        "the estimated cameras' tilt was searched ({} rough fits): {} down fitted best (IoU {:.3} there at reduced resolution, {level}; --camera-tilt fixes one tilt for every view)",
         found.fits,
         tilts.join(", "),
         found.iou,
-        found.level_iou
     ))
 }
 

@@ -29,6 +29,19 @@ fn bad_input_table_matches_the_readme() {
         if ellipse(i, j, 170.0, 500.0, 70.0, 380.0) || ellipse(i, j, 430.0, 500.0, 70.0, 380.0) { 255 } else { 0 }
     });
     mask(&dir.join("cut.png"), |i, j| if ellipse(i, j, 300.0, 700.0, 80.0, 400.0) { 255 } else { 0 });
+    // A photo (no plate) of a person whose arm runs out of the picture on the left.
+    image::RgbImage::from_fn(600, 1000, |i, j| {
+        let (x, y) = (f64::from(i), f64::from(j));
+        let arm = (480..500).contains(&j) && i < 300;
+        let c = if ellipse(i, j, 300.0, 500.0, 80.0, 400.0) || arm {
+            [200.0 - 0.1 * (y - 100.0) + 0.05 * x, 180.0, 120.0]
+        } else {
+            [60.0 + 0.1 * y, 140.0, 90.0 + 0.05 * y]
+        };
+        image::Rgb(c.map(|v| v as u8))
+    })
+    .save(dir.join("cut_photo.png"))
+    .expect("png");
     image::GrayImage::new(300, 500).save(dir.join("small.png")).expect("png");
     std::fs::write(dir.join("junk.png"), b"not an image").expect("write");
     std::fs::write(dir.join("zero.png"), b"").expect("write");
@@ -83,6 +96,10 @@ fn bad_input_table_matches_the_readme() {
         (
             "body cut off at the border",
             vec!["estimate".into(), "--front".into(), p("cut.png"), "--out".into(), out.clone()],
+        ),
+        (
+            "photo of a person cut off at the border",
+            vec!["estimate".into(), "--front".into(), p("cut_photo.png"), "--out".into(), out.clone()],
         ),
         (
             "malformed camera JSON",

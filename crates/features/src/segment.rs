@@ -9,7 +9,7 @@
 //! blur), which grows the outline and so the volume. The result then goes through
 //! [`crate::contour::body_mask`]'s checks.
 
-use crate::contour::MaskError;
+use crate::contour::{BODY_FRACTION_MIN, MaskError};
 
 /// Colour difference (grey levels, largest over R, G, B) above which a pixel is
 /// the person.
@@ -207,19 +207,109 @@ pub fn segment_person(
     // The flood comparing neighbours only, and the one also kept off blurred
     // outlines: the second reaches a subset of the first's background, so its person
     // is as large or larger; clearly larger, the first leaked into the person.
-    let person = |steep: Option<&[bool]>| {
-        let mut reached = flood_smooth(photo, &seeds, w, h, limit, steep);
+    let person = |seeds: &[bool], steep: Option<&[bool]>| {
+        let mut reached = flood_smooth(photo, seeds, w, h, limit, steep);
         peel_blurred_rim(&mut reached, photo, w, h);
         reached.iter_mut().for_each(|r| *r = !*r);
         largest_region_filled(&reached, w, h)
     };
     // The two floods are independent: one per core.
-    let (plain, guarded) =
-        rayon::join(|| person(None), || person(Some(&steeper_than(photo, w, h, RAMP_FACTOR * limit))));
+    let (plain, (guarded, steep)) = rayon::join(
+        || person(&seeds, None),
+        || {
+            let steep = steeper_than(photo, w, h, RAMP_FACTOR * limit);
+            (person(&seeds, Some(&steep)), steep)
+        },
+    );
     let area = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64;
-    let person = if area(&guarded) > LEAK_AREA_RATIO * area(&plain) { guarded } else { plain };
-    Ok(person.iter().map(|&l| if l { 255 } else { 0 }).collect())
+    let leaked = area(&guarded) > LEAK_AREA_RATIO * area(&plain);
+    let found = if leaked { guarded } else { plain };
+    // The person again with the seeds' small regions along the border left out
+    // (`cut_off_parts`): found larger and reaching the border, it was cut off.
+    if let Some(kept) = seeds_without_cut_off_parts(photo, &seeds, &steep, w, h, limit) {
+        let again = person(&kept, leaked.then_some(&steep[..]));
+        let shared = again.iter().zip(&found).filter(|(a, b)| **a && **b).count() as f64;
+        let touches = (0..w * h).any(|k| again[k] && on_border(k, w, h));
+        // The person first found within it, or flooded away altogether (too small
+        // for a body).
+        let within = shared >= 0.9 * area(&found) || area(&found) < BODY_FRACTION_MIN * (w * h) as f64;
+        if touches && within && area(&again) > CUT_OFF_AREA_RATIO * area(&found) {
+            return Err(MaskError::TouchesBorder);
+        }
+    }
+    Ok(found.iter().map(|&l| if l { 255 } else { 0 }).collect())
 }
+
+/// The seeds (`[H·W]`) of [`segment_person`]'s flood without the parts of a person
+/// the image border cuts off (a hand, the feet, the head), or None where there is
+/// no such part. Such a part lies in the seeds, and the flood then spreads from it
+/// into the person: on a synthetic photo with one hand across the side border the
+/// person found was the head alone (and the fit, refused at IoU 0.73, said the pose
+/// was wrong). Within the seeds it is a region of its own, its outline a step the
+/// flood does not cross (4-connected across steps of at most `limit` into pixels
+/// not in `steep`, as the guarded flood), small (under [`CUT_OFF_SEED_REGION`] × the
+/// image's shorter side × [`BORDER_PX`] pixels) and on the image's outermost ring.
+/// The steep pixels are left out of the seeds too (an outline's). A small, sharp-edged background region across the border (a poster's corner) is
+/// one too: left out of the seeds it stays apart from the person, which the caller
+/// checks.
+fn seeds_without_cut_off_parts(
+    photo: &[u8],
+    seeds: &[bool],
+    steep: &[bool],
+    w: usize,
+    h: usize,
+    limit: f64,
+) -> Option<Vec<bool>> {
+    let small = CUT_OFF_SEED_REGION * w.min(h) as f64 * BORDER_PX as f64;
+    let joins = |a: usize, b: usize| {
+        !steep[b] && (0..3).all(|c| f64::from(photo[3 * a + c].abs_diff(photo[3 * b + c])) <= limit)
+    };
+    // A steep pixel seeds the flood into its smooth neighbours: along a part's
+    // outline it would flood the part again.
+    let mut kept: Vec<bool> = seeds.iter().zip(steep).map(|(s, t)| *s && !*t).collect();
+    let mut seen = vec![false; w * h];
+    let mut any = false;
+    let mut region = Vec::new();
+    for start in 0..w * h {
+        if !seeds[start] || seen[start] || steep[start] {
+            continue;
+        }
+        region.clear();
+        region.push(start);
+        seen[start] = true;
+        let mut next = 0;
+        while next < region.len() {
+            let k = region[next];
+            next += 1;
+            for n in neighbours(k, w, h) {
+                if seeds[n] && !seen[n] && joins(k, n) {
+                    seen[n] = true;
+                    region.push(n);
+                }
+            }
+        }
+        if (region.len() as f64) < small && region.iter().any(|&k| on_border(k, w, h)) {
+            any = true;
+            region.iter().for_each(|&k| kept[k] = false);
+        }
+    }
+    any.then_some(kept)
+}
+
+/// Whether pixel `k` of a `w × h` image lies on its outermost ring.
+#[inline]
+fn on_border(k: usize, w: usize, h: usize) -> bool {
+    let (i, j) = (k % w, k / w);
+    i == 0 || j == 0 || i + 1 == w || j + 1 == h
+}
+
+/// [`seeds_without_cut_off_parts`]' bound on a part of the person across the
+/// border: a region of the seeds under this fraction of the image's shorter side
+/// wide (the seeds' band [`BORDER_PX`] deep); and how much larger than the person
+/// first found [`segment_person`] must find it without such regions as seeds, and
+/// reaching the border, to call it cut off.
+const CUT_OFF_SEED_REGION: f64 = 0.25;
+const CUT_OFF_AREA_RATIO: f64 = 1.1;
 
 /// The person the flood kept off blurred outlines finds replaces the plain flood's
 /// where it is larger by this factor: the plain flood leaked into the person. On 144
@@ -616,5 +706,42 @@ mod tests {
         let mask = segment_person(&photo, w, h, None).expect("sizes");
         let iou = iou_with_region(&mask, w, person);
         assert!(iou > 0.97, "IoU {iou}");
+    }
+
+    #[test]
+    fn a_person_cut_off_by_the_border_is_refused_not_flooded() {
+        // The smooth-background ellipse person of the test above with an arm held
+        // out to the left, shaded smoothly like the body; the arm starts at column
+        // `reach`, short of the border or at it. A poster (a sharp-edged square)
+        // crosses the top border away from the person.
+        let (w, h) = (160u32, 240u32);
+        let person = |reach: u32| {
+            move |i: u32, j: u32| {
+                let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
+                x * x + y * y < 1.0 || ((100..110).contains(&j) && i >= reach && i < 80)
+            }
+        };
+        let photo = |reach: u32| -> Vec<u8> {
+            let mut n = noise(11, 4);
+            (0..w * h)
+                .flat_map(|k| {
+                    let (i, j) = (k % w, k / w);
+                    let (x, y) = (f64::from(i), f64::from(j));
+                    let c = if person(reach)(i, j) {
+                        [200.0 - 0.3 * (y - 40.0) + 0.1 * x, 180.0, 120.0]
+                    } else if (100..130).contains(&i) && j < 20 {
+                        [30.0, 40.0, 200.0]
+                    } else {
+                        [60.0 + 0.4 * y, 140.0, 90.0 + 0.2 * y]
+                    };
+                    c.map(|v| (v + f64::from(n())).clamp(0.0, 255.0) as u8)
+                })
+                .collect()
+        };
+        let mask = segment_person(&photo(20), w, h, None).expect("a person inside the picture");
+        let iou = iou_with_region(&mask, w, person(20));
+        assert!(iou > 0.97, "IoU {iou}");
+        let found = segment_person(&photo(0), w, h, None).map(|m| m.iter().filter(|&&x| x > 0).count());
+        assert!(matches!(found, Err(MaskError::TouchesBorder)), "{found:?} px");
     }
 }
