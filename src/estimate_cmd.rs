@@ -1900,6 +1900,11 @@ mod tests {
         };
         let (found, _) = searched_tilt(|t| -energy(t));
         assert!((found.to_degrees() - 15.0).abs() < 0.5, "{:.2}°", found.to_degrees());
+        // A steep picture no camera can see level or at 5° or 10° (−∞ there): the
+        // search steps down until one can, then finds the best past it.
+        let steep = |t: f64| if t < 12f64.to_radians() { f64::NEG_INFINITY } else { -(t - 22f64.to_radians()).powi(2) };
+        let (found, _) = searched_tilt(steep);
+        assert!((found.to_degrees() - 22.0).abs() < 0.05, "{:.2}°", found.to_degrees());
         // A tilt no camera can take scores −∞: never chosen.
         let (found, _) = searched_tilt(|t| if t < 0.0 { f64::NEG_INFINITY } else { -t });
         assert_eq!(found, 0.0);
