@@ -8,6 +8,7 @@
 
 use crate::camera::{Camera, Projected};
 use bodyshape_geometry::Mesh;
+use rayon::prelude::*;
 
 /// Sentinel triangle id of a pixel no triangle covers.
 pub const NO_TRIANGLE: u32 = u32::MAX;
@@ -76,7 +77,8 @@ fn rasterise_with(mesh: &Mesh, camera: &Camera, cull_back_faces: bool) -> Frame 
         triangle: vec![NO_TRIANGLE; w * h],
         depth: vec![f32::INFINITY; w * h],
     };
-    for_each_covered_pixel(mesh, camera, cull_back_faces, |k, t, z| {
+    let projected = projected_vertices(mesh, camera);
+    for_each_covered_pixel(mesh, camera, &projected, 0..mesh.triangles.len(), cull_back_faces, |k, t, z| {
         if z < frame.depth[k] {
             frame.depth[k] = z;
             frame.triangle[k] = t as u32;
@@ -87,23 +89,47 @@ fn rasterise_with(mesh: &Mesh, camera: &Camera, cull_back_faces: bool) -> Frame 
 
 /// The binary mask alone (255 body, 0 background): the same coverage as
 /// [`rasterise`] without a depth test, which a mask does not need.
+/// The triangles are drawn in a few parallel shares, each into a mask of its own,
+/// then combined: coverage is a union, so the mask is the same however it is split.
 pub fn rasterise_mask(mesh: &Mesh, camera: &Camera) -> Vec<u8> {
-    let mut mask = vec![0u8; camera.width as usize * camera.height as usize];
-    for_each_covered_pixel(mesh, camera, true, |k, _, _| mask[k] = 255);
-    mask
+    let pixels = camera.width as usize * camera.height as usize;
+    let projected = projected_vertices(mesh, camera);
+    let triangles = mesh.triangles.len();
+    let shares = rayon::current_num_threads().clamp(1, 4);
+    let per_share = triangles.div_ceil(shares).max(1);
+    (0..shares)
+        .into_par_iter()
+        .map(|s| {
+            let mut mask = vec![0u8; pixels];
+            let drawn = (s * per_share).min(triangles)..((s + 1) * per_share).min(triangles);
+            for_each_covered_pixel(mesh, camera, &projected, drawn, true, |k, _, _| mask[k] = 255);
+            mask
+        })
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x |= y);
+            a
+        })
+        .unwrap_or_else(|| vec![0u8; pixels])
+}
+
+/// Every vertex of `mesh` projected by `camera` `[V]`.
+fn projected_vertices(mesh: &Mesh, camera: &Camera) -> Vec<Projected> {
+    (0..mesh.vertices.len()).into_par_iter().with_min_len(2048).map(|i| camera.project(&mesh.vertex(i))).collect()
 }
 
 /// Calls `visit(pixel index, triangle, depth m)` for every pixel centre each drawn
-/// triangle covers under the top-left rule, depth interpolated perspective-correctly.
+/// triangle (those of `drawn`) covers under the top-left rule, depth interpolated
+/// perspective-correctly; `projected` holds the vertices as `camera` sees them.
 fn for_each_covered_pixel(
     mesh: &Mesh,
     camera: &Camera,
+    projected: &[Projected],
+    drawn: std::ops::Range<usize>,
     cull_back_faces: bool,
     mut visit: impl FnMut(usize, usize, f32),
 ) {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let projected: Vec<Projected> = (0..mesh.vertices.len()).map(|i| camera.project(&mesh.vertex(i))).collect();
-    for (t, tri) in mesh.triangles.iter().enumerate() {
+    for (t, tri) in mesh.triangles.iter().enumerate().take(drawn.end).skip(drawn.start) {
         if cull_back_faces {
             let [a, b, c] = mesh.corners(t);
             if (b - a).cross(&(c - a)).dot(&(camera.position - a)) <= 0.0 {

@@ -3,6 +3,10 @@
 
 use bodyshape_features::contour::{MaskError, outer_contour};
 use nalgebra::Vector2;
+use rayon::prelude::*;
+
+/// Pixels per parallel task where every pixel is visited.
+const PIXEL_BLOCK: usize = 16_384;
 
 /// A scalar image `[height × width]` (row-major), sampled bilinearly between pixel
 /// centres: signed distances, intensities, distances to edges.
@@ -20,24 +24,26 @@ pub struct Field {
 pub type SignedDistance = Field;
 
 impl Field {
-    /// The field of `mask` (`width × height`, > 127 is body), by exact Euclidean
-    /// distance transforms ([`squared_distances_to`]).
+    /// The field of `mask` (`width × height`, > 127 is body), by an exact Euclidean
+    /// distance transform ([`squared_distances_to_other`]).
     pub fn of_mask(mask: &[u8], width: u32, height: u32) -> Result<Self, MaskError> {
         let (w, h) = (width as usize, height as usize);
         if mask.len() != w * h {
             return Err(MaskError::Size { got: mask.len(), width, height });
         }
-        let is_body: Vec<bool> = mask.iter().map(|&m| m > 127).collect();
-        if !is_body.iter().any(|&b| b) {
+        if !mask.iter().any(|&m| m > 127) {
             return Err(MaskError::Empty);
         }
-        let is_background: Vec<bool> = is_body.iter().map(|b| !b).collect();
-        let to_body = squared_distances_to(&is_body, w, h);
-        let to_background = squared_distances_to(&is_background, w, h);
-        let values = is_body
-            .iter()
-            .zip(to_body.iter().zip(&to_background))
-            .map(|(&b, (&db, &dg))| if b { (dg.sqrt() - 0.5) as f32 } else { (0.5 - db.sqrt()) as f32 })
+        let to_other = squared_distances_to_other(mask, w, h);
+        let values = mask
+            .par_iter()
+            .with_min_len(PIXEL_BLOCK)
+            .zip(&to_other)
+            .map(
+                |(&m, &d)| {
+                    if m > 127 { (f64::from(d).sqrt() - 0.5) as f32 } else { (0.5 - f64::from(d).sqrt()) as f32 }
+                },
+            )
             .collect();
         Ok(Self { width: w, height: h, values })
     }
@@ -72,7 +78,7 @@ impl Field {
             })
             .collect();
         let mut values = vec![0f32; w * h];
-        for (y, row) in values.chunks_exact_mut(w).enumerate() {
+        values.par_chunks_exact_mut(w).enumerate().for_each(|(y, row)| {
             let dy = cy0.saturating_sub(y).max(y.saturating_sub(cy1)) as f32;
             for (v, d) in row.iter_mut().zip(&dx2) {
                 *v = 0.5 - ((d + dy * dy).sqrt() + margin as f32);
@@ -80,7 +86,7 @@ impl Field {
             if (cy0..=cy1).contains(&y) {
                 row[cx0..=cx1].copy_from_slice(&inner.values[(y - cy0) * cw..(y - cy0 + 1) * cw]);
             }
-        }
+        });
         Ok(Self { width: w, height: h, values })
     }
 
@@ -102,75 +108,146 @@ impl Field {
     }
 }
 
+/// No site in a pixel's column (vertical pass) or in the whole grid (result).
+const NO_SITE: u32 = u32::MAX;
+
 /// Squared Euclidean distance (px², exact) from every pixel of a `w × h` grid
 /// (row-major) to the nearest pixel where `site` holds; infinite where none does.
-/// Separable (Felzenszwalb & Huttenlocher 2012): the vertical distance to the nearest
-/// site in each column by two sweeps over the rows, then along each row the lower
-/// envelope of the parabolas `(x − q)² + g_q²`. The values equal imageproc's
-/// `euclidean_squared_distance_transform` (its first pass walks each column with a
-/// stride; refinement makes two of these fields per view every step).
+/// The values equal imageproc's `euclidean_squared_distance_transform`; see
+/// [`squared_distances_where`] for the method.
 pub fn squared_distances_to(site: &[bool], w: usize, h: usize) -> Vec<f64> {
     debug_assert_eq!(site.len(), w * h, "one site flag per pixel");
-    // No site yet: saturating additions keep it so (and the sweeps branch-free).
-    const NONE: u32 = u32::MAX;
-    let mut vertical = vec![NONE; w * h];
-    let mut above = vec![NONE; w];
-    for (row, sites) in vertical.chunks_exact_mut(w.max(1)).zip(site.chunks_exact(w.max(1))) {
-        for ((v, a), &s) in row.iter_mut().zip(&mut above).zip(sites) {
-            *v = if s { 0 } else { a.saturating_add(1) };
+    squared_distances_where(w, h, |k| site[k])
+        .into_iter()
+        .map(|d| if d == NO_SITE { f64::INFINITY } else { f64::from(d) })
+        .collect()
+}
+
+/// Squared Euclidean distance (px², exact integers) from every pixel `k` of a
+/// `w × h` grid (row-major) to the nearest pixel where `is_site(k)`; [`NO_SITE`]
+/// where none does (and, saturated, beyond 65 535 px). Separable (Meijster et al.
+/// 2000): the vertical distance `g` to the nearest site in each column by two sweeps
+/// over the rows, then along each row the lower envelope of the parabolas
+/// `(x − q)² + g_q²` ([`lower_envelope_of_run`]), in integer arithmetic, so no
+/// rounding enters.
+fn squared_distances_where(w: usize, h: usize, is_site: impl Fn(usize) -> bool) -> Vec<u32> {
+    let mut vertical = vec![NO_SITE; w * h];
+    let mut above = vec![NO_SITE; w];
+    for (y, row) in vertical.chunks_exact_mut(w.max(1)).enumerate() {
+        for (x, (v, a)) in row.iter_mut().zip(&mut above).enumerate() {
+            // Saturating: no site yet stays so (and the sweep branch-free).
+            *v = if is_site(y * w + x) { 0 } else { a.saturating_add(1) };
             *a = *v;
         }
     }
-    let mut below = vec![NONE; w];
+    let mut below = vec![NO_SITE; w];
     for row in vertical.chunks_exact_mut(w.max(1)).rev() {
         for (v, b) in row.iter_mut().zip(&mut below) {
             *v = (*v).min(b.saturating_add(1));
             *b = *v;
         }
     }
-    let mut out = vec![f64::INFINITY; w * h];
-    // The envelope's parabolas (their column and height g²) and where each begins.
-    let mut apex: Vec<(f64, f64)> = Vec::with_capacity(w);
-    let mut begins: Vec<f64> = Vec::with_capacity(w);
-    for y in 0..h {
-        apex.clear();
-        begins.clear();
-        for (q, &g) in vertical[y * w..(y + 1) * w].iter().enumerate() {
-            if g == NONE {
-                continue;
-            }
-            let (qf, fq) = (q as f64, f64::from(g) * f64::from(g));
-            // Where parabola q overtakes the envelope's last one: a ratio of integers
-            // with denominator 2(q − v), never within rounding of a whole column
-            // unless it is one, so the envelope is exact.
-            while let Some(&(vf, fv)) = apex.last() {
-                let s = ((fq + qf * qf) - (fv + vf * vf)) / (2.0 * (qf - vf));
-                if s > begins[begins.len() - 1] {
-                    begins.push(s);
-                    break;
-                }
-                apex.pop();
-                begins.pop();
-            }
-            if apex.is_empty() {
-                begins.push(f64::NEG_INFINITY);
-            }
-            apex.push((qf, fq));
-        }
-        if apex.is_empty() {
-            continue;
-        }
-        let mut k = 0;
-        for (x, o) in out[y * w..(y + 1) * w].iter_mut().enumerate() {
-            let xf = x as f64;
-            while k + 1 < begins.len() && begins[k + 1] <= xf {
-                k += 1;
-            }
-            let (vf, fv) = apex[k];
-            *o = (xf - vf) * (xf - vf) + fv;
+    // Each row on its own, in parallel: one run of every column.
+    let scratch = || (Vec::<(i64, i64)>::with_capacity(w), Vec::<i64>::with_capacity(w));
+    vertical.par_chunks_mut(w.max(1)).for_each_init(scratch, |(apex, begins), row| {
+        lower_envelope_of_run(row, 0, row.len() - 1, apex, begins);
+    });
+    vertical
+}
+
+/// Squared Euclidean distance (px², exact integers) from every pixel of a mask
+/// (`w × h`, row-major, > 127 is body) to the nearest pixel of the other kind: a body
+/// pixel's to the nearest background pixel, a background pixel's to the nearest body
+/// pixel; [`NO_SITE`] where there is none. Both of [`squared_distances_where`]'s
+/// transforms in the work of one: the vertical pass finds each pixel's nearest pixel
+/// of the other kind up and down its column, and along a row a run of pixels of one
+/// kind needs only the parabolas of its own columns and of the two pixels of the
+/// other kind that bound it (distance 0 there, so any column beyond them is farther).
+fn squared_distances_to_other(mask: &[u8], w: usize, h: usize) -> Vec<u32> {
+    let w1 = w.max(1);
+    let mut vertical = vec![NO_SITE; w * h];
+    // Per column: rows to the nearest body and background pixel seen so far.
+    let (mut to_body, mut to_background) = (vec![NO_SITE; w], vec![NO_SITE; w]);
+    for (row, kinds) in vertical.chunks_exact_mut(w1).zip(mask.chunks_exact(w1)) {
+        for (((v, &m), b), g) in row.iter_mut().zip(kinds).zip(&mut to_body).zip(&mut to_background) {
+            let body = m > 127;
+            *b = if body { 0 } else { b.saturating_add(1) };
+            *g = if body { g.saturating_add(1) } else { 0 };
+            *v = if body { *g } else { *b };
         }
     }
-    out
+    to_body.fill(NO_SITE);
+    to_background.fill(NO_SITE);
+    for (row, kinds) in vertical.chunks_exact_mut(w1).zip(mask.chunks_exact(w1)).rev() {
+        for (((v, &m), b), g) in row.iter_mut().zip(kinds).zip(&mut to_body).zip(&mut to_background) {
+            let body = m > 127;
+            *b = if body { 0 } else { b.saturating_add(1) };
+            *g = if body { g.saturating_add(1) } else { 0 };
+            *v = (*v).min(if body { *g } else { *b });
+        }
+    }
+    let scratch = || (Vec::<(i64, i64)>::with_capacity(w), Vec::<i64>::with_capacity(w));
+    vertical.par_chunks_mut(w1).zip(mask.par_chunks(w1)).for_each_init(scratch, |(apex, begins), (row, kinds)| {
+        let mut a = 0;
+        while a < row.len() {
+            let body = kinds[a] > 127;
+            let b = a + kinds[a..].iter().take_while(|&&m| (m > 127) == body).count() - 1;
+            lower_envelope_of_run(row, a, b, apex, begins);
+            a = b + 1;
+        }
+    });
+    vertical
+}
+
+/// Along one row of vertical distances `g` (px, [`NO_SITE`] for none), the squared
+/// distances of the run of columns `a..=b` of one kind, written over `g` there: the
+/// lower envelope (Meijster et al. 2000) of the parabolas `(x − q)² + g_q²` of the
+/// run's columns and of the columns `a − 1` and `b + 1`, of the other kind (g = 0),
+/// where they exist. `apex`/`begins` are scratch.
+fn lower_envelope_of_run(g: &mut [u32], a: usize, b: usize, apex: &mut Vec<(i64, i64)>, begins: &mut Vec<i64>) {
+    apex.clear();
+    begins.clear();
+    let at = |x: i64, (q, gq): (i64, i64)| (x - q) * (x - q) + gq;
+    let (first, last) = (a as i64, b as i64);
+    let bounds = [(a > 0).then(|| (first - 1, 0)), (b + 1 < g.len()).then(|| (last + 1, 0))];
+    let own = g[a..=b].iter().enumerate().filter(|(_, v)| **v != NO_SITE).map(|(q, &v)| {
+        let v = i64::from(v);
+        ((a + q) as i64, v * v)
+    });
+    for parabola in bounds[0].into_iter().chain(own).chain(bounds[1]) {
+        while let (Some(&top), Some(&from)) = (apex.last(), begins.last()) {
+            if at(from, top) <= at(from, parabola) {
+                break;
+            }
+            apex.pop();
+            begins.pop();
+        }
+        match apex.last() {
+            None => {
+                apex.push(parabola);
+                begins.push(first);
+            }
+            Some(&(v, gv)) => {
+                // The first column where q is strictly nearer than v (floor division).
+                let (q, gq) = parabola;
+                let from = 1 + (q * q - v * v + gq - gv).div_euclid(2 * (q - v));
+                if from <= last {
+                    apex.push(parabola);
+                    begins.push(from);
+                }
+            }
+        }
+    }
+    if apex.is_empty() {
+        return;
+    }
+    let mut k = 0;
+    for (x, o) in (first..).zip(&mut g[a..=b]) {
+        while k + 1 < begins.len() && begins[k + 1] <= x {
+            k += 1;
+        }
+        *o = u32::try_from(at(x, apex[k])).unwrap_or(NO_SITE - 1);
+    }
 }
 
 /// A point on a mask's outline (px, on the pixel edge) and its outward unit normal.
@@ -255,6 +332,41 @@ mod tests {
                 assert!(a == b || (a.is_infinite() && b.is_infinite()), "case {c}, pixel {k}: {a} vs {b}");
             }
         }
+    }
+
+    #[test]
+    fn distances_to_the_other_kind_are_both_transforms_in_one() {
+        // Random masks of several densities (a seeded LCG), the blob, all body, none.
+        let (w, h) = (57usize, 41usize);
+        let mut state = 777u32;
+        let mut masks: Vec<Vec<u8>> = [2u32, 3, 10, 100]
+            .iter()
+            .map(|&one_in| {
+                (0..w * h)
+                    .map(|_| {
+                        state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                        if (state >> 8).is_multiple_of(one_in) { 255 } else { 0 }
+                    })
+                    .collect()
+            })
+            .collect();
+        masks.push(vec![255; w * h]);
+        masks.push(vec![0; w * h]);
+        for (c, m) in masks.iter().enumerate() {
+            let body: Vec<bool> = m.iter().map(|&v| v > 127).collect();
+            let background: Vec<bool> = body.iter().map(|b| !b).collect();
+            let (to_body, to_background) = (squared_distances_to(&body, w, h), squared_distances_to(&background, w, h));
+            for (k, &d) in squared_distances_to_other(m, w, h).iter().enumerate() {
+                let want = if body[k] { to_background[k] } else { to_body[k] };
+                let got = if d == NO_SITE { f64::INFINITY } else { f64::from(d) };
+                assert_eq!(got, want, "mask {c}, pixel {k}");
+            }
+        }
+        let blob = mask();
+        let body: Vec<bool> = blob.iter().map(|&v| v > 127).collect();
+        let to_body = squared_distances_to(&body, 120, 90);
+        let ours = squared_distances_to_other(&blob, 120, 90);
+        assert!(body.iter().zip(&ours).zip(&to_body).all(|((b, &o), &t)| *b || f64::from(o) == t));
     }
 
     #[test]

@@ -14,6 +14,9 @@ use bodyshape_scape::ScapeModel;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
+/// Vertices per parallel task where every vertex is visited (posing, placing).
+const VERTEX_BLOCK: usize = 2048;
+
 /// Placement parameters after β: translation (3) and turn ψ (1).
 pub const PLACEMENT: usize = 4;
 
@@ -101,12 +104,13 @@ impl LinearBody {
                 model.gradients_with(&e, &factors)
             })
             .collect();
-        let mut rebuilt = model.rebuild_many(&gradients).into_iter();
+        // The placed body (its own rebuild) alongside the basis's.
+        let (rebuilt, placed) = rayon::join(|| model.rebuild_many(&gradients), || model.body(beta, pose));
+        let mut rebuilt = rebuilt.into_iter();
         let base = rebuilt.next().unwrap_or_default();
         let basis: Vec<Vec<Vector3<f64>>> =
             rebuilt.map(|v| v.iter().zip(&base).map(|(a, b)| a - b).collect()).collect();
         let pivot = base.iter().sum::<Vector3<f64>>() / base.len().max(1) as f64;
-        let placed = model.body(beta, pose);
         let mut body = Self {
             pose: pose.clone(),
             base,
@@ -178,13 +182,17 @@ impl LinearBody {
     /// `P(β)` `[V]` at the linearisation's pose.
     pub fn posed(&self, beta: &[f64]) -> Vec<Vector3<f64>> {
         let mut p = self.base.clone();
-        for (d, &b) in self.basis.iter().zip(beta) {
-            if b != 0.0 {
-                for (x, dx) in p.iter_mut().zip(d) {
-                    *x += dx * b;
+        // In blocks of vertices, in parallel; each vertex sums its components in order.
+        p.par_chunks_mut(VERTEX_BLOCK).enumerate().for_each(|(block, p)| {
+            let from = block * VERTEX_BLOCK;
+            for (d, &b) in self.basis.iter().zip(beta) {
+                if b != 0.0 {
+                    for (x, dx) in p.iter_mut().zip(&d[from..]) {
+                        *x += dx * b;
+                    }
                 }
             }
-        }
+        });
         p
     }
 
@@ -208,12 +216,12 @@ impl LinearBody {
         let turns = self.joint_turns(theta);
         let mut p = posed;
         if turns.iter().any(|w| w.norm() > 0.0) {
-            for (i, x) in p.iter_mut().enumerate() {
+            p.par_iter_mut().with_min_len(VERTEX_BLOCK).zip(&self.drivers).for_each(|(x, drivers)| {
                 let base = *x;
-                for &r in &self.drivers[i] {
+                for &r in drivers {
                     *x += turns[r as usize].cross(&(base - self.joints[r as usize].1));
                 }
-            }
+            });
         }
         p
     }
@@ -228,7 +236,7 @@ impl LinearBody {
         let k = self.components();
         let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
         let r = turn(theta[k + 3]);
-        articulated.iter().map(|p| r * (p - self.pivot) + self.pivot + t).collect()
+        articulated.par_iter().with_min_len(VERTEX_BLOCK).map(|p| r * (p - self.pivot) + self.pivot + t).collect()
     }
 
     /// The root joint in the world at θ, and its Jacobian columns `[K + 4 + 3J]`

@@ -732,11 +732,15 @@ impl<'a> Problem<'a> {
                 // Exact wherever it is read: rim vertices and image outline points
                 // paired within the truncation distance.
                 let margin = self.options.truncate_px.ceil() as usize + 4;
-                let Ok(model_field) = SignedDistance::of_mask_near(rendered, cam.width, cam.height, margin) else {
+                let (model_field, contour) = rayon::join(
+                    || SignedDistance::of_mask_near(rendered, cam.width, cam.height, margin),
+                    || outer_contour(rendered, cam.width, cam.height),
+                );
+                let Ok(model_field) = model_field else {
                     return Correspondences::default();
                 };
                 let mut on_outline = vec![false; w * h];
-                if let Ok(contour) = outer_contour(rendered, cam.width, cam.height) {
+                if let Ok(contour) = contour {
                     for (u, v) in contour {
                         on_outline[(v as usize).min(h - 1) * w + (u as usize).min(w - 1)] = true;
                     }
@@ -1194,21 +1198,24 @@ impl<'a> Problem<'a> {
 }
 
 /// The Jacobian `[m × n]` (column-major) whose rows are `rows`' rows, each padded
-/// with zeros to `n` columns: filled in blocks of rows, so that each block's rows stay
-/// in cache while its columns are written.
+/// with zeros to `n` columns: a few columns per parallel task, each filled in blocks
+/// of rows, so that each block's rows stay in cache while its columns are written.
 fn stacked_jacobian(rows: &[(f64, Vec<f64>)], n: usize) -> faer::Mat<f64> {
     const BLOCK: usize = 64;
+    const COLUMNS: usize = 8;
     let mut jacobian = faer::Mat::<f64>::zeros(rows.len(), n);
-    for (b, block) in rows.chunks(BLOCK).enumerate() {
-        for c in 0..n {
-            let column = &mut jacobian.col_mut(c);
-            for (r, (_, row)) in block.iter().enumerate() {
-                if let Some(&x) = row.get(c) {
-                    column[b * BLOCK + r] = x;
+    jacobian.par_col_chunks_mut(COLUMNS).enumerate().for_each(|(chunk, mut columns)| {
+        for (b, block) in rows.chunks(BLOCK).enumerate() {
+            for c in 0..columns.ncols() {
+                let mut column = columns.as_mut().col_mut(c);
+                for (r, (_, row)) in block.iter().enumerate() {
+                    if let Some(&x) = row.get(chunk * COLUMNS + c) {
+                        column[b * BLOCK + r] = x;
+                    }
                 }
             }
         }
-    }
+    });
     jacobian
 }
 
