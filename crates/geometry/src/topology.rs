@@ -34,28 +34,29 @@ pub enum ClosedError {
 /// Checks that every edge is shared by exactly two triangles that traverse it in
 /// opposite directions: a closed, consistently oriented surface. The example edge
 /// an error names is the smallest offending one (the message is deterministic).
+/// One sort of the triangles' edges, each keyed by its vertices and the way it is
+/// traversed, not a hash map (a body's 80 000 edge uses in a few ms).
 pub fn check_closed(mesh: &Mesh) -> Result<(), ClosedError> {
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.triangles.len() * 3);
-    for tri in &mesh.triangles {
-        for k in 0..3 {
-            *directed.entry((tri[k], tri[(k + 1) % 3])).or_insert(0) += 1;
-        }
-    }
-    let edges = edge_triangles(&mesh.triangles);
-    let mut boundary = (0, None);
-    let mut non_manifold = (0, None);
-    for (&edge, tris) in &edges {
-        match tris.len() {
-            1 => {
-                boundary.0 += 1;
-                boundary.1 = Some(boundary.1.map_or(edge, |e: Edge| e.min(edge)));
-            }
-            2 => {}
-            _ => {
-                non_manifold.0 += 1;
-                non_manifold.1 = Some(non_manifold.1.map_or(edge, |e: Edge| e.min(edge)));
-            }
-        }
+    let mut uses: Vec<u64> = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+        .map(|(a, b)| (u64::from(a.min(b)) << 33) | (u64::from(a.max(b)) << 1) | u64::from(a > b))
+        .collect();
+    uses.sort_unstable();
+    let edge = |key: u64| -> Edge { ((key >> 33) as u32, ((key >> 1) & u64::from(u32::MAX)) as u32) };
+    // Sorted, so the first offending edge of each kind is the smallest.
+    let (mut boundary, mut non_manifold, mut same_way) = ((0, None), (0, None), (0, None));
+    for run in uses.chunk_by(|a, b| a >> 1 == b >> 1) {
+        let tally = match run {
+            [_] => &mut boundary,
+            // Both traversals the same way round: the faces disagree on the outside.
+            [a, b] if a == b => &mut same_way,
+            [_, _] => continue,
+            _ => &mut non_manifold,
+        };
+        tally.0 += 1;
+        tally.1 = tally.1.or(Some(edge(run[0])));
     }
     if let (count @ 1.., Some(example)) = boundary {
         return Err(ClosedError::Boundary { count, example });
@@ -63,15 +64,7 @@ pub fn check_closed(mesh: &Mesh) -> Result<(), ClosedError> {
     if let (count @ 1.., Some(example)) = non_manifold {
         return Err(ClosedError::NonManifold { count, example });
     }
-    let mut bad = (0, None);
-    for (&(a, b), &n) in &directed {
-        if n > 1 || !directed.contains_key(&(b, a)) {
-            bad.0 += 1;
-            let e = (a.min(b), a.max(b));
-            bad.1 = Some(bad.1.map_or(e, |x: Edge| x.min(e)));
-        }
-    }
-    if let (count @ 1.., Some(example)) = bad {
+    if let (count @ 1.., Some(example)) = same_way {
         return Err(ClosedError::Orientation { count, example });
     }
     Ok(())
@@ -110,9 +103,11 @@ mod tests {
         let mut m = tetrahedron();
         assert_eq!(check_closed(&m), Ok(()));
         m.triangles[3] = [1, 3, 2];
-        assert!(matches!(check_closed(&m), Err(ClosedError::Orientation { .. })));
+        assert_eq!(check_closed(&m), Err(ClosedError::Orientation { count: 3, example: (1, 2) }));
         m.triangles.pop();
-        assert!(matches!(check_closed(&m), Err(ClosedError::Boundary { count: 3, .. })));
+        assert_eq!(check_closed(&m), Err(ClosedError::Boundary { count: 3, example: (1, 2) }));
+        m.triangles.extend([[1, 2, 3], [3, 2, 1], [1, 3, 2]]);
+        assert_eq!(check_closed(&m), Err(ClosedError::NonManifold { count: 3, example: (1, 2) }));
         let ring = vertex_neighbours(4, &tetrahedron().triangles);
         assert_eq!(ring[0], vec![1, 2, 3]);
     }
