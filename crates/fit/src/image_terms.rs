@@ -301,23 +301,24 @@ mod tests {
         m
     }
 
+    /// `n` flags, each set with chance about 1/`one_in` (a seeded LCG in `state`).
+    fn scattered(n: usize, one_in: u32, state: &mut u32) -> Vec<bool> {
+        (0..n)
+            .map(|_| {
+                *state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                (*state >> 8).is_multiple_of(one_in)
+            })
+            .collect()
+    }
+
     #[test]
     fn squared_distances_equal_imageprocs() {
         use imageproc::distance_transform::euclidean_squared_distance_transform;
         // Random sites of several densities (a seeded LCG), a blob, one site, none.
         let (w, h) = (120usize, 90usize);
         let mut state = 12345u32;
-        let mut cases: Vec<Vec<bool>> = [2u32, 20, 200, 2000]
-            .iter()
-            .map(|&one_in| {
-                (0..w * h)
-                    .map(|_| {
-                        state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                        (state >> 8).is_multiple_of(one_in)
-                    })
-                    .collect()
-            })
-            .collect();
+        let mut cases: Vec<Vec<bool>> =
+            [2u32, 20, 200, 2000].iter().map(|&one_in| scattered(w * h, one_in, &mut state)).collect();
         let blob: Vec<bool> = mask().iter().map(|&m| m > 127).collect();
         cases.push(blob.iter().map(|b| !b).collect());
         cases.push(blob);
@@ -341,14 +342,7 @@ mod tests {
         let mut state = 777u32;
         let mut masks: Vec<Vec<u8>> = [2u32, 3, 10, 100]
             .iter()
-            .map(|&one_in| {
-                (0..w * h)
-                    .map(|_| {
-                        state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                        if (state >> 8).is_multiple_of(one_in) { 255 } else { 0 }
-                    })
-                    .collect()
-            })
+            .map(|&one_in| scattered(w * h, one_in, &mut state).iter().map(|&b| 255 * u8::from(b)).collect())
             .collect();
         masks.push(vec![255; w * h]);
         masks.push(vec![0; w * h]);
