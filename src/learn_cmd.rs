@@ -641,7 +641,7 @@ pub fn seen_mirrored(directions: &[(String, Vector3<f64>)]) -> bool {
 /// Regresses starts for `views` with `reg` (setting `setting`, known height `height_m`
 /// or 0): the masks' features, the mixture's starts placed from the first view's
 /// ground point. Views that see the mirror image of the training rig
-/// ([`seen_mirrored`]) are regressed mirrored — cameras [`Camera::mirrored`], masks
+/// ([`seen_mirrored`]) are regressed mirrored — cameras [`bodyshape_synth::Camera::mirrored`], masks
 /// flipped — and each start mirrored back ([`Pose::mirrored`]; β is kept, the body
 /// model's shape space being left-right symmetric).
 pub fn regression_starts(

@@ -26,7 +26,7 @@ pub struct SynthArgs {
     #[arg(long)]
     pub views: Option<String>,
     /// Layers: mask, depth, normals, shading, photo, edges (comma separated); with
-    /// photo, each view's background plate (plate_<view>.png, nobody in it) too.
+    /// photo, each view's background plate (`plate_<view>.png`, nobody in it) too.
     /// `scan` instead: raw depth-camera scans (scan.ply, markers.json, mesh.obj).
     #[arg(long, default_value = "mask")]
     pub render: String,

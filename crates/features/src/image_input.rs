@@ -139,7 +139,7 @@ fn transparent_mask_grey(la: &image::GrayAlphaImage) -> (Vec<u8>, MaskReading) {
 
 /// A mask picture's grey levels, `width × height` row-major, one byte a pixel (> 127 is
 /// body): luminance; where it has transparency, composited over black or, when its
-/// colours are not a mask (a cut-out), its alpha channel ([`transparent_mask_grey`]);
+/// colours are not a mask (a cut-out), its alpha channel (`transparent_mask_grey`);
 /// and scaled by 255 when every pixel is 0 or 1.
 pub fn mask_grey(img: &image::DynamicImage) -> (Vec<u8>, MaskReading) {
     let (mut grey, mut reading) = if img.color().has_alpha() {

@@ -4,7 +4,7 @@
 //! differs from the plate's by more than a threshold; a 3 × 3 majority vote removes
 //! speckle; holes (enclosed background, e.g. skin as bright as the wall) are filled.
 //! Along the outline a pixel is then the person where it is at least half covered
-//! ([`half_covered_outline`]): a threshold on the colour difference alone takes a
+//! (`half_covered_outline`): a threshold on the colour difference alone takes a
 //! pixel the outline barely crosses (anti-aliasing, a lens's blur, JPEG's chroma
 //! blur), which grows the outline and so the volume. The result then goes through
 //! [`crate::contour::body_mask`]'s checks.

@@ -1,6 +1,6 @@
 //! How far one part of the body (a hand) and the masks disagree, pixel by pixel,
 //! near the part: what a search over the part's turn reads where the outline
-//! distances of [`crate::refine`] cannot tell two places apart.
+//! distances of [`crate::refine`](mod@crate::refine) cannot tell two places apart.
 //!
 //! A hand seen edge-on shows its fingers as a comb of strips a few pixels wide. Moved
 //! by half a finger's spacing, every model finger lies in a gap between two true ones;

@@ -25,7 +25,7 @@ pub type SignedDistance = Field;
 
 impl Field {
     /// The field of `mask` (`width × height`, > 127 is body), by an exact Euclidean
-    /// distance transform ([`squared_distances_to_other`]).
+    /// distance transform (`squared_distances_to_other`).
     pub fn of_mask(mask: &[u8], width: u32, height: u32) -> Result<Self, MaskError> {
         let (w, h) = (width as usize, height as usize);
         if mask.len() != w * h {
@@ -114,7 +114,7 @@ const NO_SITE: u32 = u32::MAX;
 /// Squared Euclidean distance (px², exact) from every pixel of a `w × h` grid
 /// (row-major) to the nearest pixel where `site` holds; infinite where none does.
 /// The values equal imageproc's `euclidean_squared_distance_transform`; see
-/// [`squared_distances_where`] for the method.
+/// `squared_distances_where` for the method.
 pub fn squared_distances_to(site: &[bool], w: usize, h: usize) -> Vec<f64> {
     debug_assert_eq!(site.len(), w * h, "one site flag per pixel");
     squared_distances_where(w, h, |k| site[k])

@@ -5,7 +5,7 @@
 //! Data flows: [`linear_body`] (the posed body as an exact linear function of β,
 //! placed by a translation and a turn) + [`image_terms`] (signed distance fields and
 //! outlines of the masks) + [`photo_terms`] (Canny edge distances, intensities, the
-//! light fitted from the model's normals) → [`refine`] (two-way silhouette, edge and
+//! light fitted from the model's normals) → [`refine`](mod@refine) (two-way silhouette, edge and
 //! shading energy with the priors; Gauss–Newton / Levenberg–Marquardt alternating
 //! with correspondences, phases coarse to fine).
 

@@ -37,7 +37,7 @@ impl Gate {
             .collect()
     }
 
-    /// Posterior `p(c | u)` `[C]` (softmax of [`Gate::log_joint`]).
+    /// Posterior `p(c | u)` `[C]` (softmax of `Gate::log_joint`).
     pub fn posterior(&self, u: &[f64]) -> Vec<f64> {
         let l = self.log_joint(u);
         let top = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);

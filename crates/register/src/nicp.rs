@@ -63,7 +63,7 @@ pub struct Options {
     pub tangent_targets: bool,
     /// Scan points averaged into each data target (denoising).
     pub target_neighbours: usize,
-    /// Exponent p of the short-edge stiffening (see [`edge_weights`]; 0 = uniform).
+    /// Exponent p of the short-edge stiffening (see `edge_weights`; 0 = uniform).
     pub short_edge_stiffening: f64,
     /// Most fold repairs (stiffen around folded triangles, rerun the last stage).
     pub fold_repairs: usize,

@@ -387,7 +387,7 @@ impl ScapeModel {
 
     /// Posed vertices `[V]` (m, anchored, not placed) of shape β — the same as
     /// `rebuild(gradients(β, pose, true))`, computed faster: the rigid triangles'
-    /// shape blend in vertex space per part ([`PartBlend`]), the rest triangle by
+    /// shape blend in vertex space per part (`PartBlend`), the rest triangle by
     /// triangle (`A_t = R_p S_t Q_t`, Eq. 3.11), all scattered into one right-hand
     /// side and solved once (Eq. 3.10).
     pub fn posed_vertices(&self, beta: &[f64], pose: &Pose) -> Vec<Vector3<f64>> {
