@@ -165,6 +165,10 @@ pub struct EvalArgs {
     /// default the refinement's own), to validate it on other bodies.
     #[arg(long, requires = "refine", value_parser = parse_positive_weight)]
     pub prior_weight: Option<f64>,
+    /// With --refine: σ of the wrists' joint prior (°; `fit::RefineOptions::wrist_sigma`,
+    /// default 10°, `fit::refine::WRIST_SIGMA_DEG`), to validate it, e.g. with --wrist-turn.
+    #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
+    pub wrist_sigma_deg: Option<f64>,
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
@@ -340,6 +344,14 @@ fn parse_positive_weight(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
         _ => Err(format!("'{text}' is not a weight (a finite number ≥ 0)")),
+    }
+}
+
+/// A prior's σ in degrees: finite and > 0 (at most 180°).
+fn parse_sigma_deg(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(d) if d.is_finite() && d > 0.0 && d <= 180.0 => Ok(d),
+        _ => Err(format!("'{text}' is not a prior's σ (degrees, > 0 and ≤ 180)")),
     }
 }
 
@@ -1397,6 +1409,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             pyramid_levels: args.pyramid_levels,
                             facing_phase: !args.no_facing_phase,
                             prior_weight: args.prior_weight.unwrap_or(base.prior_weight),
+                            wrist_sigma: args.wrist_sigma_deg.map_or(base.wrist_sigma, f64::to_radians),
                             ..base
                         };
                         let fit = refine_best(model, &images, &starts, &options)?;
@@ -1472,6 +1485,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                 let ious: Vec<f64> = refined.iter().flat_map(|r| r.iou_vs_input.iter().copied()).collect();
                 let mut secs = col(10);
                 secs.sort_by(f64::total_cmp);
+                // The priors the fits used (the defaults unless given), so a row says what it measured.
+                let base = args.mask_offset.refine_options(photo);
                 let mut row = serde_json::json!({
                     "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
                     "input": args.input, "mask_noise": noise.is_some(),
@@ -1479,6 +1494,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "from_truth": args.refine_from_truth,
                     "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
+                    "prior_weight": args.prior_weight.unwrap_or(base.prior_weight),
+                    "wrist_sigma_deg": args.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));
@@ -1693,6 +1710,16 @@ mod tests {
         assert!(Setting::parse("front+weight").is_err());
         assert!(Setting::parse("top").is_err());
         assert!(Setting::parse("front#colour").is_err());
+    }
+
+    #[test]
+    fn a_prior_sigma_is_positive_finite_degrees() {
+        assert_eq!(parse_sigma_deg("10"), Ok(10.0));
+        assert_eq!(parse_sigma_deg("0.5"), Ok(0.5));
+        for bad in ["0", "-3", "NaN", "inf", "181", "ten", ""] {
+            let e = parse_sigma_deg(bad).expect_err(bad);
+            assert!(e.contains(&format!("'{bad}'")) && e.contains("degrees"), "{e}");
+        }
     }
 
     #[test]

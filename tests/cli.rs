@@ -404,6 +404,9 @@ fn eval_refine_adds_refined_rows() {
         assert!(img.pixels().any(|p| p.0 == [230, 40, 40] || p.0 == [40, 220, 230]), "{name} shows no difference");
     }
     assert_eq!(refined[0]["method"], "moe");
+    // The row names the priors its fits used: the defaults here.
+    assert_eq!(refined[0]["prior_weight"].as_f64(), Some(2.0), "{v}");
+    assert_eq!(refined[0]["wrist_sigma_deg"].as_f64(), Some(10.0), "{v}");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
     // The cases refinement did not improve are listed, each no better than its start.
@@ -430,10 +433,26 @@ fn eval_refine_adds_refined_rows() {
     assert_eq!(Some(lowest), refined[0]["iou_vs_true_silhouette"]["min"].as_f64(), "{v}");
     assert!(cases.iter().all(|c| f(c, "energy") > 0.0 && c["iterations"].as_u64().is_some_and(|n| n > 0)), "{v}");
     // --cases refines only the samples named; --refine-from-truth starts there, and on
-    // noise-free masks the fit stays at the truth.
-    let v = eval(&["--n", "2", "--views", "front,side", "--refine", "--cases", "1", "--clean", "--refine-from-truth"]);
+    // noise-free masks the fit stays at the truth (under a wrist prior given, which the
+    // row names).
+    let v = eval(&[
+        "--n",
+        "2",
+        "--views",
+        "front,side",
+        "--refine",
+        "--cases",
+        "1",
+        "--clean",
+        "--refine-from-truth",
+        "--wrist-sigma-deg",
+        "5",
+    ]);
     let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
     assert_eq!(row["from_truth"], true, "{row}");
+    assert_eq!(row["wrist_sigma_deg"].as_f64(), Some(5.0), "{row}");
+    let o = bodyshape(&["eval", "--n", "2", "--refine", "--wrist-sigma-deg", "0"]);
+    assert!(!o.status.success() && stderr(&o).contains("'0' is not a prior's σ"), "{}", stderr(&o));
     let worst = row["worst_views"].as_array().expect("worst views");
     assert!(worst.len() == 2 && worst.iter().all(|w| w["sample"] == 1), "{row}");
     assert!(row["vertex_mm"]["mean"].as_f64().is_some_and(|x| x < 0.5), "{row}");
