@@ -294,7 +294,12 @@ pub enum MaskOffset {
 
 impl MaskOffset {
     /// The refinement settings for this treatment, for masks segmented from photos
-    /// (`from_photos`) or given as mask files.
+    /// (`from_photos`) or given as mask files. Masks segmented from photos get no
+    /// restart ([`RefineOptions::restart_points_off`]): their outlines are off by more
+    /// than 3 px in places (the automatic segmentation's, not the fit's), so the gate
+    /// opened on 62–65 of 100 held-out photo pairs (`eval --input photo`, session 41),
+    /// the restart was kept on 30 of them, better on 13–14 and worse on 16–17, at 42–45%
+    /// more time per case.
     pub fn refine_options(self, from_photos: bool) -> RefineOptions {
         let (sigma, keep_from) = match self {
             Self::Off => (None, None),
@@ -302,7 +307,13 @@ impl MaskOffset {
             Self::Auto if from_photos => (None, None),
             Self::Auto => (Some(MASK_OFFSET_SIGMA_PX), Some(MASK_OFFSET_KEEP_FROM_PX)),
         };
-        RefineOptions { outline_offset_sigma_px: sigma, outline_offset_keep_from_px: keep_from, ..Default::default() }
+        let defaults = RefineOptions::default();
+        RefineOptions {
+            outline_offset_sigma_px: sigma,
+            outline_offset_keep_from_px: keep_from,
+            restart_points_off: if from_photos { 0 } else { defaults.restart_points_off },
+            ..defaults
+        }
     }
 }
 
@@ -991,7 +1002,7 @@ struct TiltFound {
 
 impl TiltSearch<'_> {
     /// The search's fits skip the phases that polish an answer (limb set-back, wrist
-    /// proposals, hand search, facing phase, outline offset), stop sooner (10 outer
+    /// proposals, hand search, facing phase, outline offset, restart), stop sooner (10 outer
     /// iterations, 0.1%, patience 1) and run at reduced resolution
     /// ([`TILT_SEARCH_BODY_PX`]). On eight 7°-down phone pairs they find the same
     /// tilts as full fits do, within 0.6° of the truth (6.6–7.4°), and the estimates
@@ -999,6 +1010,7 @@ impl TiltSearch<'_> {
     fn rough_options(&self) -> RefineOptions {
         RefineOptions {
             limb_reset_rad: 0.0,
+            restart_points_off: 0,
             wrist_proposal_rad: 0.0,
             hand_search_rad: 0.0,
             facing_phase: false,

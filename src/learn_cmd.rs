@@ -144,7 +144,9 @@ pub struct EvalArgs {
     pub refine_perturbed: bool,
     /// With --refine: start every refinement from the true β and pose instead of the
     /// regressor's answer, to measure what the masks' noise alone costs (the fit's
-    /// floor); the rows are marked `"from_truth": true`.
+    /// floor); the rows are marked `"from_truth": true`. A MakeHuman body
+    /// (`--shape phenotype`) starts from the closest body of the shape space to its
+    /// rest mesh (β by vertex least squares) in its true pose.
     #[arg(long, requires = "refine", conflicts_with = "refine_perturbed")]
     pub refine_from_truth: bool,
     /// With --input photo and --refine: fit the photos through their masks only,
@@ -158,7 +160,8 @@ pub struct EvalArgs {
     /// The held-out bodies: `pca`, drawn from the SCAPE model's shape prior (what the
     /// regressors were trained on), or `phenotype`, MakeHuman adults drawn uniformly
     /// over the macro box and posed by DQS skinning (bodies the SCAPE model did not
-    /// make, with no true β: --refine-perturbed and --refine-from-truth need `pca`).
+    /// make, with no true β: --refine-perturbed needs `pca`, --refine-from-truth starts
+    /// them from the closest body of the shape space).
     #[arg(long, default_value = "pca", value_parser = ["pca", "phenotype"])]
     pub shape: String,
     /// With --refine: the weight of β's PCA prior (`fit::RefineOptions::prior_weight`;
@@ -176,6 +179,10 @@ pub struct EvalArgs {
     /// ways do not match (`fit::RefineOptions::facing_phase`), to measure what it does.
     #[arg(long, requires = "refine")]
     pub no_facing_phase: bool,
+    /// With --refine: no restart where a fit leaves part of the masks off
+    /// (`fit::RefineOptions::restart_points_off`), to measure what it does.
+    #[arg(long, requires = "refine")]
+    pub no_restart: bool,
     /// With --refine: how the masks' outline offset is treated, as `estimate
     /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
     /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
@@ -1076,6 +1083,10 @@ struct RefinedCase {
     energy: f64,
     /// Gauss–Newton steps the fit took.
     iterations: usize,
+    /// Outline points over 3 px off at the fit (`fit::Fit::outline_points_off`), and
+    /// whether the answer is the restart's.
+    outline_points_off: usize,
+    restarted: bool,
 }
 
 impl RefinedCase {
@@ -1106,6 +1117,8 @@ impl RefinedCase {
             "seconds": e[10],
             "energy": self.energy,
             "iterations": self.iterations,
+            "outline_points_off": self.outline_points_off,
+            "restarted": self.restarted,
             "converged_from_2_sigma": self.converged_from_2_sigma,
             "outline_offset_px": self.outline_offset_px,
             "outline_offset_seen_px": self.outline_offset_seen_px,
@@ -1191,9 +1204,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
     let shape = if args.shape == "phenotype" { ShapeSource::Phenotype } else { ShapeSource::Pca };
-    if shape == ShapeSource::Phenotype && (args.refine_perturbed || args.refine_from_truth) {
+    if shape == ShapeSource::Phenotype && args.refine_perturbed {
         bail!(
-            "--shape phenotype: the MakeHuman bodies have no true β to start from, so --refine-perturbed and --refine-from-truth need --shape pca"
+            "--shape phenotype: the MakeHuman bodies have no true β to perturb, so --refine-perturbed needs --shape pca"
         );
     }
     if let Some(bad) = args.cases.iter().flatten().find(|&&c| c >= args.n) {
@@ -1373,8 +1386,17 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             starts = starts.into_iter().map(|s| mirrored_start(model, s)).collect::<Result<_>>()?;
                         }
                         if args.refine_from_truth {
-                            let truth = test[i].params.beta.clone().map(|b| (b, test[i].params.pose.clone()));
-                            starts = vec![truth.context("--refine-from-truth: the held-out body has no β")?];
+                            // A MakeHuman body has no β: the closest body of the shape
+                            // space to its rest mesh stands in (vertex least squares).
+                            let params = &test[i].params;
+                            let beta = match (&params.beta, &params.phenotype) {
+                                (Some(b), _) => b.clone(),
+                                (None, Some(p)) => model.fit_rest_shape(&model.body.rest_vertices(p), None),
+                                (None, None) => {
+                                    bail!("--refine-from-truth: the held-out body has neither β nor a phenotype")
+                                }
+                            };
+                            starts = vec![(beta, params.pose.clone())];
                         }
                         let (beta0, pose0) = starts[0].clone();
                         let params = &test[i].params;
@@ -1408,6 +1430,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let options = RefineOptions {
                             pyramid_levels: args.pyramid_levels,
                             facing_phase: !args.no_facing_phase,
+                            restart_points_off: if args.no_restart { 0 } else { base.restart_points_off },
                             prior_weight: args.prior_weight.unwrap_or(base.prior_weight),
                             wrist_sigma: args.wrist_sigma_deg.map_or(base.wrist_sigma, f64::to_radians),
                             ..base
@@ -1473,6 +1496,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             outline_offset_seen_px: fit.outline_offset_seen_px,
                             energy: fit.terms.start_free(),
                             iterations: fit.iterations,
+                            outline_points_off: fit.outline_points_off,
+                            restarted: fit.restarted,
                         })
                     })
                     .collect::<Result<_>>()?;
@@ -1492,7 +1517,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "input": args.input, "mask_noise": noise.is_some(),
                     "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
                     "from_truth": args.refine_from_truth,
-                    "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
+                    "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "restart": !args.no_restart, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
                     "prior_weight": args.prior_weight.unwrap_or(base.prior_weight),
                     "wrist_sigma_deg": args.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
@@ -1570,6 +1595,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     .collect::<Vec<_>>()
                     .into();
                 row["improved_fraction"] = serde_json::json!(improved);
+                // Fits whose answer is the restart's (`fit::RefineOptions::restart_points_off`).
+                row["restarted_cases"] = serde_json::json!(refined.iter().filter(|r| r.restarted).count());
                 // The cases refinement did not improve, worst first: the regressor's and
                 // the refined vertex error (mm).
                 if let Some(b) = before {

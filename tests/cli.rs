@@ -432,6 +432,12 @@ fn eval_refine_adds_refined_rows() {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(Some(lowest), refined[0]["iou_vs_true_silhouette"]["min"].as_f64(), "{v}");
     assert!(cases.iter().all(|c| f(c, "energy") > 0.0 && c["iterations"].as_u64().is_some_and(|n| n > 0)), "{v}");
+    // The restart is on; each case says how many outline points its fit left off and
+    // whether the restart's answer was kept, and the row counts those.
+    assert_eq!(refined[0]["restart"], true, "{v}");
+    let kept = cases.iter().filter(|c| c["restarted"] == true).count() as u64;
+    assert!(cases.iter().all(|c| c["outline_points_off"].as_u64().is_some() && c["restarted"].is_boolean()), "{v}");
+    assert_eq!(refined[0]["restarted_cases"].as_u64(), Some(kept), "{v}");
     // --cases refines only the samples named; --refine-from-truth starts there, and on
     // noise-free masks the fit stays at the truth (under a wrist prior given, which the
     // row names).
@@ -459,6 +465,26 @@ fn eval_refine_adds_refined_rows() {
     assert!(row["iou_vs_true_silhouette"]["min"].as_f64().is_some_and(|x| x > 0.99), "{row}");
     let o = bodyshape(&["eval", "--n", "2", "--refine", "--cases", "7"]);
     assert!(!o.status.success() && stderr(&o).contains("--cases 7"), "{}", stderr(&o));
+    // A MakeHuman body has no β: from the truth means from the shape space's closest
+    // body in the true pose (1.6 mm off on noise-free masks here), and there is no β
+    // to perturb. --no-restart is named in the row.
+    let v = eval(&[
+        "--n",
+        "1",
+        "--views",
+        "front,side",
+        "--refine",
+        "--clean",
+        "--shape",
+        "phenotype",
+        "--refine-from-truth",
+        "--no-restart",
+    ]);
+    let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
+    assert!(row["from_truth"] == true && row["restart"] == false, "{row}");
+    assert!(row["vertex_mm"]["mean"].as_f64().is_some_and(|x| x < 3.0), "{row}");
+    let o = bodyshape(&["eval", "--n", "1", "--refine", "--shape", "phenotype", "--refine-perturbed"]);
+    assert!(!o.status.success() && stderr(&o).contains("no true β to perturb"), "{}", stderr(&o));
     // A segmenter's bias: taken as exact, masks grown by 2 px give a larger refined
     // body than masks shrunk by 2 px (each pixel is ~3.6 mm at 4 m), and the rows say
     // which it was; by default the offset is found and taken out. One case each: the

@@ -330,6 +330,51 @@ fn restarts_keep_the_fit_that_explains_the_images_best() {
     assert!(matches!(refine_best(model, &images, &[], &options), Err(bodyshape_fit::FitError::NoStarts)));
 }
 
+#[test]
+fn a_fit_that_leaves_part_of_the_masks_off_is_restarted_and_the_lower_energy_kept() {
+    let model = common::scape();
+    let (params, images, _, _, _) = setup(2);
+    let (beta, pose) = perturbed(&params);
+    let once = RefineOptions { restart_points_off: 0, ..RefineOptions::default() };
+    // On the body's own noise-free masks the fit leaves no outline point 3 px off,
+    // so the restart does not run.
+    let plain = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let plain_once = refine(model, &images, &beta, &pose, &once).expect("refines");
+    assert!(plain.outline_points_off < RefineOptions::default().restart_points_off, "{}", plain.outline_points_off);
+    assert!(!plain.restarted && plain.iterations == plain_once.iterations);
+    // A bag held against the hip in the front view (a 14 px disc joined to the
+    // outline) is a part no body of the shape space has: the fit leaves it off.
+    let mut bagged = images.views.clone();
+    let front = &mut bagged[0];
+    let (w, h) = (front.camera.width as usize, front.camera.height as usize);
+    let row = (0..h).rev().find(|&y| (0..w).any(|x| front.mask[y * w + x] > 127)).expect("body") * 55 / 100;
+    let right = (0..w).rev().find(|&x| front.mask[row * w + x] > 127).expect("body");
+    for y in row.saturating_sub(14)..(row + 14).min(h) {
+        for x in right.saturating_sub(4)..(right + 24).min(w) {
+            let (dx, dy) = (x as f64 - (right + 8) as f64, y as f64 - row as f64);
+            if dx * dx + dy * dy <= 14.0 * 14.0 {
+                front.mask[y * w + x] = 255;
+            }
+        }
+    }
+    let bagged = bodyshape_fit::Images::new(bagged).expect("masks");
+    let first = refine(model, &bagged, &beta, &pose, &once).expect("refines");
+    assert!(first.outline_points_off >= RefineOptions::default().restart_points_off, "{}", first.outline_points_off);
+    let reflected =
+        bodyshape_fit::refine::reflected_start(&beta, &first.beta, RefineOptions::default().restart_reflection);
+    let second = refine(model, &bagged, &reflected, &pose, &once).expect("refines");
+    let fit = refine(model, &bagged, &beta, &pose, &RefineOptions::default()).expect("refines");
+    let (e1, e2) = (first.terms.start_free(), second.terms.start_free());
+    eprintln!(
+        "bagged: {} points off, energy {e1}; restarted {e2}, kept {}",
+        first.outline_points_off,
+        fit.terms.start_free()
+    );
+    assert_eq!(fit.restarted, e2 < e1);
+    assert!((fit.terms.start_free() - e1.min(e2)).abs() < 1e-9 * e1.abs().max(1.0));
+    assert_eq!(fit.iterations, first.iterations + second.iterations);
+}
+
 /// Sample `index` of seed 77 as photos: shaded RGB under a light from the upper left
 /// over a textured background, with the rendered masks.
 fn setup_photo(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec<Vector3<f64>>, Lighting) {

@@ -23,6 +23,11 @@
 //!   the pixels its silhouettes and the masks disagree on near it
 //!   ([`crate::hand_overlap`], [`RefineOptions::hand_search_rad`]), settled, kept
 //!   where the views then disagree with the masks on fewer pixels;
+//! - where the answer still leaves a part off the masks' outlines (at least
+//!   [`RefineOptions::restart_points_off`] outline points over [`OFF_OUTLINE_PX`]
+//!   away), the whole refinement once more from the start reflected through the
+//!   regressor's β ([`reflected_start`]), the lower energy kept (a body whose shape
+//!   took a wrong way early, e.g. a broad back and hips for a bust);
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°; the
 //!   wrists', which the regressor cannot read, their own [`RefineOptions::wrist_sigma`]).
@@ -276,6 +281,27 @@ pub struct RefineOptions {
     /// README). Setting back every limb regardless cost twice the time for the same.
     /// Not with the photo terms on (not measured there).
     pub limb_reset_rad: f64,
+    /// Where the fit ends with at least this many outline points (both ways, every
+    /// view) farther than [`OFF_OUTLINE_PX`] from the other outline
+    /// ([`Fit::outline_points_off`]), [`refine`] runs once more from
+    /// [`reflected_start`] (`restart_reflection`) and keeps the answer whose energy
+    /// (less the priors centred on the start) is lower (0: never). The regressor can
+    /// start a body on the wrong side of a fork in the shape space: MakeHuman women
+    /// with a large, soft bust (`--shape phenotype`, held-out validation seed 5) were
+    /// fitted with broad shoulders, back and hips instead, their sixth component 4–5σ
+    /// the wrong way and the bust left off the side view (samples 62 and 88: 6.4 →
+    /// 7.6 and 6.2 → 9.1 mm; from the closest body of the shape space 1.8 and 2.5 mm
+    /// at energies 325 and 315 against 559 and 567), while a start 1σ the other way
+    /// along that component found it. 5 and 0.5 (session 41): on that seed's 100
+    /// two-view cases 8 fits were gated (none of the 100 SCAPE-prior ones of the
+    /// same seed, whose fits leave at most 4 such points; ±1 px outline noise leaves
+    /// none), vertex error 2.91 → 2.78 mm, chest 6.24 → 5.20, waist 5.57 → 4.60 mm,
+    /// refinement improving 89% → 92%, the true silhouettes' lowest IoU 0.966 →
+    /// 0.978; reflections by 0.25 and 1 gave 2.79 and (all three, best kept) 2.77 mm.
+    pub restart_points_off: usize,
+    /// How far the restart's β lies on the other side of the regressor's: `β₀ − r (β̂ −
+    /// β₀)`, `β̂` the first fit's (see `restart_points_off`).
+    pub restart_reflection: f64,
 }
 
 impl Default for RefineOptions {
@@ -318,6 +344,8 @@ impl Default for RefineOptions {
             hand_search_bound_rad: 12f64.to_radians(),
             hand_search_keep_px: 10,
             limb_reset_rad: 4f64.to_radians(),
+            restart_points_off: 5,
+            restart_reflection: 0.5,
         }
     }
 }
@@ -544,6 +572,34 @@ pub struct Fit {
     /// Laplace approximation of β's uncertainty: the β block of the inverse
     /// Gauss–Newton Hessian at the fit `[K × K]` row-major (empty if singular).
     pub beta_covariance: Vec<f64>,
+    /// Outline points, both ways and every view, farther than [`OFF_OUTLINE_PX`]
+    /// from the other outline at the fit ([`outline_points_off`]): none where the
+    /// body fits masks with ±1 px outline noise; a part left off the masks' outline
+    /// shows as a run of them.
+    pub outline_points_off: usize,
+    /// Whether the answer is [`RefineOptions::restart_points_off`]'s restart's.
+    pub restarted: bool,
+}
+
+/// How far (px) an outline point lies from the other outline to count in
+/// [`Fit::outline_points_off`]: three times the masks' ±1 px outline noise.
+pub const OFF_OUTLINE_PX: f64 = 3.0;
+
+/// Outline points in `corr` — model rim to image outline and image outline to
+/// model rim, every view — farther than [`OFF_OUTLINE_PX`] from the other outline.
+pub fn outline_points_off(corr: &[Correspondences]) -> usize {
+    corr.iter()
+        .map(|c| {
+            c.rim.iter().filter(|r| r.1.abs() > OFF_OUTLINE_PX).count()
+                + c.pairs.iter().filter(|p| p.2.abs() > OFF_OUTLINE_PX).count()
+        })
+        .sum()
+}
+
+/// The start on the other side of the regressor's `start` β `[K]` from a fit's
+/// `fitted` β `[K]`: `start − reflection · (fitted − start)` (PCA coefficients).
+pub fn reflected_start(start: &[f64], fitted: &[f64], reflection: f64) -> Vec<f64> {
+    start.iter().zip(fitted).map(|(s, f)| s - reflection * (f - s)).collect()
 }
 
 /// The energy at one linearisation.
@@ -1797,8 +1853,32 @@ fn disagreeing_pixels(problem: &Problem, theta: &[f64]) -> usize {
 /// state once the energy has failed to fall `patience` + 1 times. Phases: the
 /// placement alone (`placement_truncate_px`), the silhouettes coarse to fine, with
 /// photos the edge and shading terms, then outlines matched by facing
-/// (`facing_phase`).
+/// (`facing_phase`). Where the answer leaves a part off the masks' outlines, once
+/// more from the reflected start ([`RefineOptions::restart_points_off`]).
 pub fn refine(
+    model: &ScapeModel,
+    images: &Images,
+    beta: &[f64],
+    pose: &Pose,
+    options: &RefineOptions,
+) -> Result<Fit, FitError> {
+    let fit = refine_from(model, images, beta, pose, options)?;
+    if options.restart_points_off == 0 || fit.outline_points_off < options.restart_points_off {
+        return Ok(fit);
+    }
+    let reflected = reflected_start(beta, &fit.beta, options.restart_reflection);
+    let mut again = refine_from(model, images, &reflected, pose, options)?;
+    again.iterations += fit.iterations;
+    again.restarted = true;
+    Ok(if again.terms.start_free() < fit.terms.start_free() {
+        again
+    } else {
+        Fit { iterations: again.iterations, ..fit }
+    })
+}
+
+/// [`refine`] from one start, without the restart.
+fn refine_from(
     model: &ScapeModel,
     images: &Images,
     beta: &[f64],
@@ -1954,7 +2034,7 @@ pub fn refine(
         outline_offset_seen_px = Some(seen);
         if seen.abs() >= keep_from {
             let throughout = RefineOptions { outline_offset_keep_from_px: None, ..with_offset.clone() };
-            let mut fit = refine(model, images, beta, pose, &throughout)?;
+            let mut fit = refine_from(model, images, beta, pose, &throughout)?;
             fit.iterations += iterations;
             fit.outline_offset_seen_px = outline_offset_seen_px;
             return Ok(fit);
@@ -2000,6 +2080,8 @@ pub fn refine(
         outline_offset_px: offset,
         outline_offset_seen_px,
         beta_covariance,
+        outline_points_off: outline_points_off(&corr),
+        restarted: false,
     })
 }
 
@@ -2034,6 +2116,29 @@ mod tests {
     /// fingers' middles), the fingers' edges at the columns `sides`.
     fn on_finger_side(at: &Vector2<f64>, sides: &[f64]) -> bool {
         (14.0..26.0).contains(&at.y) && sides.iter().any(|s| (at.x - s).abs() < 0.5)
+    }
+
+    #[test]
+    fn outline_points_off_count_both_ways_beyond_three_pixels() {
+        let c = Correspondences {
+            rim: vec![(0, 0.5, None), (1, -3.5, None), (2, 3.0, None), (3, 25.0, Some(7))],
+            pairs: vec![(0, 1, -0.9, Vector2::zeros()), (1, 2, 4.2, Vector2::zeros())],
+            edges: Vec::new(),
+            light: None,
+            shading: Vec::new(),
+        };
+        // Two rim vertices and one image outline point lie over 3 px off (3.0 is not).
+        assert_eq!(outline_points_off(std::slice::from_ref(&c)), 3);
+        assert_eq!(outline_points_off(&[c.clone(), c]), 6);
+        assert_eq!(outline_points_off(&[]), 0);
+    }
+
+    #[test]
+    fn the_reflected_start_lies_across_the_start_from_the_fit() {
+        let (start, fitted) = ([1.0, -2.0, 0.0], [5.0, -2.0, -4.0]);
+        assert_eq!(reflected_start(&start, &fitted, 0.5), vec![-1.0, -2.0, 2.0]);
+        assert_eq!(reflected_start(&start, &fitted, 0.0), start.to_vec());
+        assert_eq!(reflected_start(&start, &fitted, 1.0), vec![-3.0, -2.0, 4.0]);
     }
 
     #[test]
