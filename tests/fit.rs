@@ -270,7 +270,7 @@ fn a_start_placed_far_off_is_brought_over_the_images() {
     let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
     let fit = refine(model, &images, &beta, &pose, &RefineOptions::default()).expect("refines");
     let after = mean_vertex_error(&fit.mesh.vertices_f64(), &world);
-    let without = RefineOptions { placement_truncate_px: 0.0, ..RefineOptions::default() };
+    let without = RefineOptions { placement_truncate_px: 0.0, restart_points_off: 0, ..RefineOptions::default() };
     let unplaced = refine(model, &images, &beta, &pose, &without).expect("refines");
     let stuck = mean_vertex_error(&unplaced.mesh.vertices_f64(), &world);
     eprintln!("placed far off: {before} m → {after} m (without the placement phase {stuck} m), IoU {:?}", fit.iou);
@@ -278,8 +278,19 @@ fn a_start_placed_far_off_is_brought_over_the_images() {
     for (view, iou) in &fit.iou {
         assert!(*iou > 0.98, "{view}: IoU {iou}");
     }
-    // Without it the body bends to the images where it can and stays off (15 mm).
+    // Without it (and without the restart) the body bends to the images where it can
+    // and stays off (15 mm), leaving part of the masks off; the restart, from the
+    // start reflected through that fit's β, finds the body there too.
     assert!(stuck > 5e-3, "without the placement phase: {before} m → {stuck} m");
+    assert!(
+        unplaced.outline_points_off >= RefineOptions::default().restart_points_off,
+        "{}",
+        unplaced.outline_points_off
+    );
+    let restarted = RefineOptions { placement_truncate_px: 0.0, ..RefineOptions::default() };
+    let rescued = refine(model, &images, &beta, &pose, &restarted).expect("refines");
+    let again = mean_vertex_error(&rescued.mesh.vertices_f64(), &world);
+    assert!(rescued.restarted && again < 2e-3, "without the placement phase, restarted: {again} m");
 }
 
 #[test]
@@ -561,14 +572,20 @@ fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
 /// neither mechanism was built for).
 fn wrists_held() -> RefineOptions {
     let default = RefineOptions::default();
-    RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..default }
+    RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..no_restart() }
+}
+
+/// The default settings without the restart (`restart_points_off`), which would
+/// find the hand or the placement too and hide the mechanism a test is about.
+fn no_restart() -> RefineOptions {
+    RefineOptions { restart_points_off: 0, ..RefineOptions::default() }
 }
 
 #[test]
 fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
     // With neither the proposals nor the search, the wrists' default prior (10°) lets
     // plain refinement turn the hand into place: side IoU 0.995, energy 34.
-    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..RefineOptions::default() };
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..no_restart() };
     let held = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
     assert!(neither.wrist_sigma > 5.0 * held.wrist_sigma);
     assert_turned_hand_found("the wrists' looser prior", &held, &neither);
