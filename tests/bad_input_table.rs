@@ -29,11 +29,13 @@ fn bad_input_table_matches_the_readme() {
         if ellipse(i, j, 170.0, 500.0, 70.0, 380.0) || ellipse(i, j, 430.0, 500.0, 70.0, 380.0) { 255 } else { 0 }
     });
     mask(&dir.join("cut.png"), |i, j| if ellipse(i, j, 300.0, 700.0, 80.0, 400.0) { 255 } else { 0 });
-    // A photo (no plate) of a person whose arm runs out of the picture on the left.
+    // A photo (no plate) of a person whose arm runs out of the picture on the left,
+    // standing where the default rig's person box says a person can (rows 53–861;
+    // a taller one reaches into the box's seeds, which then flood the body too).
     image::RgbImage::from_fn(600, 1000, |i, j| {
         let (x, y) = (f64::from(i), f64::from(j));
         let arm = (480..500).contains(&j) && i < 300;
-        let c = if ellipse(i, j, 300.0, 500.0, 80.0, 400.0) || arm {
+        let c = if ellipse(i, j, 300.0, 480.0, 80.0, 350.0) || arm {
             [200.0 - 0.1 * (y - 100.0) + 0.05 * x, 180.0, 120.0]
         } else {
             [60.0 + 0.1 * y, 140.0, 90.0 + 0.05 * y]

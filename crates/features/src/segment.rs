@@ -10,6 +10,7 @@
 //! [`crate::contour::body_mask`]'s checks.
 
 use crate::contour::{BODY_FRACTION_MIN, MaskError};
+use rayon::prelude::*;
 
 /// Colour difference (grey levels, largest over R, G, B) above which a pixel is
 /// the person.
@@ -168,7 +169,10 @@ pub const SMOOTH_STEP: f64 = 4.0;
 /// ends; e.g. the projection of where a person can stand for a calibrated camera) —
 /// across neighbouring pixels whose colours differ by at most [`SMOOTH_STEP`] (or
 /// three deviations of the background's noise): walls, floors, backdrops and smooth clutter change gradually,
-/// while a person's outline is a step. The person is the largest region the flood
+/// while a person's outline is a step. A noisy photo is flooded through its 3 × 3
+/// medians (`denoised`); regions the flood does not reach whose colours are the
+/// background's common ones go back to the background
+/// (`reclaim_enclosed_background`). The person is the largest region the flood
 /// does not reach, its holes filled. Where a second flood that also keeps out of
 /// blurred outlines (`colour_slope`) leaves a clearly larger person
 /// (`LEAK_AREA_RATIO`), the first leaked in across a blurred outline (JPEG's chroma
@@ -193,23 +197,22 @@ pub fn segment_person(
         let (i, j) = (k % w, k / w);
         i < BORDER_PX.max(b0) || j < BORDER_PX.max(c0) || i >= (w - BORDER_PX).min(b1) || j >= (h - BORDER_PX).min(c1)
     };
-    // The step the flood may take: SMOOTH_STEP, or three noise deviations where the
-    // background is noisier (σ from the median neighbour difference over the seeds).
-    let mut diffs: Vec<u8> = (0..w * h)
-        .filter(|&k| seed(k) && k % w + 1 < w)
-        .map(|k| (0..3).map(|c| photo[3 * k + c].abs_diff(photo[3 * k + 3 + c])).max().unwrap_or(0))
-        .collect();
-    diffs.sort_unstable();
-    let median = diffs.get(diffs.len() / 2).copied().map_or(0.0, f64::from);
-    let sigma = median / 0.6745 / std::f64::consts::SQRT_2;
-    let limit = SMOOTH_STEP.max(3.0 * sigma);
     let seeds: Vec<bool> = (0..w * h).map(seed).collect();
+    // A noisy photo (a dim room, a high ISO, a path tracer's grain) is flooded through
+    // its 3 × 3 medians (`denoised`): among noisy neighbours the flood's step finds
+    // a way into the person.
+    let (denoised, sigma) = denoised(photo, &seeds, w, h);
+    let photo = denoised.as_deref().unwrap_or(photo);
+    // The step the flood may take: SMOOTH_STEP, or three noise deviations where the
+    // background is noisier.
+    let limit = SMOOTH_STEP.max(3.0 * sigma);
     // The flood comparing neighbours only, and the one also kept off blurred
     // outlines: the second reaches a subset of the first's background, so its person
     // is as large or larger; clearly larger, the first leaked into the person.
     let person = |seeds: &[bool], steep: Option<&[bool]>| {
         let mut reached = flood_smooth(photo, seeds, w, h, limit, steep);
         peel_blurred_rim(&mut reached, photo, w, h);
+        reclaim_enclosed_background(&mut reached, seeds, photo, w, h, limit);
         reached.iter_mut().for_each(|r| *r = !*r);
         largest_region_filled(&reached, w, h)
     };
@@ -222,18 +225,36 @@ pub fn segment_person(
         },
     );
     let area = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64;
-    let leaked = area(&guarded) > LEAK_AREA_RATIO * area(&plain);
+    // Only what the second adds inside smooth parts counts: a thin sharp line of the
+    // background (a skirting board, a door frame's edge) is steep all across, so the
+    // second flood never enters it, and it would join the person it touches.
+    let added = (0..w * h).filter(|&k| guarded[k] && !plain[k] && !steep[k]).count() as f64;
+    // Nor is a person over half the picture one: the second flood, kept out of every
+    // sharp edge, could not cross a background drawn in them (tiles and their grout).
+    let leaked = added > (LEAK_AREA_RATIO - 1.0) * area(&plain) && area(&guarded) <= LEAK_MAX_FRACTION * (w * h) as f64;
     let found = if leaked { guarded } else { plain };
     // The person again with the seeds' small regions along the border left out
     // (`cut_off_parts`): found larger and reaching the border, it was cut off.
     if let Some(kept) = seeds_without_cut_off_parts(photo, &seeds, &steep, w, h, limit) {
-        let again = person(&kept, leaked.then_some(&steep[..]));
+        // Kept off blurred outlines too where the first flood leaked or took the whole
+        // person (it then also enters the person from any seeds the person box cuts).
+        let flooded_away = area(&found) < BODY_FRACTION_MIN * (w * h) as f64;
+        let again = person(&kept, (leaked || flooded_away).then_some(&steep[..]));
         let shared = again.iter().zip(&found).filter(|(a, b)| **a && **b).count() as f64;
         let touches = (0..w * h).any(|k| again[k] && on_border(k, w, h));
         // The person first found within it, or flooded away altogether (too small
         // for a body).
-        let within = shared >= 0.9 * area(&found) || area(&found) < BODY_FRACTION_MIN * (w * h) as f64;
-        if touches && within && area(&again) > CUT_OFF_AREA_RATIO * area(&found) {
+        let within = shared >= 0.9 * area(&found) || flooded_away;
+        // And the part across the border carries on smoothly into most of it (a
+        // hand into its arm and body), where a sharp-edged background object (a door
+        // frame, a row of tiles) that a hand touches ends at its own outline.
+        let carries_on = || {
+            let across: Vec<bool> = (0..w * h).map(|k| again[k] && seeds[k]).collect();
+            let part = flood_smooth(photo, &across, w, h, limit, None);
+            let continued = part.iter().zip(&again).filter(|(p, a)| **p && **a).count() as f64;
+            continued >= CUT_OFF_CONTINUED_SHARE * area(&again)
+        };
+        if touches && within && area(&again) > CUT_OFF_AREA_RATIO * area(&found) && carries_on() {
             return Err(MaskError::TouchesBorder);
         }
     }
@@ -311,12 +332,87 @@ fn on_border(k: usize, w: usize, h: usize) -> bool {
 const CUT_OFF_SEED_REGION: f64 = 0.25;
 const CUT_OFF_AREA_RATIO: f64 = 1.1;
 
+/// Share of the person found without the border's small regions that those regions
+/// must reach across the flood's small steps to be a part of the person cut off
+/// (see [`segment_person`]). A door frame or a row of tiles across the border,
+/// edged sharply and touching a raised hand, had been read as a part of the person
+/// cut off, and the photo refused.
+const CUT_OFF_CONTINUED_SHARE: f64 = 0.5;
+
 /// The person the flood kept off blurred outlines finds replaces the plain flood's
-/// where it is larger by this factor: the plain flood leaked into the person. On 144
+/// where it is larger by this factor, counting only the pixels it adds that are not
+/// steep: the plain flood leaked into the person. On 144
 /// hard-edged and 96 anti-aliased synthetic photos the two agreed within 2.3% of
 /// the area (median 0.2%); of 96 saved as JPEG (q85–q90, chroma subsampled), 20
 /// leaked, 19 of them by 5% to 25× (the person then being a head or an arm).
 const LEAK_AREA_RATIO: f64 = 1.03;
+
+/// Largest share of the picture the person the second flood finds may cover for
+/// [`segment_person`] to take it (see `LEAK_AREA_RATIO`).
+const LEAK_MAX_FRACTION: f64 = 0.5;
+
+/// The noise deviation (grey levels) of `photo` (`[H·W·3]` RGB) over `seeds`
+/// (`[H·W]`): the median of horizontal neighbours' largest channel difference, read
+/// as a Gaussian's.
+fn seed_noise_sigma(photo: &[u8], seeds: &[bool], w: usize) -> f64 {
+    let mut diffs: Vec<u8> = (0..seeds.len())
+        .filter(|&k| seeds[k] && k % w + 1 < w)
+        .map(|k| (0..3).map(|c| photo[3 * k + c].abs_diff(photo[3 * k + 3 + c])).max().unwrap_or(0))
+        .collect();
+    diffs.sort_unstable();
+    let median = diffs.get(diffs.len() / 2).copied().map_or(0.0, f64::from);
+    median / 0.6745 / std::f64::consts::SQRT_2
+}
+
+/// Most 3 × 3 median passes [`denoised`] makes.
+const MAX_DENOISE_PASSES: usize = 3;
+
+/// `photo` (`[H·W·3]` RGB) passed through 3 × 3 medians, each channel apart, while
+/// the noise over `seeds` ([`seed_noise_sigma`]) would raise the flood's step (three
+/// deviations) over [`SMOOTH_STEP`], at most [`MAX_DENOISE_PASSES`] times; None
+/// where it never did (the photo is used as it is). Returns it with the noise
+/// deviation left (grey levels). A median leaves a step edge where it is and keeps
+/// parts two pixels wide. On 12 synthetic photos (`synth --n 6 --seed 77 --render
+/// photo`, no person box) with Gaussian noise added, unfiltered, σ 4 grey levels
+/// raised the step to ~25 and the flood then walked into the person on 4 (5 at σ 6,
+/// 10 at σ 8); filtered, on none at σ 2–8 (IoU against the renderer's masks
+/// 0.984–0.999). Stopping at a step of 12 instead left one at σ 6; at σ 2, where the
+/// plain flood found every person, filtering costs 0.0005–0.002 of IoU (a median
+/// rounds off a finger's tip).
+fn denoised(photo: &[u8], seeds: &[bool], w: usize, h: usize) -> (Option<Vec<u8>>, f64) {
+    let mut sigma = seed_noise_sigma(photo, seeds, w);
+    let mut current: Option<Vec<u8>> = None;
+    for _ in 0..MAX_DENOISE_PASSES {
+        if 3.0 * sigma <= SMOOTH_STEP {
+            break;
+        }
+        let next = median_3x3(current.as_deref().unwrap_or(photo), w, h);
+        sigma = seed_noise_sigma(&next, seeds, w);
+        current = Some(next);
+    }
+    (current, sigma)
+}
+
+/// Each channel of `photo` (`[H·W·3]` RGB) replaced by its 3 × 3 median, the border
+/// repeated.
+fn median_3x3(photo: &[u8], w: usize, h: usize) -> Vec<u8> {
+    let mut out = vec![0u8; photo.len()];
+    out.par_chunks_mut(3 * w).enumerate().for_each(|(j, row)| {
+        let rows = [j.saturating_sub(1), j, (j + 1).min(h - 1)];
+        for i in 0..w {
+            let cols = [i.saturating_sub(1), i, (i + 1).min(w - 1)];
+            for c in 0..3 {
+                let mut v = [0u8; 9];
+                for (n, (b, a)) in rows.iter().flat_map(|b| cols.iter().map(move |a| (b, a))).enumerate() {
+                    v[n] = photo[3 * (b * w + a) + c];
+                }
+                v.sort_unstable();
+                row[3 * i + c] = v[4];
+            }
+        }
+    });
+    out
+}
 
 /// Pixel `k`'s colour in an `[H·W·3]` RGB photo (grey levels).
 #[inline]
@@ -435,6 +531,99 @@ fn peel_blurred_rim(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
         }
         for k in peel {
             reached[k] = true;
+        }
+    }
+}
+
+/// A colour histogram of some pixels of a photo: `bits` bits per channel.
+struct ColourBins {
+    counts: Vec<usize>,
+    bits: u32,
+}
+
+impl ColourBins {
+    /// The histogram of `photo`'s (`[H·W·3]` RGB) pixels marked in `of` (`[H·W]`).
+    fn new(photo: &[u8], of: &[bool], bits: u32) -> Self {
+        let mut bins = Self { counts: vec![0; 1 << (3 * bits)], bits };
+        for k in (0..of.len()).filter(|&k| of[k]) {
+            let b = bins.bin(photo, k);
+            bins.counts[b] += 1;
+        }
+        bins
+    }
+
+    /// The bin of pixel `k`'s colour.
+    fn bin(&self, photo: &[u8], k: usize) -> usize {
+        (0..3).fold(0, |acc, c| (acc << self.bits) | usize::from(photo[3 * k + c] >> (8 - self.bits)))
+    }
+
+    /// Pixels counted in pixel `k`'s colour bin.
+    fn count(&self, photo: &[u8], k: usize) -> usize {
+        self.counts[self.bin(photo, k)]
+    }
+}
+
+/// Bits per channel of [`reclaim_enclosed_background`]'s colour histograms (32
+/// levels of 8 grey levels each).
+const RECLAIM_BITS: u32 = 5;
+
+/// Share of the background's pixels, and fewest pixels, a colour bin of
+/// [`reclaim_enclosed_background`] needs to be the background's colour. With
+/// 5 × 10⁻⁵ of them (at least 25) the head of one of 12 synthetic photos was given
+/// back (a few of its colours among pixels the flood had taken, IoU 0.997 → 0.906);
+/// bins counting as many of the background's pixels as of the rest gave the same
+/// there and lost 0.001–0.003 of IoU on noisy photos; 0.5% lost nothing.
+const RECLAIM_COMMON_BIN: f64 = 5e-3;
+const RECLAIM_MIN_BIN: usize = 25;
+
+/// Share of a region's pixels that must have the background's colours for
+/// [`reclaim_enclosed_background`] to give it back to the background: whole tiles
+/// under noise of 2 grey levels read 0.97–0.99, tiles the person cuts 0.94–0.99 (the
+/// renderer's blended outline pixels among them), 0.95 left some to the person; the
+/// person's own regions read 0.
+const RECLAIM_SHARE: f64 = 0.8;
+
+/// Gives back to the background (`reached`, `[H·W]`) each region the flood did not
+/// reach whose colours are the background's: background that sharp-edged
+/// background encloses — a wall between a door frame, the skirting and a raised
+/// arm; tiles between their grout lines — which the flood, crossing only small steps, cannot enter, and
+/// which joined the person it touches. A region is a 4-connected part of the
+/// unreached pixels across colour steps of at most `limit` (the flood's own rule,
+/// so a person's smoothly shaded skin is one region and ends at its outline). A
+/// colour bin (8 grey levels a channel) is the background's where
+/// [`RECLAIM_COMMON_BIN`] of the background's pixels (reached, or the flood's
+/// `seeds`, `[H·W]`) fall in it: a wall's, a floor's or a tile's colour, not a
+/// thin skirting board's, nor skin's where the flood took a few of the person's
+/// pixels (a toe, a fingertip). A region is given back where at least [`RECLAIM_SHARE`] of
+/// its pixels have the background's colours. A person dressed in the wall's own
+/// colours, edged sharply against it, would be given back too: that needs a plate.
+fn reclaim_enclosed_background(reached: &mut [bool], seeds: &[bool], photo: &[u8], w: usize, h: usize, limit: f64) {
+    let background: Vec<bool> = reached.iter().zip(seeds).map(|(r, s)| *r || *s).collect();
+    let bg = ColourBins::new(photo, &background, RECLAIM_BITS);
+    let common = RECLAIM_MIN_BIN.max((RECLAIM_COMMON_BIN * background.iter().filter(|&&b| b).count() as f64) as usize);
+    let background_colour = |k: usize| bg.count(photo, k) >= common;
+    let smooth = |a: usize, b: usize| (0..3).all(|c| f64::from(photo[3 * a + c].abs_diff(photo[3 * b + c])) <= limit);
+    let mut seen = reached.to_vec();
+    let (mut region, mut stack) = (Vec::new(), Vec::new());
+    for start in 0..w * h {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        region.clear();
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            region.push(k);
+            for n in neighbours(k, w, h) {
+                if !seen[n] && smooth(k, n) {
+                    seen[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        let coloured = region.iter().filter(|&&k| background_colour(k)).count();
+        if coloured as f64 >= RECLAIM_SHARE * region.len() as f64 {
+            region.iter().for_each(|&k| reached[k] = true);
         }
     }
 }
@@ -684,6 +873,41 @@ mod tests {
     }
 
     #[test]
+    fn a_noisy_photo_is_flooded_through_its_medians_not_into_the_person() {
+        // A person (an ellipse) 40 grey levels from a flat wall in every channel,
+        // noise uniform in ±10 (σ 5.8) everywhere: the step the noise asks for (~30)
+        // lets the plain flood across the outline where the noise happens to meet.
+        let (w, h) = (160u32, 240u32);
+        let person = |i: u32, j: u32| {
+            let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
+            x * x + y * y < 1.0
+        };
+        let mut n = noise(5, 10);
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let c = if person(k % w, k / w) { [150.0, 140.0, 130.0] } else { [110.0, 100.0, 90.0] };
+                c.map(|v: f64| (v + f64::from(n())).clamp(0.0, 255.0) as u8)
+            })
+            .collect();
+        let seeds: Vec<bool> = (0..(w * h) as usize)
+            .map(|k| {
+                let (i, j) = (k % w as usize, k / w as usize);
+                i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w as usize || j + BORDER_PX >= h as usize
+            })
+            .collect();
+        let (filtered, sigma) = denoised(&photo, &seeds, w as usize, h as usize);
+        let raw = seed_noise_sigma(&photo, &seeds, w as usize);
+        assert!(filtered.is_some() && sigma < raw / 3.0, "noise σ {raw} → {sigma}");
+        let mask = segment_person(&photo, w, h, None).expect("a person");
+        let iou = iou_with_region(&mask, w, person);
+        assert!(iou > 0.97, "IoU {iou}");
+        // A noise-free photo is used as it is.
+        let clean: Vec<u8> =
+            (0..w * h).flat_map(|k| if person(k % w, k / w) { [150u8, 140, 130] } else { [110u8, 100, 90] }).collect();
+        assert!(denoised(&clean, &seeds, w as usize, h as usize).0.is_none());
+    }
+
+    #[test]
     fn a_blurred_outline_at_a_shallow_slant_does_not_let_the_flood_in() {
         // A flat grey person over a flat grey wall, 30 grey levels apart; its left
         // outline leans by 1 px in 10 rows and is blurred over 3 px (as JPEG blurs a
@@ -706,6 +930,62 @@ mod tests {
         let mask = segment_person(&photo, w, h, None).expect("sizes");
         let iou = iou_with_region(&mask, w, person);
         assert!(iou > 0.97, "IoU {iou}");
+    }
+
+    /// A room: a wall over a floor, a dark skirting line between them, a dark door
+    /// frame from the top border down to the skirting at columns 20–25, and a
+    /// person (an ellipse) whose left arm, held out at rows 100–109, reaches
+    /// column `reach`. The wall below the arm, between the frame and the body, is
+    /// enclosed by sharp edges. Noise ±1 grey level.
+    fn room(reach: u32) -> (Vec<u8>, impl Fn(u32, u32) -> bool) {
+        let (w, h) = (160u32, 240u32);
+        let person = move |i: u32, j: u32| {
+            let (x, y) = ((i as f64 - 90.0) / 25.0, (j as f64 - 120.0) / 80.0);
+            x * x + y * y < 1.0 || ((100..110).contains(&j) && i >= reach && i < 90)
+        };
+        let mut n = noise(3, 1);
+        let photo = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                let c = if person(i, j) {
+                    [200.0 - 0.3 * (f64::from(j) - 40.0), 170.0, 130.0]
+                } else if (200..204).contains(&j) || ((20..26).contains(&i) && j < 200) {
+                    [60.0, 50.0, 40.0]
+                } else if j >= 204 {
+                    [90.0, 120.0, 70.0]
+                } else {
+                    [150.0, 190.0, 210.0]
+                };
+                c.map(|v| (v + f64::from(n())).clamp(0.0, 255.0) as u8)
+            })
+            .collect();
+        (photo, person)
+    }
+
+    #[test]
+    fn wall_enclosed_by_a_door_frame_and_an_arm_is_background_and_no_part_cut_off() {
+        let (w, h) = (160u32, 240u32);
+        // The hand on the door frame: the wall below the arm is the wall's colour,
+        // given back to the background; the frame crosses the border but ends at the
+        // hand's sharp outline, so nothing of the person was cut off.
+        let (photo, person) = room(26);
+        let mask = segment_person(&photo, w, h, None).expect("the person, not cut off");
+        let iou = iou_with_region(&mask, w, &person);
+        assert!(iou > 0.97, "IoU {iou}");
+        // The reclaim alone: the wall patch the flood did not reach is given back.
+        let seeds: Vec<bool> = (0..(w * h) as usize)
+            .map(|k| {
+                let (i, j) = (k % w as usize, k / w as usize);
+                i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w as usize || j + BORDER_PX >= h as usize
+            })
+            .collect();
+        let mut reached = flood_smooth(&photo, &seeds, w as usize, h as usize, SMOOTH_STEP, None);
+        let patch = (28..60).map(|i| 150 * w as usize + i).collect::<Vec<_>>();
+        assert!(patch.iter().all(|&k| !reached[k]), "the flood reached the enclosed wall");
+        reclaim_enclosed_background(&mut reached, &seeds, &photo, w as usize, h as usize, SMOOTH_STEP);
+        assert!(patch.iter().all(|&k| reached[k]), "the enclosed wall was not given back");
+        let body = (70..110).map(|i| 120 * w as usize + i).collect::<Vec<_>>();
+        assert!(body.iter().all(|&k| !reached[k]), "the person was given to the background");
     }
 
     #[test]
