@@ -843,16 +843,33 @@ mod tests {
         inter as f64 / union as f64
     }
 
+    /// The inside of the ellipse centred at `(cx, cy)` with radii `(rx, ry)` (px).
+    fn ellipse(cx: f64, cy: f64, rx: f64, ry: f64) -> impl Fn(u32, u32) -> bool + Copy {
+        move |i, j| {
+            let (x, y) = ((f64::from(i) - cx) / rx, (f64::from(j) - cy) / ry);
+            x * x + y * y < 1.0
+        }
+    }
+
+    /// [`segment_person`]'s seeds without a person box: the image border, [`BORDER_PX`]
+    /// wide (`[H·W]`).
+    fn border_seeds(w: u32, h: u32) -> Vec<bool> {
+        let (w, h) = (w as usize, h as usize);
+        (0..w * h)
+            .map(|k| {
+                let (i, j) = (k % w, k / w);
+                i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w || j + BORDER_PX >= h
+            })
+            .collect()
+    }
+
     #[test]
     fn segments_a_person_over_a_smooth_cluttered_background_without_a_plate() {
         let (w, h) = (160u32, 240u32);
         // Background: a vertical gradient plus a large soft blob (colours the border
         // never shows); person: an ellipse with a sharp outline and shading inside;
         // sensor noise ±6 everywhere; the outline differs by ≥ 40 grey levels in green.
-        let person = |i: u32, j: u32| {
-            let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
-            x * x + y * y < 1.0
-        };
+        let person = ellipse(80.0, 120.0, 30.0, 80.0);
         let mut noise = {
             let mut n = noise(7, 6);
             move || f64::from(n())
@@ -878,10 +895,7 @@ mod tests {
         // noise uniform in ±10 (σ 5.8) everywhere: the step the noise asks for (~30)
         // lets the plain flood across the outline where the noise happens to meet.
         let (w, h) = (160u32, 240u32);
-        let person = |i: u32, j: u32| {
-            let (x, y) = ((i as f64 - 80.0) / 30.0, (j as f64 - 120.0) / 80.0);
-            x * x + y * y < 1.0
-        };
+        let person = ellipse(80.0, 120.0, 30.0, 80.0);
         let mut n = noise(5, 10);
         let photo: Vec<u8> = (0..w * h)
             .flat_map(|k| {
@@ -889,12 +903,7 @@ mod tests {
                 c.map(|v: f64| (v + f64::from(n())).clamp(0.0, 255.0) as u8)
             })
             .collect();
-        let seeds: Vec<bool> = (0..(w * h) as usize)
-            .map(|k| {
-                let (i, j) = (k % w as usize, k / w as usize);
-                i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w as usize || j + BORDER_PX >= h as usize
-            })
-            .collect();
+        let seeds = border_seeds(w, h);
         let (filtered, sigma) = denoised(&photo, &seeds, w as usize, h as usize);
         let raw = seed_noise_sigma(&photo, &seeds, w as usize);
         assert!(filtered.is_some() && sigma < raw / 3.0, "noise σ {raw} → {sigma}");
@@ -939,10 +948,8 @@ mod tests {
     /// enclosed by sharp edges. Noise ±1 grey level.
     fn room(reach: u32) -> (Vec<u8>, impl Fn(u32, u32) -> bool) {
         let (w, h) = (160u32, 240u32);
-        let person = move |i: u32, j: u32| {
-            let (x, y) = ((i as f64 - 90.0) / 25.0, (j as f64 - 120.0) / 80.0);
-            x * x + y * y < 1.0 || ((100..110).contains(&j) && i >= reach && i < 90)
-        };
+        let body = ellipse(90.0, 120.0, 25.0, 80.0);
+        let person = move |i: u32, j: u32| body(i, j) || ((100..110).contains(&j) && i >= reach && i < 90);
         let mut n = noise(3, 1);
         let photo = (0..w * h)
             .flat_map(|k| {
@@ -973,12 +980,7 @@ mod tests {
         let iou = iou_with_region(&mask, w, &person);
         assert!(iou > 0.97, "IoU {iou}");
         // The reclaim alone: the wall patch the flood did not reach is given back.
-        let seeds: Vec<bool> = (0..(w * h) as usize)
-            .map(|k| {
-                let (i, j) = (k % w as usize, k / w as usize);
-                i < BORDER_PX || j < BORDER_PX || i + BORDER_PX >= w as usize || j + BORDER_PX >= h as usize
-            })
-            .collect();
+        let seeds = border_seeds(w, h);
         let mut reached = flood_smooth(&photo, &seeds, w as usize, h as usize, SMOOTH_STEP, None);
         let patch = (28..60).map(|i| 150 * w as usize + i).collect::<Vec<_>>();
         assert!(patch.iter().all(|&k| !reached[k]), "the flood reached the enclosed wall");
