@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The automatic segmentation (no background plate) on photos unlike the renderer's
-# own: synthetic people (`synth --render mask,photo`) with sensor noise added, or in
+# own: synthetic people (`synth --render mask,photo`) with sensor noise added, in
 # front of a room (wall, floor, skirting, door frame, posters) or tiles drawn by
-# scripts/photo_backgrounds.py, each pair `estimate`d from its two photos. Prints per
-# kind: pairs refused, the segmented masks' IoU against the renderer's (mean, min), and
-# the volume error of each estimate.
+# scripts/photo_backgrounds.py, or saved as JPEG (jpeg:Q), each pair `estimate`d from
+# its two photos. Prints per kind: pairs refused, the segmented masks' IoU against
+# the renderer's (mean, min), and the volume error of each estimate.
 #   scripts/check_photo_backgrounds.sh [N [SEED [KINDS...]]]   (default 6 77 noise:2 noise:4 noise:8 room tiles)
 #   BODYSHAPE=path/to/bodyshape runs another build (e.g. an older one) instead of this tree's;
 #   KEEP=DIR keeps the pictures and estimates in DIR (a fresh temporary folder otherwise).
@@ -37,7 +37,9 @@ for kind in "${kinds[@]}"; do
   k="$out/${kind//:/_}"
   "$venv/bin/python" scripts/photo_backgrounds.py "$out/src" "$k" "$kind" "$seed"
   for d in "$k"/0*; do
-    "$bs" estimate --front "$d/photo_front.png" --side "$d/photo_side.png" --cameras "$d/cameras.json" \
+    ext=png
+    [ -f "$d/photo_front.jpg" ] && ext=jpg
+    "$bs" estimate --front "$d/photo_front.$ext" --side "$d/photo_side.$ext" --cameras "$d/cameras.json" \
       --out "$d/est" >/dev/null 2>"$d/err" || true
   done
   "$venv/bin/python" - "$kind" "$k" <<'PY'

@@ -11,7 +11,9 @@ photo_<view>.png replaced (mask_<view>.png, cameras.json and truth.json copied).
   noise:S  the photo itself plus Gaussian noise of S grey levels (a dim room, high ISO);
   room     a wall and a floor, a dark skirting line between them, a door frame from the
            top down to the floor, three sharp-edged posters or pieces of furniture, noise 2;
-  tiles    40 px tiles in two close colours with darker 2 px grout lines, noise 2.
+  tiles    40 px tiles in two close colours with darker 2 px grout lines, noise 2;
+  jpeg:Q   the photo itself saved as JPEG of quality Q (OpenCV's encoder, 4:2:0 chroma),
+           as photo_<view>.jpg: a phone's picture.
 Every draw comes from SEED (numpy's default generator)."""
 import os
 import shutil
@@ -61,11 +63,18 @@ def main():
                 photo = cv2.imread(os.path.join(d, f)).astype(float)
                 body = cv2.imread(os.path.join(d, f"mask_{view}.png"), cv2.IMREAD_GRAYSCALE) > 127
                 h, w = body.shape
-                if kind.startswith("noise:"):
+                if kind.startswith("jpeg:"):
+                    out = photo
+                elif kind.startswith("noise:"):
                     out = photo + rng.normal(0, float(kind[len("noise:"):]), photo.shape)
                 else:
                     background = {"room": room, "tiles": tiles}[kind](rng, w, h)[..., ::-1]
                     out = np.where(body[..., None], photo, background) + rng.normal(0, 2, photo.shape)
+                if kind.startswith("jpeg:"):
+                    quality = [cv2.IMWRITE_JPEG_QUALITY, int(kind[len("jpeg:"):])]
+                    cv2.imwrite(os.path.join(o, f"photo_{view}.jpg"), photo.astype(np.uint8), quality)
+                    shutil.copy(os.path.join(d, f"mask_{view}.png"), o)
+                    continue
                 cv2.imwrite(os.path.join(o, f), np.clip(out, 0, 255).round().astype(np.uint8))
                 shutil.copy(os.path.join(d, f"mask_{view}.png"), o)
         for f in ("cameras.json", "truth.json"):

@@ -208,9 +208,14 @@ pub fn run(
         // Automatic segmentation of that photo (no plate), as `estimate` does.
         let person_box = crate::estimate_cmd::person_box(&front);
         let t = time(n.min(20), || {
-            if let Ok(m) =
-                bodyshape_features::segment::segment_person(&photo, front.width, front.height, Some(person_box))
-            {
+            let lossless = bodyshape_features::segment::Compression::Lossless;
+            if let Ok(m) = bodyshape_features::segment::segment_person(
+                &photo,
+                front.width,
+                front.height,
+                Some(person_box),
+                lossless,
+            ) {
                 sink += m[0] as f64;
             }
         });

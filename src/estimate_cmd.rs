@@ -1265,7 +1265,7 @@ pub fn read_mask_or_segment(
     match bodyshape_features::contour::kept_body(&grey, w, h) {
         Err(bodyshape_features::contour::MaskError::NotAMask { .. }) => {
             let rgb = img.to_rgb8();
-            let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, person_box)
+            let raw = bodyshape_features::segment::segment_person(rgb.as_raw(), w, h, person_box, compression_of(path))
                 .with_context(|| format!("{} ({view} photo): automatic segmentation", path.display()))?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
                 format!("{} ({view} photo, segmented automatically; a background plate may help)", path.display())
@@ -1329,6 +1329,19 @@ pub fn mask_from_photo(photo: &Path, plate: &Path, view: &str, camera: &Camera) 
 /// Decodes the image at `path` after checking, from its header alone, that it is
 /// `camera`'s size (so a huge or wrong-sized file is refused before any pixel
 /// memory is allocated).
+/// How the picture at `path` was stored, from its first bytes (JPEG is lossy;
+/// [`bodyshape_features::segment::Compression`]); lossless where they cannot be
+/// read ([`read_image`] reports that).
+pub fn compression_of(path: &Path) -> bodyshape_features::segment::Compression {
+    use std::io::Read;
+    let mut head = [0u8; 3];
+    let read = std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head));
+    match read {
+        Ok(()) => bodyshape_features::segment::Compression::of_file_bytes(&head),
+        Err(_) => bodyshape_features::segment::Compression::Lossless,
+    }
+}
+
 pub fn read_image(path: &Path, view: &str, camera: &Camera) -> Result<image::DynamicImage> {
     let name = path.display();
     if !path.is_file() {

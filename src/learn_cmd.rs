@@ -496,9 +496,10 @@ fn segmented_photos(
             let photo = img.photo?;
             let rgb: Vec<u8> = photo.concat();
             let (w, h) = (camera.width, camera.height);
-            let raw =
-                bodyshape_features::segment::segment_person(&rgb, w, h, Some(crate::estimate_cmd::person_box(camera)))
-                    .ok()?;
+            // Rendered in memory: lossless.
+            let lossless = bodyshape_features::segment::Compression::Lossless;
+            let person_box = Some(crate::estimate_cmd::person_box(camera));
+            let raw = bodyshape_features::segment::segment_person(&rgb, w, h, person_box, lossless).ok()?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
             Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })

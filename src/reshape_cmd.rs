@@ -188,6 +188,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
                 w,
                 h,
                 Some(crate::estimate_cmd::person_box(&camera)),
+                crate::estimate_cmd::compression_of(&args.photo),
             )
             .with_context(|| format!("{}: automatic segmentation", args.photo.display()))?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {

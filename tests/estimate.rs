@@ -961,11 +961,13 @@ fn phone_picture_jpeg_with_exif_focal_length() {
         serde_json::from_slice(&std::fs::read(out.join("result.json")).expect("result")).expect("json");
     let fx = r["cameras"]["views"]["front"]["fx"].as_f64().expect("fx");
     assert!((fx - 1100.0).abs() < 15.0, "focal {fx} px from EXIF");
-    // Front only from an automatically segmented JPEG: the outline comes out ~1 px wide
-    // (chroma subsampling blurs it), which a single view turns into ~6% of volume
-    // (measured 5.8% here; 1.1% from the exact mask with the true camera).
+    // Front only from an automatically segmented JPEG. Its blocks ring in the pockets
+    // of background between the arms and the body, which the flood could not enter
+    // and which were filled as the person: 5.8% of volume here before JPEGs were
+    // flooded through a 3 × 3 median (`segment::Compression`), 1.1% now, as from
+    // the exact mask with the true camera.
     let dv = (r["volume_l"].as_f64().expect("v") / m["volume_l"].as_f64().expect("v") - 1.0).abs();
-    assert!(dv < 0.08, "volume off by {:.1}% ({})", dv * 100.0, dir.display());
+    assert!(dv < 0.03, "volume off by {:.1}% ({})", dv * 100.0, dir.display());
     // `reshape` reads the same focal length from the photo's EXIF.
     let reshaped = dir.join("heavier.png");
     let reshape = ["reshape", "--photo", s(&phone), "--delta-mass-kg", "5", "--json", "--out", s(&reshaped)];

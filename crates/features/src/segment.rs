@@ -163,6 +163,62 @@ pub const BORDER_PX: usize = 12;
 /// on noisy pictures).
 pub const SMOOTH_STEP: f64 = 4.0;
 
+/// How the photo given to [`segment_person`] was stored.
+///
+/// JPEG's 8 × 8 blocks ring along a sharp outline: in a pocket of background
+/// between an arm and the body, or between fingers, neighbouring pixels then differ
+/// by 5–20 grey levels. The smooth backdrop far from the person compresses cleanly,
+/// so the noise measured there does not call for a median. The flood then cannot
+/// enter the pocket, and the pocket is filled as part of the person.
+///
+/// One 3 × 3 median pass takes the ringing out. A median can also smooth a
+/// low-contrast outline into steps the flood crosses, so the person found through
+/// it is kept only where it covers 90% (`MEDIAN_KEPT_SHARE`) of the person found in the
+/// photo as it is; otherwise the latter stands.
+///
+/// Measured with `scripts/check_photo_backgrounds.sh N SEED jpeg:Q`: the renderer's
+/// photo pairs saved by OpenCV at quality Q, two calibrated views, no plate. The
+/// "before" column is the reading without the pass: for seed 77 the previous build
+/// on the same files, for the others the same pixels (decoded by OpenCV) stored as
+/// PNG. Each
+/// cell gives the mean |volume error| (the worst), then the masks' IoU against the
+/// renderer's, mean (min):
+///
+/// | pairs, quality | before | with the pass |
+/// |---|---|---|
+/// | 12 of seed 77, q95 | 0.53% (1.75), 0.992 (0.984) | 0.35% (0.85), 0.992 (0.983) |
+/// | 12 of seed 77, q90 | 1.24% (5.23), 0.987 (0.965) | 0.42% (0.96), 0.991 (0.982) |
+/// | 12 of seed 77, q75 | 1.90% (4.12), 0.981 (0.953) | 0.67% (2.11), 0.987 (0.968) |
+/// | 12 of seed 4300, q90 | 0.55% (2.02), 0.988 (0.969) | 0.45% (0.99), 0.989 (0.971) |
+/// | 12 of seed 4300, q75 | 1.07% (2.96), 0.980 (0.953) | 0.49% (1.75), 0.985 (0.966) |
+/// | 24 of seed 500, q90 | 0.93% (2.52), 0.985 (0.923) | 0.55% (1.25), 0.988 (0.942) |
+///
+/// Seed 500 refused one pair either way. Without the share check it refused three.
+/// Lossless pictures are flooded as before, with no forced pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    /// PNG, or pictures made in memory: flooded as they are unless noisy.
+    Lossless,
+    /// JPEG: flooded through at least one 3 × 3 median.
+    Lossy,
+}
+
+impl Compression {
+    /// The 3 × 3 median passes [`segment_person`] makes whatever the noise.
+    pub fn least_median_passes(self) -> usize {
+        match self {
+            Self::Lossless => 0,
+            Self::Lossy => 1,
+        }
+    }
+
+    /// How the picture whose file starts with `bytes` was stored: JPEG (its SOI
+    /// marker `FF D8 FF`) is lossy, anything else is taken as lossless.
+    pub fn of_file_bytes(bytes: &[u8]) -> Self {
+        if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) { Self::Lossy } else { Self::Lossless }
+    }
+}
+
 /// The person's mask (255 person, `[H·W]`) in a photo `[H·W·3]` RGB with no
 /// background plate. The background is flooded from seeds — the image border and,
 /// when known, everything outside `person_box` `(i0, j0, i1, j1)` (px, exclusive
@@ -178,12 +234,14 @@ pub const SMOOTH_STEP: f64 = 4.0;
 /// (`LEAK_AREA_RATIO`), the first leaked in across a blurred outline (JPEG's chroma
 /// blur) and the second's person is taken. For plain or moderately cluttered backgrounds;
 /// a cluttered room with sharp-edged objects near the person needs a background
-/// plate ([`subtract_background`]).
+/// plate ([`subtract_background`]). A JPEG ([`Compression::Lossy`]) is flooded
+/// through at least one 3 × 3 median (see [`Compression`]).
 pub fn segment_person(
     photo: &[u8],
     width: u32,
     height: u32,
     person_box: Option<(usize, usize, usize, usize)>,
+    compression: Compression,
 ) -> Result<Vec<u8>, MaskError> {
     let (w, h) = (width as usize, height as usize);
     if photo.len() != 3 * w * h {
@@ -192,6 +250,34 @@ pub fn segment_person(
     if w <= 4 * BORDER_PX || h <= 4 * BORDER_PX {
         return Err(MaskError::TooSmall { percent: 0.0 });
     }
+    let as_is = flood_person(photo, w, h, person_box, 0);
+    let found = match compression.least_median_passes() {
+        0 => as_is,
+        passes => {
+            let filtered = flood_person(photo, w, h, person_box, passes);
+            let area = |m: &Result<Vec<bool>, MaskError>| m.as_ref().map_or(0, |m| m.iter().filter(|&&x| x).count());
+            if area(&filtered) as f64 >= MEDIAN_KEPT_SHARE * area(&as_is) as f64 { filtered } else { as_is }
+        }
+    };
+    Ok(found?.iter().map(|&l| if l { 255 } else { 0 }).collect())
+}
+
+/// Share of the person found in a JPEG as it is that the person found through its
+/// medians must cover to be taken ([`Compression`]). The pockets the median opens
+/// are ~1% of the person. A median that smooths a low-contrast outline into steps
+/// the flood crosses loses most of the person: on 24 pairs of seed 500, two side
+/// views read before went to IoU 0.000 and 0.299 without this check.
+const MEDIAN_KEPT_SHARE: f64 = 0.9;
+
+/// [`segment_person`]'s flood on `photo` (sizes checked) through at least
+/// `least_median_passes` 3 × 3 medians: the person (`[H·W]`).
+fn flood_person(
+    photo: &[u8],
+    w: usize,
+    h: usize,
+    person_box: Option<(usize, usize, usize, usize)>,
+    least_median_passes: usize,
+) -> Result<Vec<bool>, MaskError> {
     let (b0, c0, b1, c1) = person_box.unwrap_or((0, 0, w, h));
     let seed = |k: usize| {
         let (i, j) = (k % w, k / w);
@@ -201,7 +287,7 @@ pub fn segment_person(
     // A noisy photo (a dim room, a high ISO, a path tracer's grain) is flooded through
     // its 3 × 3 medians (`denoised`): among noisy neighbours the flood's step finds
     // a way into the person.
-    let (denoised, sigma) = denoised(photo, &seeds, w, h);
+    let (denoised, sigma) = denoised(photo, &seeds, w, h, least_median_passes);
     let photo = denoised.as_deref().unwrap_or(photo);
     // The step the flood may take: SMOOTH_STEP, or three noise deviations where the
     // background is noisier.
@@ -258,7 +344,7 @@ pub fn segment_person(
             return Err(MaskError::TouchesBorder);
         }
     }
-    Ok(found.iter().map(|&l| if l { 255 } else { 0 }).collect())
+    Ok(found)
 }
 
 /// The seeds (`[H·W]`) of [`segment_person`]'s flood without the parts of a person
@@ -370,7 +456,8 @@ const MAX_DENOISE_PASSES: usize = 3;
 /// `photo` (`[H·W·3]` RGB) passed through 3 × 3 medians, each channel apart, while
 /// the noise over `seeds` ([`seed_noise_sigma`]) would raise the flood's step (three
 /// deviations) over [`SMOOTH_STEP`], at most [`MAX_DENOISE_PASSES`] times; None
-/// where it never did (the photo is used as it is). Returns it with the noise
+/// where it never did (the photo is used as it is); at least `least_passes` times
+/// whatever the noise ([`Compression::least_median_passes`]). Returns it with the noise
 /// deviation left (grey levels). A median leaves a step edge where it is and keeps
 /// parts two pixels wide. On 12 synthetic photos (`synth --n 6 --seed 77 --render
 /// photo`, no person box) with Gaussian noise added, unfiltered, σ 4 grey levels
@@ -379,11 +466,11 @@ const MAX_DENOISE_PASSES: usize = 3;
 /// 0.984–0.999). Stopping at a step of 12 instead left one at σ 6; at σ 2, where the
 /// plain flood found every person, filtering costs 0.0005–0.002 of IoU (a median
 /// rounds off a finger's tip).
-fn denoised(photo: &[u8], seeds: &[bool], w: usize, h: usize) -> (Option<Vec<u8>>, f64) {
+fn denoised(photo: &[u8], seeds: &[bool], w: usize, h: usize, least_passes: usize) -> (Option<Vec<u8>>, f64) {
     let mut sigma = seed_noise_sigma(photo, seeds, w);
     let mut current: Option<Vec<u8>> = None;
-    for _ in 0..MAX_DENOISE_PASSES {
-        if 3.0 * sigma <= SMOOTH_STEP {
+    for pass in 0..MAX_DENOISE_PASSES {
+        if 3.0 * sigma <= SMOOTH_STEP && pass >= least_passes {
             break;
         }
         let next = median_3x3(current.as_deref().unwrap_or(photo), w, h);
@@ -883,10 +970,10 @@ mod tests {
                 c.map(|x| (x + noise()).clamp(0.0, 255.0) as u8)
             })
             .collect();
-        let mask = segment_person(&photo, w, h, None).expect("sizes");
+        let mask = segment_person(&photo, w, h, None, Compression::Lossless).expect("sizes");
         let iou = iou_with_region(&mask, w, person);
         assert!(iou > 0.97, "IoU {iou}");
-        assert!(segment_person(&photo[3..], w, h, None).is_err());
+        assert!(segment_person(&photo[3..], w, h, None, Compression::Lossless).is_err());
     }
 
     #[test]
@@ -904,16 +991,59 @@ mod tests {
             })
             .collect();
         let seeds = border_seeds(w, h);
-        let (filtered, sigma) = denoised(&photo, &seeds, w as usize, h as usize);
+        let (filtered, sigma) = denoised(&photo, &seeds, w as usize, h as usize, 0);
         let raw = seed_noise_sigma(&photo, &seeds, w as usize);
         assert!(filtered.is_some() && sigma < raw / 3.0, "noise σ {raw} → {sigma}");
-        let mask = segment_person(&photo, w, h, None).expect("a person");
+        let mask = segment_person(&photo, w, h, None, Compression::Lossless).expect("a person");
         let iou = iou_with_region(&mask, w, person);
         assert!(iou > 0.97, "IoU {iou}");
         // A noise-free photo is used as it is.
         let clean: Vec<u8> =
             (0..w * h).flat_map(|k| if person(k % w, k / w) { [150u8, 140, 130] } else { [110u8, 100, 90] }).collect();
-        assert!(denoised(&clean, &seeds, w as usize, h as usize).0.is_none());
+        assert!(denoised(&clean, &seeds, w as usize, h as usize, 0).0.is_none());
+    }
+
+    #[test]
+    fn a_jpeg_is_flooded_into_the_pockets_between_arm_and_body() {
+        // A person (an ellipse) with an arm leaning out from the shoulder, the
+        // background pocket between them widening from nothing at the armpit to 14 px
+        // at the hand, over a coloured gradient; stored as JPEG of quality 75, which
+        // rings in the pocket's narrow part.
+        let (w, h) = (200u32, 300u32);
+        let body = ellipse(110.0, 160.0, 28.0, 110.0);
+        let arm = |i: u32, j: u32| {
+            let (x, y) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+            // From (84, 80) down to (60, 230), 12 px wide.
+            let (dx, dy) = (60.0 - 84.0, 150.0);
+            let t = (((x - 84.0) * dx + (y - 80.0) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+            (x - 84.0 - t * dx).hypot(y - 80.0 - t * dy) < 6.0
+        };
+        let person = move |i: u32, j: u32| body(i, j) || arm(i, j);
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                let (x, y) = (f64::from(i), f64::from(j));
+                let c = if person(i, j) {
+                    [205.0 - 0.1 * y, 160.0, 130.0]
+                } else {
+                    [70.0 + 0.2 * y, 170.0 - 0.1 * x, 185.0 - 0.05 * y]
+                };
+                c.map(|v: f64| v.round() as u8)
+            })
+            .collect();
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 75)
+            .encode(&photo, w, h, image::ExtendedColorType::Rgb8)
+            .expect("encode");
+        assert_eq!(Compression::of_file_bytes(&jpeg), Compression::Lossy);
+        let decoded = image::load_from_memory(&jpeg).expect("decode").to_rgb8().into_raw();
+        let iou = |compression| {
+            let mask = segment_person(&decoded, w, h, None, compression).expect("a person");
+            iou_with_region(&mask, w, person)
+        };
+        let (as_stored, as_if_lossless) = (iou(Compression::Lossy), iou(Compression::Lossless));
+        assert!(as_stored > 0.98, "IoU {as_stored} (read as lossless {as_if_lossless})");
+        assert!(as_stored > as_if_lossless + 0.005, "IoU {as_stored} against {as_if_lossless} read as lossless");
     }
 
     #[test]
@@ -936,7 +1066,7 @@ mod tests {
                 [(120.0 + 30.0 * cover).round() as u8; 3]
             })
             .collect();
-        let mask = segment_person(&photo, w, h, None).expect("sizes");
+        let mask = segment_person(&photo, w, h, None, Compression::Lossless).expect("sizes");
         let iou = iou_with_region(&mask, w, person);
         assert!(iou > 0.97, "IoU {iou}");
     }
@@ -976,7 +1106,7 @@ mod tests {
         // given back to the background; the frame crosses the border but ends at the
         // hand's sharp outline, so nothing of the person was cut off.
         let (photo, person) = room(26);
-        let mask = segment_person(&photo, w, h, None).expect("the person, not cut off");
+        let mask = segment_person(&photo, w, h, None, Compression::Lossless).expect("the person, not cut off");
         let iou = iou_with_region(&mask, w, &person);
         assert!(iou > 0.97, "IoU {iou}");
         // The reclaim alone: the wall patch the flood did not reach is given back.
@@ -1020,10 +1150,11 @@ mod tests {
                 })
                 .collect()
         };
-        let mask = segment_person(&photo(20), w, h, None).expect("a person inside the picture");
+        let mask = segment_person(&photo(20), w, h, None, Compression::Lossless).expect("a person inside the picture");
         let iou = iou_with_region(&mask, w, person(20));
         assert!(iou > 0.97, "IoU {iou}");
-        let found = segment_person(&photo(0), w, h, None).map(|m| m.iter().filter(|&&x| x > 0).count());
+        let found =
+            segment_person(&photo(0), w, h, None, Compression::Lossless).map(|m| m.iter().filter(|&&x| x > 0).count());
         assert!(matches!(found, Err(MaskError::TouchesBorder)), "{found:?} px");
     }
 }
