@@ -157,6 +157,11 @@ pub struct EvalArgs {
     /// (`synth::sample::lighting`) instead of the default light.
     #[arg(long)]
     pub random_lighting: bool,
+    /// With --input photo: store each rendered photo as JPEG of this quality (1–100;
+    /// the image crate's encoder) and segment the decoded picture, as `estimate`
+    /// reads a JPEG file. Default: the lossless render.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
+    pub jpeg_quality: Option<u8>,
     /// The held-out bodies: `pca`, drawn from the SCAPE model's shape prior (what the
     /// regressors were trained on), or `phenotype`, MakeHuman adults drawn uniformly
     /// over the macro box and posed by DQS skinning (bodies the SCAPE model did not
@@ -343,7 +348,7 @@ pub struct Example {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pictures {
     Masks,
-    Photos { random_lighting: bool },
+    Photos { random_lighting: bool, jpeg_quality: Option<u8> },
 }
 
 /// A weight given on the command line: a finite number ≥ 0.
@@ -386,7 +391,10 @@ fn dataset(
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
-    let random_lighting = pictures == Pictures::Photos { random_lighting: true };
+    let (random_lighting, jpeg_quality) = match pictures {
+        Pictures::Photos { random_lighting, jpeg_quality } => (random_lighting, jpeg_quality),
+        Pictures::Masks => (false, None),
+    };
     let config = SamplerConfig {
         rig: rig.clone(),
         camera_jitter: camera_jitter.is_some(),
@@ -408,7 +416,7 @@ fn dataset(
     let out = sample::stream(model, &config, seed, 0..n, layers)
         .filter_map(|(params, images)| {
             let masks = if photo {
-                match segmented_masks(&params, images) {
+                match segmented_masks(&params, images, jpeg_quality) {
                     Some(m) => m,
                     None => return None,
                 }
@@ -478,14 +486,18 @@ pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise:
 fn segmented_masks(
     params: &SampleParams,
     images: Vec<(String, bodyshape_synth::render::Images)>,
+    jpeg_quality: Option<u8>,
 ) -> Option<Vec<Vec<u8>>> {
-    Some(segmented_photos(params, images)?.into_iter().map(|p| p.0).collect())
+    Some(segmented_photos(params, images, jpeg_quality)?.into_iter().map(|p| p.0).collect())
 }
 
-/// Per view, the automatically segmented mask of the photo and its intensity.
+/// Per view, the automatically segmented mask of the photo and its intensity; with
+/// `jpeg_quality`, of the photo stored as JPEG of that quality and decoded again
+/// ([`jpeg_round_trip`]).
 fn segmented_photos(
     params: &SampleParams,
     images: Vec<(String, bodyshape_synth::render::Images)>,
+    jpeg_quality: Option<u8>,
 ) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
     params
         .rig
@@ -493,17 +505,29 @@ fn segmented_photos(
         .iter()
         .zip(images)
         .map(|((_, camera), (_, img))| {
-            let photo = img.photo?;
-            let rgb: Vec<u8> = photo.concat();
             let (w, h) = (camera.width, camera.height);
-            // Rendered in memory: lossless.
-            let lossless = bodyshape_features::segment::Compression::Lossless;
+            let rendered: Vec<u8> = img.photo?.concat();
+            let (rgb, compression) = match jpeg_quality {
+                Some(q) => (jpeg_round_trip(&rendered, w, h, q)?, bodyshape_features::segment::Compression::Lossy),
+                None => (rendered, bodyshape_features::segment::Compression::Lossless),
+            };
+            let photo: Vec<[u8; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             let person_box = Some(crate::estimate_cmd::person_box(camera));
-            let raw = bodyshape_features::segment::segment_person(&rgb, w, h, person_box, lossless).ok()?;
+            let raw = bodyshape_features::segment::segment_person(&rgb, w, h, person_box, compression).ok()?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
             Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })
         .collect()
+}
+
+/// An RGB picture (`[H·W·3]`, `w × h`) stored as JPEG of `quality` (the image
+/// crate's encoder, 4:2:0 chroma) and decoded again; None if either step fails.
+fn jpeg_round_trip(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8>> {
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
+        .encode(rgb, w, h, image::ExtendedColorType::Rgb8)
+        .ok()?;
+    Some(image::load_from_memory(&jpeg).ok()?.to_rgb8().into_raw())
 }
 
 /// The photo inputs of one sample, rendered again (for refinement) as [`dataset`]
@@ -513,6 +537,7 @@ pub fn sample_photos(
     params: &SampleParams,
     seed: u64,
     random_lighting: bool,
+    jpeg_quality: Option<u8>,
 ) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
     let mesh = sample::body(model, params).mesh;
     let config = SamplerConfig { random_lighting, ..SamplerConfig::default() };
@@ -527,7 +552,7 @@ pub fn sample_photos(
             (name.clone(), bodyshape_synth::render::render(&mesh, cam, &layers, &lighting, background))
         })
         .collect();
-    segmented_photos(params, images)
+    segmented_photos(params, images, jpeg_quality)
 }
 
 /// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
@@ -1204,6 +1229,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.input == "photo" && (args.mask_noise != 1 || args.mask_bias != 0) {
         bail!("--mask-noise and --mask-bias apply to masks; photos are segmented automatically (--input photo)");
     }
+    if args.input != "photo" && args.jpeg_quality.is_some() {
+        bail!("--jpeg-quality stores the rendered photos as JPEG, so it needs --input photo");
+    }
     let shape = if args.shape == "phenotype" { ShapeSource::Phenotype } else { ShapeSource::Pca };
     if shape == ShapeSource::Phenotype && args.refine_perturbed {
         bail!(
@@ -1270,7 +1298,11 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             Some(z) => format!("noisy masks: ±{} px outline noise, {:+} px bias", z.boundary_px, z.bias_px),
         }
     );
-    let pictures = if photo { Pictures::Photos { random_lighting: args.random_lighting } } else { Pictures::Masks };
+    let pictures = if photo {
+        Pictures::Photos { random_lighting: args.random_lighting, jpeg_quality: args.jpeg_quality }
+    } else {
+        Pictures::Masks
+    };
     let limbs = SampleFamily {
         shape,
         arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
@@ -1402,7 +1434,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let (beta0, pose0) = starts[0].clone();
                         let params = &test[i].params;
                         let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
-                            sample_photos(model, params, args.seed, args.random_lighting)
+                            sample_photos(model, params, args.seed, args.random_lighting, args.jpeg_quality)
                                 .context("photo segmentation")?
                                 .into_iter()
                                 .map(|(mask, gray)| (mask, (!args.no_photo_terms).then_some(gray)))
@@ -1520,6 +1552,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "from_truth": args.refine_from_truth,
                     "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "restart": !args.no_restart, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
                     "random_lighting": photo && args.random_lighting,
+                    "jpeg_quality": if photo { args.jpeg_quality } else { None },
                     "prior_weight": args.prior_weight.unwrap_or(base.prior_weight),
                     "wrist_sigma_deg": args.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
                 });

@@ -289,6 +289,8 @@ fn train_and_eval_produce_the_table() {
         (&["--mask-noise", "9"][..], "--mask-noise"),
         (&["--mask-bias", "-5"][..], "--mask-bias"),
         (&["--input", "photo", "--mask-noise", "2"][..], "apply to masks"),
+        (&["--jpeg-quality", "90"][..], "needs --input photo"),
+        (&["--input", "photo", "--jpeg-quality", "0"][..], "--jpeg-quality"),
     ] {
         let o = bodyshape(&[&["eval", "--n", "2", "--model", model], extra].concat());
         assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
