@@ -41,6 +41,11 @@ pub struct TrainArgs {
     /// Random Fourier features of the kernel regressors.
     #[arg(long, default_value_t = 1000)]
     pub fourier: usize,
+    /// Whitened principal coordinates of the features that the kernel regressors'
+    /// Fourier features and the mixture's gate see (the linear part sees every
+    /// feature).
+    #[arg(long, default_value_t = 48)]
+    pub principal: usize,
     /// Experts of the mixture.
     #[arg(long, default_value_t = 4)]
     pub components: usize,
@@ -942,6 +947,7 @@ fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOption
     let weights = (0..outputs).map(|c| if c < components { 1.0 } else { 0.25 }).collect();
     FitOptions {
         fourier: args.fourier,
+        principal: args.principal,
         components: args.components.max(1),
         output_weights: Some(weights),
         seed: args.seed,
@@ -952,6 +958,11 @@ fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOption
 pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n < 50 {
         bail!("--n must be at least 50");
+    }
+    if args.principal == 0 {
+        bail!(
+            "--principal must be at least 1 (the kernel regressors and the mixture's gate see that many coordinates)"
+        );
     }
     let parse_methods = |list: &str| -> Result<Vec<Method>> {
         list.split(',')
@@ -1041,6 +1052,7 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
                 "features_rectified": true,
                 "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation_from_ground_point": 3 },
                 "lambda_linear": reg.lambda_linear, "lambda_kernel": reg.lambda_kernel, "sigma": reg.map.sigma,
+                "principal": reg.map.principal, "fourier": reg.map.fourier(),
                 "fit_seconds": t0.elapsed().as_secs_f64(),
             })
             .to_string();
@@ -1191,6 +1203,13 @@ fn case_errors(
         seconds,
         (m.volume_l - t.volume_l) / t.volume_l * 100.0,
     ])
+}
+
+/// Rotation error (deg) of each `varied` joint of a [`targets`] vector against the
+/// true pose `[varied.len()]`, the joints' local axis-angle rotations compared.
+fn joint_errors_deg(model: &ScapeModel, truth: &SampleParams, prediction: &[f64], varied: &[usize]) -> Vec<f64> {
+    let (_, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
+    varied.iter().map(|&j| rotation_error(&pose.axis_angle[j], &truth.pose.axis_angle[j]).to_degrees()).collect()
 }
 
 /// β at Mahalanobis distance 2 from `truth` under the PCA prior, in a seeded
@@ -1363,7 +1382,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         ));
         let mut regression_rows: Vec<(&str, Vec<[f64; 12]>)> = Vec::new();
         for (method, uses_images, predict) in &methods {
-            let rows: Vec<[f64; 12]> = (0..test.len())
+            let (rows, by_joint): (Vec<[f64; 12]>, Vec<Vec<f64>>) = (0..test.len())
                 .into_par_iter()
                 .map(|i| {
                     let started = std::time::Instant::now();
@@ -1372,9 +1391,12 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     if *uses_images {
                         seconds += test[i].feature_seconds * views.len() as f64 / all.views.len() as f64;
                     }
-                    case_errors(model, &truths[i], &prediction, &varied, seconds)
+                    let errors = case_errors(model, &truths[i], &prediction, &varied, seconds)?;
+                    Ok((errors, joint_errors_deg(model, &truths[i].0, &prediction, &varied)))
                 })
-                .collect::<Result<_>>()?;
+                .collect::<Result<Vec<_>>>()?
+                .into_iter()
+                .unzip();
             let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
             let mut secs = col(10);
             secs.sort_by(f64::total_cmp);
@@ -1390,6 +1412,16 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             // Signed: a biased mask shows as a biased volume, which the MAE hides.
             row["volume_signed_pct"] = stats(col(11));
             row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
+            // Which joints the pose error is in: the mean per varied joint.
+            row["pose_deg_by_joint"] = varied
+                .iter()
+                .enumerate()
+                .map(|(c, &j)| {
+                    let mean = by_joint.iter().map(|e| e[c]).sum::<f64>() / by_joint.len().max(1) as f64;
+                    (model.body.skeleton.names[j].clone(), serde_json::json!((mean * 1e3).round() / 1e3))
+                })
+                .collect::<serde_json::Map<_, _>>()
+                .into();
             table.push(row);
             regression_rows.push((method, rows));
         }

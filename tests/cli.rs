@@ -283,7 +283,17 @@ fn train_and_eval_produce_the_table() {
             assert!(r[k]["mean"].as_f64().is_some_and(|x| x.is_finite() && x >= 0.0), "{k} in {r}");
         }
         assert_eq!(r["refined"], false);
+        // The pose error per joint averages to the row's: each case's is the mean
+        // over the same varied joints.
+        let by_joint = r["pose_deg_by_joint"].as_object().expect("pose_deg_by_joint");
+        assert!(by_joint.contains_key("elbow_l") && by_joint.contains_key("neck"), "{by_joint:?}");
+        let mean = by_joint.values().filter_map(serde_json::Value::as_f64).sum::<f64>() / by_joint.len() as f64;
+        let pose = r["pose_deg"]["mean"].as_f64().expect("pose");
+        assert!((mean - pose).abs() < 2e-3, "per-joint mean {mean} against pose_deg {pose}");
     }
+    let o =
+        bodyshape(&["train", "--n", "60", "--principal", "0", "--out", dir.join("p0.bsr.gz").to_str().expect("utf8")]);
+    assert_bad_input(&o, &["--principal"], Some(&dir.join("p0.bsr.gz")));
     for (extra, needle) in [
         (&["--clean", "--mask-bias", "1"][..], "--clean"),
         (&["--mask-noise", "9"][..], "--mask-noise"),
