@@ -4,7 +4,8 @@
 //! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
 //! (`reshape_photo_front`: fit + edit + warp of a 600×1000 photo; `reshape_warp_front`:
 //! the edited body, the displacement field and resampling, given the fit),
-//! `segment_photo_front` (the person of that photo segmented without a plate) and
+//! `segment_photo_front` (the person of that photo segmented without a plate;
+//! `segment_photo_front_jpeg` the same photo stored as JPEG, quality 90) and
 //! `register_scan` (one synthetic scan, scan preparation excluded) run on every core.
 
 use anyhow::Result;
@@ -220,6 +221,23 @@ pub fn run(
             }
         });
         regression.insert("segment_photo_front".into(), summary(t));
+        // The same photo stored as JPEG (quality 90) and decoded, segmented as
+        // `estimate` segments a JPEG file: through a 3 × 3 median as well.
+        if let Some(jpeg) = crate::learn_cmd::jpeg_round_trip(&photo, front.width, front.height, 90) {
+            let t = time(n.min(20), || {
+                let lossy = bodyshape_features::segment::Compression::Lossy;
+                if let Ok(m) = bodyshape_features::segment::segment_person(
+                    &jpeg,
+                    front.width,
+                    front.height,
+                    Some(person_box),
+                    lossy,
+                ) {
+                    sink += m[0] as f64;
+                }
+            });
+            regression.insert("segment_photo_front_jpeg".into(), summary(t));
+        }
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
         // As `reshape --mask` fits (the mask's outline offset checked for).

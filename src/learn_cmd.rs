@@ -527,7 +527,7 @@ fn segmented_photos(
 
 /// An RGB picture (`[H·W·3]`, `w × h`) stored as JPEG of `quality` (the image
 /// crate's encoder, 4:2:0 chroma) and decoded again; None if either step fails.
-fn jpeg_round_trip(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8>> {
+pub fn jpeg_round_trip(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8>> {
     let mut jpeg = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
         .encode(rgb, w, h, image::ExtendedColorType::Rgb8)

@@ -250,11 +250,15 @@ pub fn segment_person(
     if w <= 4 * BORDER_PX || h <= 4 * BORDER_PX {
         return Err(MaskError::TooSmall { percent: 0.0 });
     }
-    let as_is = flood_person(photo, w, h, person_box, 0);
     let found = match compression.least_median_passes() {
-        0 => as_is,
+        0 => flood_person(photo, w, h, person_box, 0),
         passes => {
-            let filtered = flood_person(photo, w, h, person_box, passes);
+            // The two floods are independent, and each leaves a core idle part of
+            // the time: side by side.
+            let (as_is, filtered) = rayon::join(
+                || flood_person(photo, w, h, person_box, 0),
+                || flood_person(photo, w, h, person_box, passes),
+            );
             let area = |m: &Result<Vec<bool>, MaskError>| m.as_ref().map_or(0, |m| m.iter().filter(|&&x| x).count());
             if area(&filtered) as f64 >= MEDIAN_KEPT_SHARE * area(&as_is) as f64 { filtered } else { as_is }
         }
@@ -441,13 +445,28 @@ const LEAK_MAX_FRACTION: f64 = 0.5;
 /// (`[H·W]`): the median of horizontal neighbours' largest channel difference, read
 /// as a Gaussian's.
 fn seed_noise_sigma(photo: &[u8], seeds: &[bool], w: usize) -> f64 {
-    let mut diffs: Vec<u8> = (0..seeds.len())
-        .filter(|&k| seeds[k] && k % w + 1 < w)
-        .map(|k| (0..3).map(|c| photo[3 * k + c].abs_diff(photo[3 * k + 3 + c])).max().unwrap_or(0))
-        .collect();
-    diffs.sort_unstable();
-    let median = diffs.get(diffs.len() / 2).copied().map_or(0.0, f64::from);
+    // The differences are grey levels: counted, not sorted.
+    let mut counts = [0usize; 256];
+    for k in (0..seeds.len()).filter(|&k| seeds[k] && k % w + 1 < w) {
+        let d = (0..3).map(|c| photo[3 * k + c].abs_diff(photo[3 * k + 3 + c])).max().unwrap_or(0);
+        counts[usize::from(d)] += 1;
+    }
+    let median = median_of_counts(&counts).map_or(0.0, f64::from);
     median / 0.6745 / std::f64::consts::SQRT_2
+}
+
+/// The value at position `n / 2` (of `n` counted) when the values `counts[v]` times
+/// each were sorted; None when none were counted.
+fn median_of_counts(counts: &[usize; 256]) -> Option<u8> {
+    let middle = counts.iter().sum::<usize>() / 2;
+    let mut below = 0;
+    for (v, &c) in counts.iter().enumerate() {
+        below += c;
+        if below > middle {
+            return u8::try_from(v).ok();
+        }
+    }
+    None
 }
 
 /// Most 3 × 3 median passes [`denoised`] makes.
@@ -481,24 +500,36 @@ fn denoised(photo: &[u8], seeds: &[bool], w: usize, h: usize, least_passes: usiz
 }
 
 /// Each channel of `photo` (`[H·W·3]` RGB) replaced by its 3 × 3 median, the border
-/// repeated.
+/// repeated. With each column's three values sorted (low, middle, high), the median
+/// of the nine is the median of the highest low, the middle middle and the lowest
+/// high, and a row's sorted columns serve every pixel of the row.
 fn median_3x3(photo: &[u8], w: usize, h: usize) -> Vec<u8> {
     let mut out = vec![0u8; photo.len()];
+    let row_at = |j: usize| &photo[3 * w * j..3 * w * (j + 1)];
     out.par_chunks_mut(3 * w).enumerate().for_each(|(j, row)| {
-        let rows = [j.saturating_sub(1), j, (j + 1).min(h - 1)];
+        let (above, at, below) = (row_at(j.saturating_sub(1)), row_at(j), row_at((j + 1).min(h - 1)));
+        let sorted: Vec<[u8; 3]> = (0..3 * w).map(|x| sorted_3(above[x], at[x], below[x])).collect();
         for i in 0..w {
-            let cols = [i.saturating_sub(1), i, (i + 1).min(w - 1)];
+            let (left, right) = (3 * i.saturating_sub(1), 3 * (i + 1).min(w - 1));
             for c in 0..3 {
-                let mut v = [0u8; 9];
-                for (n, (b, a)) in rows.iter().flat_map(|b| cols.iter().map(move |a| (b, a))).enumerate() {
-                    v[n] = photo[3 * (b * w + a) + c];
-                }
-                v.sort_unstable();
-                row[3 * i + c] = v[4];
+                let [l, m, r] = [sorted[left + c], sorted[3 * i + c], sorted[right + c]];
+                let highest_low = l[0].max(m[0]).max(r[0]);
+                let middle_middle = sorted_3(l[1], m[1], r[1])[1];
+                let lowest_high = l[2].min(m[2]).min(r[2]);
+                row[3 * i + c] = sorted_3(highest_low, middle_middle, lowest_high)[1];
             }
         }
     });
     out
+}
+
+/// Three values in ascending order.
+#[inline]
+fn sorted_3(a: u8, b: u8, c: u8) -> [u8; 3] {
+    let (a, b) = (a.min(b), a.max(b));
+    let (b, c) = (b.min(c), b.max(c));
+    let (a, b) = (a.min(b), a.max(b));
+    [a, b, c]
 }
 
 /// Pixel `k`'s colour in an `[H·W·3]` RGB photo (grey levels).
@@ -513,7 +544,10 @@ fn rgb(photo: &[u8], k: usize) -> [f64; 3] {
 /// [`steeper_than`]).
 fn flood_smooth(photo: &[u8], seeds: &[bool], w: usize, h: usize, limit: f64, steep: Option<&[bool]>) -> Vec<bool> {
     let mut reached = seeds.to_vec();
-    let mut stack: Vec<usize> = (0..w * h).filter(|&k| reached[k]).collect();
+    // Only the seeds with a neighbour outside them can reach further: a seed among
+    // seeds has nothing left to reach (the band round a 12-megapixel photo is most
+    // of its pixels).
+    let mut stack: Vec<usize> = (0..w * h).filter(|&k| seeds[k] && neighbours(k, w, h).any(|n| !seeds[n])).collect();
     let smooth = |a: usize, b: usize| {
         steep.is_none_or(|s| !s[b]) && (0..3).all(|c| f64::from(photo[3 * a + c].abs_diff(photo[3 * b + c])) <= limit)
     };
@@ -533,19 +567,24 @@ fn flood_smooth(photo: &[u8], seeds: &[bool], w: usize, h: usize, limit: f64, st
 const RAMP_FACTOR: f64 = 1.0;
 
 /// Row `j` (`[W]`) of `photo` (`[H·W·3]` RGB) smoothed by a 3 × 3 binomial, the
-/// border repeated (grey levels).
-fn smoothed_row(photo: &[u8], w: usize, h: usize, j: usize) -> Vec<[f64; 3]> {
-    let at = |i: usize, j: usize| rgb(photo, j.min(h - 1) * w + i.min(w - 1));
+/// border repeated, times 16 (grey levels × 16: the binomial's weights sum to 16, so
+/// the row is exact in integers): the rows' `[1, 2, 1]`, then the columns'.
+fn smoothed_row_x16(photo: &[u8], w: usize, h: usize, j: usize) -> Vec<[i32; 3]> {
+    let at = |i: usize, j: usize| -> [i32; 3] {
+        let k = 3 * (j.min(h - 1) * w + i);
+        [0, 1, 2].map(|c| i32::from(photo[k + c]))
+    };
+    let (up, down) = (j.saturating_sub(1), j + 1);
+    let vertical: Vec<[i32; 3]> = (0..w)
+        .map(|i| {
+            let (a, b, c) = (at(i, up), at(i, j), at(i, down));
+            [0, 1, 2].map(|ch| a[ch] + 2 * b[ch] + c[ch])
+        })
+        .collect();
     (0..w)
         .map(|i| {
-            let mut sum = [0.0; 3];
-            for (b, wb) in [(j.saturating_sub(1), 1.0), (j, 2.0), (j + 1, 1.0)] {
-                for (a, wa) in [(i.saturating_sub(1), 1.0), (i, 2.0), (i + 1, 1.0)] {
-                    let p = at(a, b);
-                    (0..3).for_each(|c| sum[c] += wa * wb * p[c] / 16.0);
-                }
-            }
-            sum
+            let (a, b, c) = (vertical[i.saturating_sub(1)], vertical[i], vertical[(i + 1).min(w - 1)]);
+            [0, 1, 2].map(|ch| a[ch] + 2 * b[ch] + c[ch])
         })
         .collect()
 }
@@ -558,24 +597,36 @@ fn smoothed_row(photo: &[u8], w: usize, h: usize, j: usize) -> Vec<[f64; 3]> {
 /// contrast over the blur's width, so the flood does not enter pixels sloping more
 /// than [`RAMP_FACTOR`] × its step limit. Three smoothed rows are held at a time.
 fn steeper_than(photo: &[u8], w: usize, h: usize, limit: f64) -> Vec<bool> {
-    let mut steep = Vec::with_capacity(w * h);
-    let (mut above, mut row) = (smoothed_row(photo, w, h, 0), smoothed_row(photo, w, h, 0));
-    for j in 0..h {
-        let below = smoothed_row(photo, w, h, (j + 1).min(h - 1));
-        steep.extend((0..w).map(|i| {
-            let slope = (0..3)
-                .map(|c| {
-                    let gx = (row[(i + 1).min(w - 1)][c] - row[i.saturating_sub(1)][c]) / 2.0;
-                    let gy = (below[i][c] - above[i][c]) / 2.0;
-                    gx.hypot(gy)
-                })
-                .fold(0.0, f64::max);
-            slope > limit
-        }));
-        above = std::mem::replace(&mut row, below);
-    }
+    let mut steep = vec![false; w * h];
+    // A central difference of rows × 16 is 32 × the slope: the squared slope over
+    // the squared limit, both × 1024 (exact in integers and in f64).
+    let limit_squared_x1024 = 1024.0 * limit.max(0.0) * limit.max(0.0);
+    // Rows in bands, one band per task, each band holding its own three rows.
+    steep.par_chunks_mut(STEEP_BAND_ROWS * w).enumerate().for_each(|(band, out)| {
+        let first = band * STEEP_BAND_ROWS;
+        let (mut above, mut row) =
+            (smoothed_row_x16(photo, w, h, first.saturating_sub(1)), smoothed_row_x16(photo, w, h, first));
+        for (r, out_row) in out.chunks_mut(w).enumerate() {
+            let below = smoothed_row_x16(photo, w, h, (first + r + 1).min(h - 1));
+            for (i, o) in out_row.iter_mut().enumerate() {
+                let (left, right) = (row[i.saturating_sub(1)], row[(i + 1).min(w - 1)]);
+                let slope_squared_x1024 = (0..3)
+                    .map(|c| {
+                        let (gx, gy) = (i64::from(right[c] - left[c]), i64::from(below[i][c] - above[i][c]));
+                        gx * gx + gy * gy
+                    })
+                    .max()
+                    .unwrap_or(0);
+                *o = slope_squared_x1024 as f64 > limit_squared_x1024;
+            }
+            above = std::mem::replace(&mut row, below);
+        }
+    });
     steep
 }
+
+/// Rows of [`steeper_than`]'s bands (each band smooths two rows more than it has).
+const STEEP_BAND_ROWS: usize = 64;
 
 /// Compression and defocus blur an outline over a few pixels, where the flood
 /// stops early. Peel that rim: an unreached pixel beside the background whose colour
@@ -584,41 +635,64 @@ fn steeper_than(photo: &[u8], w: usize, h: usize, limit: f64) -> Vec<bool> {
 /// [`PEEL_PX`] layers.
 fn peel_blurred_rim(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
     let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
-    for _ in 0..PEEL_PX {
-        let mut peel = Vec::new();
-        for k in 0..w * h {
-            let (i, j) = (k % w, k / w);
-            if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
-                continue;
-            }
-            if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
-                continue;
-            }
-            let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
-            for b in j - 3..=j + 3 {
-                for a in i - 3..=i + 3 {
-                    let n = b * w + a;
-                    let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
-                    let p = rgb(photo, n);
-                    for c in 0..3 {
-                        sum[c] += p[c];
-                    }
-                    *count += 1.0;
+    // Whether pixel k joins the background in this layer (`reached` as it was before).
+    let peels = |reached: &[bool], k: usize| -> bool {
+        let (i, j) = (k % w, k / w);
+        if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
+            return false;
+        }
+        if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
+            return false;
+        }
+        let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
+        for b in j - 3..=j + 3 {
+            for a in i - 3..=i + 3 {
+                let n = b * w + a;
+                let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
+                let p = rgb(photo, n);
+                for c in 0..3 {
+                    sum[c] += p[c];
                 }
-            }
-            if nb > 0.0 && nf > 1.0 {
-                let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
-                if d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg) {
-                    peel.push(k);
-                }
+                *count += 1.0;
             }
         }
+        if nb > 0.0 && nf > 1.0 {
+            let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
+            d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg)
+        } else {
+            false
+        }
+    };
+    // The first layer looks at every pixel; a later one only at pixels whose 7 × 7
+    // window the layer before changed: elsewhere the window, the 4-neighbours among
+    // it, and so the answer are as they were.
+    let mut peel: Vec<usize> = (0..w * h).filter(|&k| peels(reached, k)).collect();
+    let mut marked = vec![false; w * h];
+    for layer in 0..PEEL_PX {
         if peel.is_empty() {
             break;
         }
-        for k in peel {
+        for &k in &peel {
             reached[k] = true;
         }
+        if layer + 1 == PEEL_PX {
+            break;
+        }
+        let mut candidates = Vec::new();
+        for &k in &peel {
+            let (i, j) = (k % w, k / w);
+            for b in j.saturating_sub(3)..=(j + 3).min(h - 1) {
+                for a in i.saturating_sub(3)..=(i + 3).min(w - 1) {
+                    let n = b * w + a;
+                    if !marked[n] {
+                        marked[n] = true;
+                        candidates.push(n);
+                    }
+                }
+            }
+        }
+        candidates.iter().for_each(|&n| marked[n] = false);
+        peel = candidates.into_iter().filter(|&k| peels(reached, k)).collect();
     }
 }
 
@@ -766,14 +840,29 @@ fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
 
 /// `set` with its holes filled: everything the image border cannot reach through
 /// the complement (4-connected).
+///
+/// Only the box round `set` grown by a pixel is flooded: every pixel outside `set`'s
+/// bounding box reaches the border along a straight line away from the box, so it
+/// is outside, and the grown box's ring, outside too, seeds the flood within it.
+/// A person covering a tenth of a 12-megapixel photo floods a tenth of it.
 fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let mut outside = vec![false; w * h];
+    let Some((i0, j0, i1, j1)) = bounding_box(set, w, h) else {
+        return vec![false; w * h];
+    };
+    // The grown box, within the image: columns i0..=i1, rows j0..=j1.
+    let (i0, j0, i1, j1) = (i0.saturating_sub(1), j0.saturating_sub(1), (i1 + 1).min(w - 1), (j1 + 1).min(h - 1));
+    let mut outside = vec![true; w * h];
+    for j in j0..=j1 {
+        outside[j * w + i0..=j * w + i1].fill(false);
+    }
     let mut stack: Vec<usize> = Vec::new();
-    for k in 0..w * h {
-        let (i, j) = (k % w, k / w);
-        if (i == 0 || j == 0 || i + 1 == w || j + 1 == h) && !set[k] {
-            outside[k] = true;
-            stack.push(k);
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let k = j * w + i;
+            if (i == i0 || j == j0 || i == i1 || j == j1) && !set[k] {
+                outside[k] = true;
+                stack.push(k);
+            }
         }
     }
     while let Some(k) = stack.pop() {
@@ -787,6 +876,21 @@ fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
     outside.iter().map(|&o| !o).collect()
 }
 
+/// The columns and rows `(i0, j0, i1, j1)` (inclusive) that pixels of `set`
+/// (`[H·W]`) span; None when it is empty.
+fn bounding_box(set: &[bool], w: usize, h: usize) -> Option<(usize, usize, usize, usize)> {
+    let rows: Vec<usize> = (0..h).filter(|&j| set[j * w..(j + 1) * w].contains(&true)).collect();
+    let (&j0, &j1) = (rows.first()?, rows.last()?);
+    let (mut i0, mut i1) = (w, 0);
+    for j in j0..=j1 {
+        let row = &set[j * w..(j + 1) * w];
+        if let (Some(a), Some(b)) = (row.iter().position(|&x| x), row.iter().rposition(|&x| x)) {
+            (i0, i1) = (i0.min(a), i1.max(b));
+        }
+    }
+    Some((i0, j0, i1, j1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -798,6 +902,200 @@ mod tests {
         move || {
             state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
             ((state >> 16) % (2 * half + 1)) as i32 - half as i32
+        }
+    }
+
+    /// `steeper_than` in floating point with square roots, the reference for its
+    /// integers: each pixel's binomial by its nine weights.
+    fn steeper_in_floats(photo: &[u8], w: usize, h: usize, limit: f64) -> Vec<bool> {
+        let smoothed = |i: usize, j: usize| -> [f64; 3] {
+            let mut sum = [0.0; 3];
+            for (b, wb) in [(j.saturating_sub(1), 1.0), (j, 2.0), ((j + 1).min(h - 1), 1.0)] {
+                for (a, wa) in [(i.saturating_sub(1), 1.0), (i, 2.0), ((i + 1).min(w - 1), 1.0)] {
+                    let p = rgb(photo, b * w + a);
+                    (0..3).for_each(|c| sum[c] += wa * wb * p[c] / 16.0);
+                }
+            }
+            sum
+        };
+        (0..w * h)
+            .map(|k| {
+                let (i, j) = (k % w, k / w);
+                let (l, r) = (smoothed(i.saturating_sub(1), j), smoothed((i + 1).min(w - 1), j));
+                let (u, d) = (smoothed(i, j.saturating_sub(1)), smoothed(i, (j + 1).min(h - 1)));
+                (0..3).map(|c| ((r[c] - l[c]) / 2.0).hypot((d[c] - u[c]) / 2.0)).fold(0.0, f64::max) > limit
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_integer_slopes_are_the_floating_point_ones() {
+        // Tall enough for several bands; edges, ramps and noise.
+        let (w, h) = (37usize, 3 * STEEP_BAND_ROWS + 11);
+        let mut draw = noise(5, 30);
+        let photo: Vec<u8> = (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                // Stripes (edges), a gentle ramp, and noise strong on one row in four.
+                let base = if (i + j / 3) % 11 < 5 { 90 } else { 160 } + (i / 3) as i32;
+                let quiet = if j % 4 == 0 { 1 } else { 15 };
+                [0, 1, 2].map(|c| (base + c * 7 + draw() / quiet).clamp(0, 255) as u8)
+            })
+            .collect();
+        for limit in [0.0, 1.0, 4.0, 4.5, 7.3, 12.0, 40.0] {
+            let steep = steeper_than(&photo, w, h, limit);
+            assert_eq!(steep, steeper_in_floats(&photo, w, h, limit), "limit {limit}");
+            let count = steep.iter().filter(|&&s| s).count();
+            assert!(!(1.0..=12.0).contains(&limit) || (count > 0 && count < w * h), "limit {limit}: {count}");
+        }
+    }
+
+    #[test]
+    fn the_median_of_counts_is_the_sorted_middle() {
+        let mut draw = noise(3, 127);
+        for n in [1usize, 2, 3, 10, 11, 500] {
+            let values: Vec<u8> = (0..n).map(|_| ((draw() + 127) / 9) as u8).collect();
+            let mut counts = [0usize; 256];
+            values.iter().for_each(|&v| counts[usize::from(v)] += 1);
+            let mut sorted = values.clone();
+            sorted.sort_unstable();
+            assert_eq!(median_of_counts(&counts), Some(sorted[n / 2]), "{n}");
+        }
+        assert_eq!(median_of_counts(&[0; 256]), None);
+    }
+
+    /// `median_3x3` by sorting each pixel's nine values, the reference for its
+    /// sorted columns.
+    fn median_3x3_by_sorting(photo: &[u8], w: usize, h: usize) -> Vec<u8> {
+        (0..w * h)
+            .flat_map(|k| {
+                let (i, j) = (k % w, k / w);
+                [0, 1, 2].map(|c| {
+                    let mut v: Vec<u8> = [j.saturating_sub(1), j, (j + 1).min(h - 1)]
+                        .iter()
+                        .flat_map(|&b| [i.saturating_sub(1), i, (i + 1).min(w - 1)].map(|a| photo[3 * (b * w + a) + c]))
+                        .collect();
+                    v.sort_unstable();
+                    v[4]
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_median_by_sorted_columns_is_the_sorted_middle() {
+        for (w, h, spread) in [(1usize, 1usize, 1), (2, 3, 1), (23, 17, 1), (31, 29, 40), (40, 3, 9)] {
+            let mut draw = noise((w * h) as u32, 127);
+            let photo: Vec<u8> = (0..3 * w * h).map(|_| ((draw() + 127) / spread) as u8).collect();
+            assert_eq!(median_3x3(&photo, w, h), median_3x3_by_sorting(&photo, w, h), "{w} × {h}, spread {spread}");
+        }
+    }
+
+    /// `filled` as a flood over the whole image, the reference for its box.
+    fn filled_over_the_whole_image(set: &[bool], w: usize, h: usize) -> Vec<bool> {
+        let mut outside = vec![false; w * h];
+        let mut stack: Vec<usize> = (0..w * h).filter(|&k| on_border(k, w, h) && !set[k]).collect();
+        stack.iter().for_each(|&k| outside[k] = true);
+        while let Some(k) = stack.pop() {
+            for n in neighbours(k, w, h) {
+                if !set[n] && !outside[n] {
+                    outside[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        outside.iter().map(|&o| !o).collect()
+    }
+
+    #[test]
+    fn filling_within_the_box_agrees_with_filling_the_whole_image() {
+        let (w, h) = (61usize, 47usize);
+        let mut draw = noise(7, 1000);
+        for case in 0..40 {
+            // Rings (holes inside), blobs and scattered pixels, some on the border.
+            let (cx, cy) = ((draw() + 1000) as f64 * 0.0005 * w as f64, (draw() + 1000) as f64 * 0.0005 * h as f64);
+            let (r0, r1) = (3.0 + (case % 5) as f64, 8.0 + (case % 7) as f64 * 3.0);
+            let mut set: Vec<bool> = (0..w * h)
+                .map(|k| {
+                    let d = (((k % w) as f64 - cx).powi(2) + ((k / w) as f64 - cy).powi(2)).sqrt();
+                    d <= r1 && (case % 2 == 0 || d >= r0)
+                })
+                .collect();
+            for _ in 0..case {
+                let k = ((draw() + 1000) as usize * 7919) % (w * h);
+                set[k] = !set[k];
+            }
+            assert_eq!(filled(&set, w, h), filled_over_the_whole_image(&set, w, h), "case {case}");
+        }
+        let empty = vec![false; w * h];
+        assert_eq!(filled(&empty, w, h), empty);
+        let full = vec![true; w * h];
+        assert_eq!(filled(&full, w, h), full);
+    }
+
+    /// `peel_blurred_rim` looking at every pixel in every layer, the reference for
+    /// its changed windows.
+    fn peeled_by_full_scans(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
+        let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
+        for _ in 0..PEEL_PX {
+            let mut peel = Vec::new();
+            for k in 0..w * h {
+                let (i, j) = (k % w, k / w);
+                if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
+                    continue;
+                }
+                if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
+                    continue;
+                }
+                let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
+                for b in j - 3..=j + 3 {
+                    for a in i - 3..=i + 3 {
+                        let n = b * w + a;
+                        let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
+                        let p = rgb(photo, n);
+                        for c in 0..3 {
+                            sum[c] += p[c];
+                        }
+                        *count += 1.0;
+                    }
+                }
+                if nb > 0.0 && nf > 1.0 {
+                    let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
+                    if d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg) {
+                        peel.push(k);
+                    }
+                }
+            }
+            if peel.is_empty() {
+                break;
+            }
+            peel.into_iter().for_each(|k| reached[k] = true);
+        }
+    }
+
+    #[test]
+    fn peeling_the_changed_windows_peels_as_full_scans_do() {
+        let (w, h) = (90usize, 110usize);
+        for (seed, blur) in [(1u32, 2.0), (2, 5.0), (3, 9.0)] {
+            // A disc blurred over `blur` px into a plate, with noise; the flood
+            // stopped 6 px out (the rim a flood leaves on a blurred outline).
+            let mut draw = noise(seed, 6);
+            let (cx, cy, r) = (44.0, 57.0, 28.0);
+            let distance = |k: usize| (((k % w) as f64 - cx).powi(2) + ((k / w) as f64 - cy).powi(2)).sqrt() - r;
+            let photo: Vec<u8> = (0..w * h)
+                .flat_map(|k| {
+                    let t = (0.5 - distance(k) / (2.0 * blur)).clamp(0.0, 1.0);
+                    let base = [150.0 + 60.0 * t, 120.0 - 30.0 * t, 110.0 + 20.0 * t];
+                    base.map(|v| (v + f64::from(draw())).clamp(0.0, 255.0) as u8)
+                })
+                .collect();
+            let reached: Vec<bool> = (0..w * h).map(|k| distance(k) > 6.0).collect();
+            let (mut fast, mut full) = (reached.clone(), reached.clone());
+            peel_blurred_rim(&mut fast, &photo, w, h);
+            peeled_by_full_scans(&mut full, &photo, w, h);
+            let peeled = fast.iter().zip(&reached).filter(|(a, b)| **a && !**b).count();
+            assert!(peeled > 100, "blur {blur}: {peeled} pixels peeled");
+            assert_eq!(fast, full, "blur {blur}");
         }
     }
 
