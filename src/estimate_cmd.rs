@@ -1575,6 +1575,9 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
     let mut views: Vec<View> = Vec::new();
     let mut from_photos = false;
+    // The views segmented automatically (no plate), by name and picture: where a fit
+    // fails, their masks are the likelier cause.
+    let mut segmented_views: Vec<(String, PathBuf)> = Vec::new();
     for (name, path, plate) in &inputs {
         let camera = rig
             .views
@@ -1595,6 +1598,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
                     warnings.push(note);
                 }
                 if segmented {
+                    segmented_views.push((name.to_string(), path.to_path_buf()));
                     warnings.push(format!(
                         "{} is a photo: the person was segmented automatically (the background flooded from the image border); check mask_{name}.png, or give a background plate with --{name}-bg",
                         path.display()
@@ -1755,6 +1759,23 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             inputs.iter().find(|(n, _, _)| n == view).map_or(String::new(), |(_, p, _)| format!("{}: ", p.display()));
         // An outline offset read off a fit that has failed says nothing of the masks.
         warnings.retain(|w| Some(w) != offset_warning.as_ref());
+        // Nor can the masks segmented automatically be checked in an output that is
+        // not written: they are named first, with how to see them.
+        warnings.retain(|w| !w.contains("the person was segmented automatically"));
+        let segmentation = if segmented_views.is_empty() {
+            String::new()
+        } else {
+            let pictures: Vec<String> = segmented_views.iter().map(|(_, p)| p.display().to_string()).collect();
+            let plates: Vec<String> = segmented_views.iter().map(|(n, _)| format!("--{n}-bg")).collect();
+            let masks: Vec<String> = segmented_views.iter().map(|(n, _)| format!("mask_{n}.png")).collect();
+            format!(
+                "{} {} segmented automatically (no background plate), and a mask that lost or took in part of the person or of the background misleads the fit: --allow-poor-fit writes {} and the overlays to look at, and a background plate ({}) segments more reliably; otherwise ",
+                pictures.join(" and "),
+                if pictures.len() == 1 { "was" } else { "were" },
+                masks.join(" and "),
+                plates.join(", ")
+            )
+        };
         // A camera that cannot see where a person stands explains the misfit better
         // than the pose advice.
         for v in &views {
@@ -1763,7 +1784,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
             }
         }
         bail!(
-            "{picture}the fitted body matches the {view} mask with IoU {v:.3} only (under {FAILED_FIT_IOU}), so its measurements would be wrong and none were written: the person must stand as in a measurement photo (upright, facing the front camera, arms away from the body, legs straight) and the camera file must match the pictures (--allow-poor-fit writes the result anyway){}",
+            "{picture}the fitted body matches the {view} mask with IoU {v:.3} only (under {FAILED_FIT_IOU}), so its measurements would be wrong and none were written: {segmentation}the person must stand as in a measurement photo (upright, facing the front camera, arms away from the body, legs straight) and the camera file must match the pictures (--allow-poor-fit writes the result anyway){}",
             if warnings.is_empty() { String::new() } else { format!("; also: {}", warnings.join("; ")) }
         );
     }

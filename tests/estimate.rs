@@ -488,7 +488,18 @@ fn estimate_takes_views_of_any_name() {
 fn estimate_refuses_a_failed_fit() {
     let dir = scratch("failed-fit");
     let data = dir.join("data");
-    let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", s(&data)]);
+    let o = bodyshape(&[
+        "synth",
+        "--n",
+        "2",
+        "--seed",
+        "5151",
+        "--wide-poses",
+        "--render",
+        "mask,photo",
+        "--out",
+        s(&data),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let sample = data.join("000001");
     let (front, side, cams) =
@@ -496,6 +507,24 @@ fn estimate_refuses_a_failed_fit() {
     let out = dir.join("estimate");
     let args = ["estimate", "--front", s(&front), "--side", s(&side), "--cameras", s(&cams), "--out", s(&out)];
     assert_bad_input(&bodyshape(&args), &["mask_side.png", "IoU 0.0", "measurement photo", "--allow-poor-fit"], &out);
+    // From its photos, segmented automatically, the masks are named first, with how
+    // to see them (nothing is written) and the plates that would segment them.
+    let (photo_front, photo_side) = (sample.join("photo_front.png"), sample.join("photo_side.png"));
+    let photo_args =
+        ["estimate", "--front", s(&photo_front), "--side", s(&photo_side), "--cameras", s(&cams), "--out", s(&out)];
+    let o = bodyshape(&photo_args);
+    assert_bad_input(
+        &o,
+        &[
+            "photo_front.png and ",
+            "photo_side.png were segmented automatically",
+            "--allow-poor-fit writes mask_front.png and mask_side.png",
+            "--front-bg, --side-bg",
+            "measurement photo",
+        ],
+        &out,
+    );
+    assert!(!stderr(&o).contains("check mask_"), "advice to check a mask never written: {}", stderr(&o));
     let mut anyway = args.to_vec();
     anyway.push("--allow-poor-fit");
     let o = bodyshape(&anyway);
@@ -505,6 +534,7 @@ fn estimate_refuses_a_failed_fit() {
     // front camera stands behind the person's place looking away is named.
     let failed = bodyshape(&args);
     assert!(!stderr(&failed).contains("may be wrong"), "{}", stderr(&failed));
+    assert!(!stderr(&failed).contains("segmented automatically"), "masks are not segmented: {}", stderr(&failed));
     let mut rig: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cams).expect("cameras")).expect("json");
     rig["views"]["front"]["position"][2] = serde_json::json!(-4.0);
