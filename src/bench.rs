@@ -206,37 +206,24 @@ pub fn run(
         }];
         let photo_img = render(&mesh0, &front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
         let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
-        // Automatic segmentation of that photo (no plate), as `estimate` does.
+        // Automatic segmentation of that photo (no plate), as `estimate` does: as it
+        // is, and stored as JPEG (quality 90) and decoded, as `estimate` segments a
+        // JPEG file (through a 3 × 3 median as well).
+        use bodyshape_features::segment::{Compression, segment_person};
         let person_box = crate::estimate_cmd::person_box(&front);
-        let t = time(n.min(20), || {
-            let lossless = bodyshape_features::segment::Compression::Lossless;
-            if let Ok(m) = bodyshape_features::segment::segment_person(
-                &photo,
-                front.width,
-                front.height,
-                Some(person_box),
-                lossless,
-            ) {
-                sink += m[0] as f64;
-            }
-        });
-        regression.insert("segment_photo_front".into(), summary(t));
-        // The same photo stored as JPEG (quality 90) and decoded, segmented as
-        // `estimate` segments a JPEG file: through a 3 × 3 median as well.
-        if let Some(jpeg) = crate::learn_cmd::jpeg_round_trip(&photo, front.width, front.height, 90) {
+        let jpeg = crate::learn_cmd::jpeg_round_trip(&photo, front.width, front.height, 90);
+        let pictures = [
+            ("segment_photo_front", Some(photo.clone()), Compression::Lossless),
+            ("segment_photo_front_jpeg", jpeg, Compression::Lossy),
+        ];
+        for (key, picture, compression) in pictures {
+            let Some(picture) = picture else { continue };
             let t = time(n.min(20), || {
-                let lossy = bodyshape_features::segment::Compression::Lossy;
-                if let Ok(m) = bodyshape_features::segment::segment_person(
-                    &jpeg,
-                    front.width,
-                    front.height,
-                    Some(person_box),
-                    lossy,
-                ) {
+                if let Ok(m) = segment_person(&picture, front.width, front.height, Some(person_box), compression) {
                     sink += m[0] as f64;
                 }
             });
-            regression.insert("segment_photo_front_jpeg".into(), summary(t));
+            regression.insert(key.into(), summary(t));
         }
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;

@@ -634,35 +634,7 @@ const STEEP_BAND_ROWS: usize = 64;
 /// (7 × 7) than the mean of its unreached ones joins the background; up to
 /// [`PEEL_PX`] layers.
 fn peel_blurred_rim(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
-    let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
-    // Whether pixel k joins the background in this layer (`reached` as it was before).
-    let peels = |reached: &[bool], k: usize| -> bool {
-        let (i, j) = (k % w, k / w);
-        if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
-            return false;
-        }
-        if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
-            return false;
-        }
-        let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
-        for b in j - 3..=j + 3 {
-            for a in i - 3..=i + 3 {
-                let n = b * w + a;
-                let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
-                let p = rgb(photo, n);
-                for c in 0..3 {
-                    sum[c] += p[c];
-                }
-                *count += 1.0;
-            }
-        }
-        if nb > 0.0 && nf > 1.0 {
-            let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
-            d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg)
-        } else {
-            false
-        }
-    };
+    let peels = |reached: &[bool], k: usize| peels_from_rim(reached, photo, w, h, k);
     // The first layer looks at every pixel; a later one only at pixels whose 7 × 7
     // window the layer before changed: elsewhere the window, the 4-neighbours among
     // it, and so the answer are as they were.
@@ -693,6 +665,39 @@ fn peel_blurred_rim(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
         }
         candidates.iter().for_each(|&n| marked[n] = false);
         peel = candidates.into_iter().filter(|&k| peels(reached, k)).collect();
+    }
+}
+
+/// Whether unreached pixel `k` joins the background in a layer of
+/// [`peel_blurred_rim`], with `reached` (`[H·W]`) as it was before the layer: beside
+/// the background (4-neighbours), at least 3 px from the image border, and its
+/// colour nearer the mean of the reached pixels of its 7 × 7 window than of the rest.
+fn peels_from_rim(reached: &[bool], photo: &[u8], w: usize, h: usize, k: usize) -> bool {
+    let (i, j) = (k % w, k / w);
+    if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
+        return false;
+    }
+    if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
+        return false;
+    }
+    let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
+    for b in j - 3..=j + 3 {
+        for a in i - 3..=i + 3 {
+            let n = b * w + a;
+            let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
+            let p = rgb(photo, n);
+            for c in 0..3 {
+                sum[c] += p[c];
+            }
+            *count += 1.0;
+        }
+    }
+    if nb > 0.0 && nf > 1.0 {
+        let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
+        let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
+        d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg)
+    } else {
+        false
     }
 }
 
@@ -1036,36 +1041,8 @@ mod tests {
     /// `peel_blurred_rim` looking at every pixel in every layer, the reference for
     /// its changed windows.
     fn peeled_by_full_scans(reached: &mut [bool], photo: &[u8], w: usize, h: usize) {
-        let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
         for _ in 0..PEEL_PX {
-            let mut peel = Vec::new();
-            for k in 0..w * h {
-                let (i, j) = (k % w, k / w);
-                if reached[k] || i < 3 || j < 3 || i + 3 >= w || j + 3 >= h {
-                    continue;
-                }
-                if !(reached[k - 1] || reached[k + 1] || reached[k - w] || reached[k + w]) {
-                    continue;
-                }
-                let (mut bg, mut fg, mut nb, mut nf) = ([0.0; 3], [0.0; 3], 0.0, 0.0);
-                for b in j - 3..=j + 3 {
-                    for a in i - 3..=i + 3 {
-                        let n = b * w + a;
-                        let (sum, count) = if reached[n] { (&mut bg, &mut nb) } else { (&mut fg, &mut nf) };
-                        let p = rgb(photo, n);
-                        for c in 0..3 {
-                            sum[c] += p[c];
-                        }
-                        *count += 1.0;
-                    }
-                }
-                if nb > 0.0 && nf > 1.0 {
-                    let (bg, fg) = (bg.map(|x| x / nb), fg.map(|x| x / nf));
-                    if d2(&rgb(photo, k), &bg) < d2(&rgb(photo, k), &fg) {
-                        peel.push(k);
-                    }
-                }
-            }
+            let peel: Vec<usize> = (0..w * h).filter(|&k| peels_from_rim(reached, photo, w, h, k)).collect();
             if peel.is_empty() {
                 break;
             }
