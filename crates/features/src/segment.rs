@@ -870,6 +870,13 @@ fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
             }
         }
     }
+    spread_outside(set, &mut outside, stack, w, h);
+    outside.iter().map(|&o| !o).collect()
+}
+
+/// Marks in `outside` (`[H·W]`) every pixel not in `set` (`[H·W]`) that the pixels of
+/// `stack` (marked already) reach through pixels not in `set` (4-connected).
+fn spread_outside(set: &[bool], outside: &mut [bool], mut stack: Vec<usize>, w: usize, h: usize) {
     while let Some(k) = stack.pop() {
         for n in neighbours(k, w, h) {
             if !set[n] && !outside[n] {
@@ -878,7 +885,6 @@ fn filled(set: &[bool], w: usize, h: usize) -> Vec<bool> {
             }
         }
     }
-    outside.iter().map(|&o| !o).collect()
 }
 
 /// The columns and rows `(i0, j0, i1, j1)` (inclusive) that pixels of `set`
@@ -996,19 +1002,12 @@ mod tests {
         }
     }
 
-    /// `filled` as a flood over the whole image, the reference for its box.
+    /// `filled` seeded along the whole image border, the reference for its box.
     fn filled_over_the_whole_image(set: &[bool], w: usize, h: usize) -> Vec<bool> {
         let mut outside = vec![false; w * h];
-        let mut stack: Vec<usize> = (0..w * h).filter(|&k| on_border(k, w, h) && !set[k]).collect();
+        let stack: Vec<usize> = (0..w * h).filter(|&k| on_border(k, w, h) && !set[k]).collect();
         stack.iter().for_each(|&k| outside[k] = true);
-        while let Some(k) = stack.pop() {
-            for n in neighbours(k, w, h) {
-                if !set[n] && !outside[n] {
-                    outside[n] = true;
-                    stack.push(n);
-                }
-            }
-        }
+        spread_outside(set, &mut outside, stack, w, h);
         outside.iter().map(|&o| !o).collect()
     }
 
