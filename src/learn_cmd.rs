@@ -71,6 +71,12 @@ pub struct TrainArgs {
     /// photographed with their feet apart are estimated too.
     #[arg(long, default_value = "0,10")]
     pub leg_abduction: String,
+    /// Turn each training body's wrists by up to this much (°, at most 45) about each
+    /// of their axes, uniform per sample, so that the regressor reads hands not held
+    /// in line with the forearms. The default 0 is the measurement-pose family's
+    /// hands (the committed regressor's); `eval --wrist-turn` measures either.
+    #[arg(long, default_value_t = 0.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
+    pub wrist_turn: f64,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
     /// SCAPE model file (default: the embedded one).
@@ -955,6 +961,18 @@ fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOption
     }
 }
 
+/// How `train`'s bodies are drawn: SCAPE's shape prior, the arms, legs and wrists
+/// as its arguments ask.
+fn training_family(args: &TrainArgs) -> Result<SampleFamily> {
+    Ok(SampleFamily {
+        shape: ShapeSource::Pca,
+        arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
+        leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
+        one_leg_out: false,
+        wrist_turn_deg: args.wrist_turn,
+    })
+}
+
 pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n < 50 {
         bail!("--n must be at least 50");
@@ -995,13 +1013,7 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.seed,
         if args.clean { "clean" } else { "noisy" }
     );
-    let limbs = SampleFamily {
-        shape: ShapeSource::Pca,
-        arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
-        leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)?,
-        one_leg_out: false,
-        wrist_turn_deg: 0.0,
-    };
+    let limbs = training_family(&args)?;
     let jitter = (!args.fixed_cameras).then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
     let data = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, Pictures::Masks)?;
     let k = model.components();
@@ -1049,6 +1061,8 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
                 "method": method.name(), "views": setting.views, "known_height": setting.known_height,
                 "features": setting.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect::<Vec<_>>(),
                 "n": args.n, "seed": args.seed, "mask_noise": !args.clean, "camera_jitter": !args.fixed_cameras,
+                "arm_abduction_deg": limbs.arm_abduction_deg, "leg_abduction_deg": limbs.leg_abduction_deg,
+                "wrist_turn_deg": limbs.wrist_turn_deg,
                 "features_rectified": true,
                 "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation_from_ground_point": 3 },
                 "lambda_linear": reg.lambda_linear, "lambda_kernel": reg.lambda_kernel, "sigma": reg.map.sigma,
@@ -1835,6 +1849,38 @@ mod tests {
         assert_eq!(parse_camera_jitter("0.3,0.15,3").expect("the default"), sample::CameraJitter::default());
         for bad in ["1,2", "1,2,3,4", "a,b,c", "-1,0,0", "3,0,0", "0,0,nan", "0,0,45"] {
             assert!(parse_camera_jitter(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn training_bodies_turn_their_wrists_as_asked() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            train: TrainArgs,
+        }
+        let family = |extra: &[&str]| {
+            let cli = <Cli as clap::Parser>::try_parse_from([&["train"][..], extra].concat()).expect("parses");
+            training_family(&cli.train).expect("family")
+        };
+        assert!(<Cli as clap::Parser>::try_parse_from(["train", "--wrist-turn", "50"]).is_err());
+        let model = crate::model_cmd::load_scape(None, crate::cli::load_model(None).expect("body")).expect("scape");
+        let rig = Rig::default_rig();
+        let draw = |f: SampleFamily| dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset");
+        let (held, turned) = (draw(family(&[])), draw(family(&["--wrist-turn", "20"])));
+        let wrists: Vec<usize> =
+            ["wrist_l", "wrist_r"].iter().map(|n| model.body.skeleton.index(n).expect("wrist")).collect();
+        for (h, t) in held.iter().zip(&turned) {
+            assert_eq!(h.params.beta, t.params.beta);
+            for (j, (a, b)) in h.params.pose.axis_angle.iter().zip(&t.params.pose.axis_angle).enumerate() {
+                if wrists.contains(&j) {
+                    assert_eq!(a.norm(), 0.0, "the family's hands are in line with the forearms");
+                    assert!(b.norm() > 1e-3 && b.norm() <= 20f64.to_radians() * 3f64.sqrt() + 1e-9, "{b:?}");
+                } else {
+                    assert_eq!(a, b, "joint {j}: only the wrists turn");
+                }
+            }
+            assert_ne!(h.features, t.features, "the turned hands are seen");
         }
     }
 }
