@@ -73,9 +73,10 @@ pub struct TrainArgs {
     pub leg_abduction: String,
     /// Turn each training body's wrists by up to this much (°, at most 45) about each
     /// of their axes, uniform per sample, so that the regressor reads hands not held
-    /// in line with the forearms. The default 0 is the measurement-pose family's
-    /// hands (the committed regressor's); `eval --wrist-turn` measures either.
-    #[arg(long, default_value_t = 0.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
+    /// in line with the forearms. The default 15 is the committed regressor's (chosen
+    /// on validation seed 5, session 46); 0 trains on the measurement-pose family's
+    /// hands alone. `eval --wrist-turn` measures either.
+    #[arg(long, default_value_t = 15.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
     pub wrist_turn: f64,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
     pub out: PathBuf,
@@ -1853,6 +1854,28 @@ mod tests {
     }
 
     #[test]
+    fn the_committed_regressor_was_trained_on_trains_default_family() {
+        // `bodyshape train --n 40000 --seed 1` is the documented command that rebuilds
+        // assets/regressor.bsr.gz: its defaults must be the family the file records.
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            train: TrainArgs,
+        }
+        let cli = <Cli as clap::Parser>::try_parse_from(["train"]).expect("parses");
+        let family = training_family(&cli.train).expect("family");
+        let set = load_set(None).expect("the embedded regressor");
+        for (setting, reg) in &set.entries {
+            let info: serde_json::Value = serde_json::from_str(&reg.info).expect("info is JSON");
+            let pair = |k: &str| info[k].as_array().and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
+            assert_eq!(info["wrist_turn_deg"].as_f64(), Some(family.wrist_turn_deg), "{setting:?}: {info}");
+            assert_eq!(pair("arm_abduction_deg"), Some(family.arm_abduction_deg), "{setting:?}: {info}");
+            assert_eq!(pair("leg_abduction_deg"), Some(family.leg_abduction_deg), "{setting:?}: {info}");
+            assert_eq!(info["seed"].as_u64(), Some(cli.train.seed), "{setting:?}: {info}");
+        }
+    }
+
+    #[test]
     fn training_bodies_turn_their_wrists_as_asked() {
         #[derive(clap::Parser)]
         struct Cli {
@@ -1867,7 +1890,8 @@ mod tests {
         let model = crate::model_cmd::load_scape(None, crate::cli::load_model(None).expect("body")).expect("scape");
         let rig = Rig::default_rig();
         let draw = |f: SampleFamily| dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset");
-        let (held, turned) = (draw(family(&[])), draw(family(&["--wrist-turn", "20"])));
+        assert_eq!(family(&[]).wrist_turn_deg, 15.0, "the committed regressor's hands");
+        let (held, turned) = (draw(family(&["--wrist-turn", "0"])), draw(family(&["--wrist-turn", "20"])));
         let wrists: Vec<usize> =
             ["wrist_l", "wrist_r"].iter().map(|n| model.body.skeleton.index(n).expect("wrist")).collect();
         for (h, t) in held.iter().zip(&turned) {

@@ -26,8 +26,10 @@
 //! - where the answer still leaves a part off the masks' outlines (at least
 //!   [`RefineOptions::restart_points_off`] outline points over [`OFF_OUTLINE_PX`]
 //!   away), the whole refinement once more from the start reflected through the
-//!   regressor's β ([`reflected_start`]), the lower energy kept (a body whose shape
-//!   took a wrong way early, e.g. a broad back and hips for a bust);
+//!   regressor's β ([`reflected_start`]), and where the start turns a wrist, from
+//!   the start with both hands in line ([`RefineOptions::wrist_in_line_rad`]), the
+//!   lowest energy kept (a body whose shape took a wrong way early, e.g. a broad back
+//!   and hips for a bust; a hand started the wrong way round);
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°; the
 //!   wrists', which the regressor cannot read, their own [`RefineOptions::wrist_sigma`]).
@@ -240,6 +242,18 @@ pub struct RefineOptions {
     /// than the masks'.
     pub wrist_proposal_rad: f64,
     pub wrist_proposals_descended: usize,
+    /// Where the restart runs (`restart_points_off`) and the start turns a wrist more
+    /// than this angle (rad) from in line with its forearm (the template's hand, the
+    /// body model's rest), the refinement also runs from the start with both hands in
+    /// line, and the lowest energy is kept (0: never). A regressor that reads turned
+    /// hands (`train --wrist-turn`) reads them only half-way, and a hand started the
+    /// wrong way round can end off the masks. 3° (session 46, set before measuring,
+    /// not tuned), with the regressor trained on hands turned up to 15°: on
+    /// validation seed 5 (100 two-view cases, noisy masks) views at IoU ≥ 0.98
+    /// against the true silhouettes 196 → 197 of 200, vertex error 2.390 → 2.391 mm;
+    /// with hands turned up to 30° 185 → 189, 2.650 → 2.642 mm; no slower (few fits
+    /// restart).
+    pub wrist_in_line_rad: f64,
     /// After the wrist proposals, each hand is placed by the pixels its silhouettes
     /// and the masks disagree on near it ([`crate::hand_overlap`]): a pattern search
     /// over the wrist's three turns from steps of this angle (rad) down to a quarter
@@ -340,6 +354,7 @@ impl Default for RefineOptions {
             facing_phase: true,
             wrist_proposal_rad: 5f64.to_radians(),
             wrist_proposals_descended: 2,
+            wrist_in_line_rad: 3f64.to_radians(),
             hand_search_rad: 4f64.to_radians(),
             hand_search_bound_rad: 12f64.to_radians(),
             hand_search_keep_px: 10,
@@ -1787,6 +1802,9 @@ pub fn limb_set_back(
     (b, t, change)
 }
 
+/// The two wrists, by their joint names.
+const WRISTS: [&str; 2] = ["wrist_l", "wrist_r"];
+
 /// The joint prior's standard deviation (rad) of the joint named `name`: the
 /// wrists' `wrist_sigma`, every other joint's `pose_sigma`.
 pub fn joint_sigma(options: &RefineOptions, name: &str) -> f64 {
@@ -1854,7 +1872,9 @@ fn disagreeing_pixels(problem: &Problem, theta: &[f64]) -> usize {
 /// placement alone (`placement_truncate_px`), the silhouettes coarse to fine, with
 /// photos the edge and shading terms, then outlines matched by facing
 /// (`facing_phase`). Where the answer leaves a part off the masks' outlines, once
-/// more from the reflected start ([`RefineOptions::restart_points_off`]).
+/// more from the reflected start ([`RefineOptions::restart_points_off`]) and, where
+/// the start turns a wrist, from the start with both hands in line
+/// ([`RefineOptions::wrist_in_line_rad`]); the lowest energy is kept.
 pub fn refine(
     model: &ScapeModel,
     images: &Images,
@@ -1867,14 +1887,38 @@ pub fn refine(
         return Ok(fit);
     }
     let reflected = reflected_start(beta, &fit.beta, options.restart_reflection);
-    let mut again = refine_from(model, images, &reflected, pose, options)?;
-    again.iterations += fit.iterations;
-    again.restarted = true;
-    Ok(if again.terms.start_free() < fit.terms.start_free() {
-        again
-    } else {
-        Fit { iterations: again.iterations, ..fit }
-    })
+    let mut starts = vec![(reflected, pose.clone())];
+    let wrists: Vec<usize> = WRISTS.iter().filter_map(|n| model.body.skeleton.index(n)).collect();
+    if let Some(in_line) = wrists_in_line(&wrists, pose, options.wrist_in_line_rad) {
+        starts.push((beta.to_vec(), in_line));
+    }
+    let mut iterations = fit.iterations;
+    let mut best = fit;
+    for (b, p) in &starts {
+        let again = refine_from(model, images, b, p, options)?;
+        iterations += again.iterations;
+        if again.terms.start_free() < best.terms.start_free() {
+            best = Fit { restarted: true, ..again };
+        }
+    }
+    Ok(Fit { iterations, ..best })
+}
+
+/// `pose` with the joints `wrists` (skeleton indices) in line with their forearms (no
+/// turn), where any of them is turned more than `min_rad` (`None` otherwise, or where
+/// `min_rad` is 0): the restart's other start ([`RefineOptions::wrist_in_line_rad`]).
+fn wrists_in_line(wrists: &[usize], pose: &Pose, min_rad: f64) -> Option<Pose> {
+    let turned = |j: usize| pose.axis_angle.get(j).is_some_and(|w| w.norm() > min_rad);
+    if min_rad <= 0.0 || !wrists.iter().any(|&j| turned(j)) {
+        return None;
+    }
+    let mut in_line = pose.clone();
+    for &j in wrists {
+        if let Some(w) = in_line.axis_angle.get_mut(j) {
+            *w = Vector3::zeros();
+        }
+    }
+    Some(in_line)
 }
 
 /// [`refine`] from one start, without the restart.
@@ -2088,6 +2132,23 @@ fn refine_from(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_in_line_start_straightens_both_wrists_only_where_one_is_turned() {
+        let (wrists, min) = ([3, 5], 3f64.to_radians());
+        let mut pose = Pose::rest(7);
+        pose.axis_angle[1] = Vector3::new(0.3, 0.0, 0.0);
+        pose.axis_angle[3] = Vector3::new(0.0, 0.04, 0.0);
+        pose.axis_angle[5] = Vector3::new(0.0, 0.0, -0.02);
+        assert_eq!(wrists_in_line(&wrists, &pose, min), None, "both within 3° (2.3° and 1.1°)");
+        pose.axis_angle[5] = Vector3::new(0.0, 0.0, -0.1);
+        let in_line = wrists_in_line(&wrists, &pose, min).expect("one wrist turned 5.7°");
+        assert_eq!(in_line.axis_angle[3], Vector3::zeros());
+        assert_eq!(in_line.axis_angle[5], Vector3::zeros());
+        assert_eq!(in_line.axis_angle[1], pose.axis_angle[1], "the other joints as they were");
+        assert_eq!(in_line.root_translation, pose.root_translation);
+        assert_eq!(wrists_in_line(&wrists, &pose, 0.0), None, "0 turns it off");
+    }
 
     const SIZE: usize = 48;
 
