@@ -506,7 +506,11 @@ fn estimate_refuses_a_failed_fit() {
         (sample.join("mask_front.png"), sample.join("mask_side.png"), sample.join("cameras.json"));
     let out = dir.join("estimate");
     let args = ["estimate", "--front", s(&front), "--side", s(&side), "--cameras", s(&cams), "--out", s(&out)];
-    assert_bad_input(&bodyshape(&args), &["mask_side.png", "IoU 0.0", "measurement photo", "--allow-poor-fit"], &out);
+    assert_bad_input(
+        &bodyshape(&args),
+        &["mask_side.png", "with IoU 0.", "(under 0.8)", "measurement photo", "--allow-poor-fit"],
+        &out,
+    );
     // From its photos, segmented automatically, the masks are named first, with how
     // to see them (nothing is written) and the plates that would segment them.
     let (photo_front, photo_side) = (sample.join("photo_front.png"), sample.join("photo_side.png"));
