@@ -572,7 +572,18 @@ fn a_hand_left_in_a_local_minimum_is_placed_by_overlap() {
 /// neither mechanism was built for).
 fn wrists_held() -> RefineOptions {
     let default = RefineOptions::default();
-    RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..no_restart() }
+    RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..hands_as_found() }
+}
+
+/// The default settings without the restart, and with each rim vertex counted once
+/// (`rim_spacing_px` 0), the energy under which the start of
+/// [`assert_turned_hand_found`] was found to hold the hand in a local minimum and the
+/// hand mechanisms were built. Counted by the outline's length (the default since
+/// session 47), the hand's dense vertices no longer outweigh the arm's, and the same
+/// start is not held (side IoU 0.995 from it with the wrists held); larger turns end
+/// elsewhere (4 mm off), a case neither mechanism was built for.
+fn hands_as_found() -> RefineOptions {
+    RefineOptions { rim_spacing_px: 0.0, ..no_restart() }
 }
 
 /// The default settings without the restart (`restart_points_off`), which would
@@ -585,7 +596,7 @@ fn no_restart() -> RefineOptions {
 fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
     // With neither the proposals nor the search, the wrists' default prior (10°) lets
     // plain refinement turn the hand into place: side IoU 0.995, energy 34.
-    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..no_restart() };
+    let neither = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..hands_as_found() };
     let held = RefineOptions { wrist_proposal_rad: 0.0, hand_search_rad: 0.0, ..wrists_held() };
     assert!(neither.wrist_sigma > 5.0 * held.wrist_sigma);
     assert_turned_hand_found("the wrists' looser prior", &held, &neither);

@@ -316,6 +316,18 @@ pub struct RefineOptions {
     /// How far the restart's β lies on the other side of the regressor's: `β₀ − r (β̂ −
     /// β₀)`, `β̂` the first fit's (see `restart_points_off`).
     pub restart_reflection: f64,
+    /// The model → image term weights each rim vertex by the inverse of the number
+    /// of rim projections within this distance (px) of its own, the weights summing
+    /// to the rim's count ([`Correspondences::rim_weight`]), so that it counts the
+    /// outline by its length and not by the mesh's vertex density, far higher at the
+    /// hands, feet and head than along the legs and trunk (about 2,500 rim vertices a
+    /// view on the default rig against 1,100 outline points; the weights span 20-fold,
+    /// 5th to 95th percentile). 0: one each, the fit up to session 46. 2 px (session
+    /// 47), chosen on validation seed 5 (100 two-view cases, noisy masks) among 0.6,
+    /// 1, 2, 3 and 4 px: vertex error 2.39 → 2.28, 2.25, 2.19, 2.19, 2.22 mm; the true
+    /// silhouettes' views ≥ 0.98 197 → 199 of 200 at each, lowest IoU 0.973 →
+    /// 0.976–0.978.
+    pub rim_spacing_px: f64,
 }
 
 impl Default for RefineOptions {
@@ -358,6 +370,7 @@ impl Default for RefineOptions {
             hand_search_rad: 4f64.to_radians(),
             hand_search_bound_rad: 12f64.to_radians(),
             hand_search_keep_px: 10,
+            rim_spacing_px: 2.0,
             limb_reset_rad: 4f64.to_radians(),
             restart_points_off: 5,
             restart_reflection: 0.5,
@@ -517,6 +530,9 @@ pub struct Correspondences {
     /// The light fitted to the photo, and the shading vertices with their bias `b_i`.
     pub light: Option<Light>,
     pub shading: Vec<VertexBias>,
+    /// Each rim residual's weight, parallel to `rim` (empty: 1 each; see
+    /// [`RefineOptions::rim_spacing_px`]).
+    pub rim_weight: Vec<f64>,
 }
 
 /// The energy's parts at a parameter vector.
@@ -849,6 +865,7 @@ impl<'a> Problem<'a> {
                     self.options.truncate_px,
                     self.options.match_facing,
                 );
+                let rim_weight = rim_length_weights(&projected, self.options.rim_spacing_px);
                 let rim = rim.into_iter().zip(&rim_vertices).map(|((bias, reads), &i)| (i, bias, reads)).collect();
                 let pairs =
                     pairs.into_iter().map(|(j, k, s_model)| (j, rim_vertices[k], s_model, projected[k])).collect();
@@ -858,7 +875,7 @@ impl<'a> Problem<'a> {
                     }
                     None => (Vec::new(), None, Vec::new()),
                 };
-                Correspondences { rim, pairs, edges, light, shading }
+                Correspondences { rim, pairs, edges, light, shading, rim_weight }
             })
             .collect()
     }
@@ -1044,10 +1061,11 @@ impl<'a> Problem<'a> {
                     }
                 }
             }
-            for &(i, bias, reads) in &c.rim {
+            for (k, &(i, bias, reads)) in c.rim.iter().enumerate() {
                 let p = view.camera.project(&world[i]);
                 let s = rim_distance(terms, Vector2::new(p.u, p.v), reads).0;
-                t.model_to_image += 0.5 * w * truncated(s - bias - offset, limit).0.powi(2);
+                let wk = c.rim_weight.get(k).copied().unwrap_or(1.0);
+                t.model_to_image += 0.5 * w * wk * truncated(s - bias - offset, limit).0.powi(2);
             }
             for &(j, i, s_model, q0) in &c.pairs {
                 let p = view.camera.project(&world[i]);
@@ -1164,12 +1182,17 @@ impl<'a> Problem<'a> {
                     .map(|(c, col)| if self.moves(c) { sw * g.dot(col) } else { 0.0 })
                     .collect()
             };
-            rows.par_extend(c.rim.par_iter().map(|&(i, bias, reads)| {
+            rows.par_extend(c.rim.par_iter().enumerate().map(|(k, &(i, bias, reads))| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
                 let (s, grad) = rim_distance(terms, uv, reads);
                 let (r, live) = truncated(s - bias - offset, limit);
-                let jac = if live { self.with_offset_column(row(i, &grad), -sw) } else { vec![0.0; theta.len()] };
-                (sw * r, jac)
+                let sk = c.rim_weight.get(k).copied().unwrap_or(1.0).sqrt();
+                let jac = if live {
+                    self.with_offset_column(row(i, &grad), -sw).into_iter().map(|x| sk * x).collect()
+                } else {
+                    vec![0.0; theta.len()]
+                };
+                (sk * sw * r, jac)
             }));
             rows.par_extend(c.pairs.par_iter().map(|&(j, i, s_model, q0)| {
                 let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
@@ -1392,6 +1415,24 @@ fn match_outlines(
     (rim, pairs)
 }
 
+/// Each rim residual's weight (`[n]`, for the rim projections `projected` `[n]`, px):
+/// the inverse of the number of rim projections within `spacing` px of it, scaled so
+/// that the weights sum to `n`. The model → image term then counts the outline by
+/// its length, as the image → model term does (one residual per outline pixel),
+/// rather than by the mesh's vertex density: a hand's or the face's vertices project
+/// far closer together than the trunk's, and counted one each they let the noise in
+/// a hand's outline turn the wrist and the arm. `spacing` 0: one each (empty).
+fn rim_length_weights(projected: &[Vector2<f64>], spacing: f64) -> Vec<f64> {
+    if spacing <= 0.0 || projected.is_empty() {
+        return Vec::new();
+    }
+    let grid = PointGrid::new(projected, spacing);
+    let inverse_counts: Vec<f64> =
+        projected.iter().map(|q| 1.0 / grid.count_within(q, spacing).max(1) as f64).collect();
+    let scale = projected.len() as f64 / inverse_counts.iter().sum::<f64>();
+    inverse_counts.iter().map(|w| w * scale).collect()
+}
+
 /// The outward unit normal of an outline from its signed distance field's gradient
 /// (the field is positive inside, so the gradient points in); zero where it vanishes.
 fn outward_normal(inward: &Vector2<f64>) -> Vector2<f64> {
@@ -1448,6 +1489,22 @@ impl<'p> PointGrid<'p> {
             }
         }
         best.filter(|b| b.0 <= limit * limit).map(|(_, k)| k)
+    }
+
+    /// How many points lie within `radius` px (at most the grid's cell) of `at`.
+    fn count_within(&self, at: &Vector2<f64>, radius: f64) -> usize {
+        let (cx, cy) = Self::key(at, self.cell);
+        let mut n = 0;
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                for &k in self.cells.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                    if (self.points[k] - at).norm_squared() <= radius * radius {
+                        n += 1;
+                    }
+                }
+            }
+        }
+        n
     }
 }
 
@@ -2187,11 +2244,30 @@ mod tests {
             edges: Vec::new(),
             light: None,
             shading: Vec::new(),
+            rim_weight: Vec::new(),
         };
         // Two rim vertices and one image outline point lie over 3 px off (3.0 is not).
         assert_eq!(outline_points_off(std::slice::from_ref(&c)), 3);
         assert_eq!(outline_points_off(&[c.clone(), c]), 6);
         assert_eq!(outline_points_off(&[]), 0);
+    }
+
+    #[test]
+    fn rim_weights_count_the_outline_by_length_not_by_vertex_density() {
+        // Ten projections 3 px apart along a line (the trunk) and ten 0.2 px apart
+        // (a hand), 100 px away.
+        let trunk = (0..10).map(|k| Vector2::new(3.0 * k as f64, 0.0));
+        let hand = (0..10).map(|k| Vector2::new(100.0 + 0.2 * k as f64, 0.0));
+        let projected: Vec<_> = trunk.chain(hand).collect();
+        let w = rim_length_weights(&projected, 2.0);
+        assert_eq!(w.len(), 20);
+        assert!((w.iter().sum::<f64>() - 20.0).abs() < 1e-9, "the weights keep the rim's count");
+        // Each trunk point is alone within 2 px; each hand point has all ten.
+        assert!(w[..10].iter().all(|&x| (x - w[0]).abs() < 1e-12));
+        assert!(w[10..].iter().all(|&x| (x - w[10]).abs() < 1e-12));
+        assert!((w[0] / w[10] - 10.0).abs() < 1e-9, "the hand counts as one trunk point: {w:?}");
+        assert!(rim_length_weights(&projected, 0.0).is_empty(), "0: one each");
+        assert!(rim_length_weights(&[], 2.0).is_empty());
     }
 
     #[test]
