@@ -189,6 +189,10 @@ pub struct EvalArgs {
     /// default 10°, `fit::refine::WRIST_SIGMA_DEG`), to validate it, e.g. with --wrist-turn.
     #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
     pub wrist_sigma_deg: Option<f64>,
+    /// With --refine: σ of the elbows' joint prior (°; `fit::RefineOptions::elbow_sigma`,
+    /// default 3°, `fit::refine::ELBOW_SIGMA_DEG`), to validate it.
+    #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
+    pub elbow_sigma_deg: Option<f64>,
     /// With --refine: levels of the image pyramid (1: full resolution only).
     #[arg(long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
@@ -1140,6 +1144,8 @@ struct RefinedCase {
     /// whether the answer is the restart's.
     outline_points_off: usize,
     restarted: bool,
+    /// Each varied joint's rotation error (deg), by name, the skeleton's order.
+    joint_deg: Vec<(String, f64)>,
 }
 
 impl RefinedCase {
@@ -1176,6 +1182,8 @@ impl RefinedCase {
             "outline_offset_px": self.outline_offset_px,
             "outline_offset_seen_px": self.outline_offset_seen_px,
             "views": per_view,
+            "pose_deg_by_joint": self.joint_deg.iter().map(|(n, e)| (n.clone(), serde_json::json!((e * 1e3).round() / 1e3)))
+                .collect::<serde_json::Map<_, _>>(),
         })
     }
 }
@@ -1194,7 +1202,8 @@ fn case_errors(
     let (beta, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
     let p = SampleParams { beta: Some(beta), phenotype: None, ..tp.clone() };
     let body = sample::standard_body(model, &p);
-    let m = measure_body(&body.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
+    let m = measure_body(&body.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)
+        .with_context(|| format!("sample {}: the estimated body", tp.index))?;
     let vertex = body.mesh.vertices_f64().iter().zip(tb.mesh.vertices_f64()).map(|(a, b)| (a - b).norm()).sum::<f64>()
         / body.mesh.vertices.len() as f64;
     let d = |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)).abs() * 1e3;
@@ -1406,7 +1415,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     if *uses_images {
                         seconds += test[i].feature_seconds * views.len() as f64 / all.views.len() as f64;
                     }
-                    let errors = case_errors(model, &truths[i], &prediction, &varied, seconds)?;
+                    let errors = case_errors(model, &truths[i], &prediction, &varied, seconds)
+                        .with_context(|| format!("{method} on {}", views.join(",")))?;
                     Ok((errors, joint_errors_deg(model, &truths[i].0, &prediction, &varied)))
                 })
                 .collect::<Result<Vec<_>>>()?
@@ -1513,6 +1523,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             restart_points_off: if args.no_restart { 0 } else { base.restart_points_off },
                             prior_weight: args.prior_weight.unwrap_or(base.prior_weight),
                             wrist_sigma: args.wrist_sigma_deg.map_or(base.wrist_sigma, f64::to_radians),
+                            elbow_sigma: args.elbow_sigma_deg.map_or(base.elbow_sigma, f64::to_radians),
                             ..base
                         };
                         let fit = refine_best(model, &images, &starts, &options)?;
@@ -1524,7 +1535,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             t
                         };
                         let seconds = started.elapsed().as_secs_f64() + test[i].feature_seconds;
-                        let errors = case_errors(model, &truths[i], &refined_targets(&fit), &varied, seconds)?;
+                        let errors = case_errors(model, &truths[i], &refined_targets(&fit), &varied, seconds)
+                            .context("the refined body")?;
                         let truth_mesh = sample::body(model, params).mesh;
                         let truth_masks: Vec<Vec<u8>> = images
                             .views
@@ -1561,7 +1573,8 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                         let converged = if args.refine_perturbed {
                             let start = two_sigma_off(model, params.beta.as_deref().unwrap_or(&beta0), i as u64);
                             let f = refine(model, &images, &start, &pose0, &options)?;
-                            let e = case_errors(model, &truths[i], &refined_targets(&f), &varied, 0.0)?;
+                            let e = case_errors(model, &truths[i], &refined_targets(&f), &varied, 0.0)
+                                .context("the body refined from 2σ off")?;
                             Some(e[0] <= 5.0)
                         } else {
                             None
@@ -1578,6 +1591,11 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                             iterations: fit.iterations,
                             outline_points_off: fit.outline_points_off,
                             restarted: fit.restarted,
+                            joint_deg: varied
+                                .iter()
+                                .map(|&j| model.body.skeleton.names[j].clone())
+                                .zip(joint_errors_deg(model, &truths[i].0, &refined_targets(&fit), &varied))
+                                .collect(),
                         })
                     })
                     .collect::<Result<_>>()?;
@@ -1602,6 +1620,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
                     "jpeg_quality": if photo { args.jpeg_quality } else { None },
                     "prior_weight": args.prior_weight.unwrap_or(base.prior_weight),
                     "wrist_sigma_deg": args.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
+                    "elbow_sigma_deg": args.elbow_sigma_deg.unwrap_or(base.elbow_sigma.to_degrees()),
                 });
                 for (c, name) in COLUMNS.iter().enumerate() {
                     row[*name] = stats(col(c));

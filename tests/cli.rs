@@ -419,6 +419,7 @@ fn eval_refine_adds_refined_rows() {
     // The row names the priors its fits used: the defaults here.
     assert_eq!(refined[0]["prior_weight"].as_f64(), Some(2.0), "{v}");
     assert_eq!(refined[0]["wrist_sigma_deg"].as_f64(), Some(10.0), "{v}");
+    assert!(refined[0]["elbow_sigma_deg"].as_f64().is_some_and(|s| (s - 3.0).abs() < 1e-9), "{v}");
     let iou = &refined[0]["iou"];
     assert!(iou["min"].as_f64().is_some_and(|x| x > 0.8 && x <= iou["mean"].as_f64().unwrap_or(0.0) + 1e-12), "{iou}");
     // The cases refinement did not improve are listed, each no better than its start.
@@ -444,6 +445,11 @@ fn eval_refine_adds_refined_rows() {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(Some(lowest), refined[0]["iou_vs_true_silhouette"]["min"].as_f64(), "{v}");
     assert!(cases.iter().all(|c| f(c, "energy") > 0.0 && c["iterations"].as_u64().is_some_and(|n| n > 0)), "{v}");
+    // Each case gives its joints' rotation errors by name.
+    assert!(
+        cases.iter().all(|c| c["pose_deg_by_joint"]["elbow_r"].as_f64().is_some_and(|e| (0.0..90.0).contains(&e))),
+        "{v}"
+    );
     // The restart is on; each case says how many outline points its fit left off and
     // whether the restart's answer was kept, and the row counts those.
     assert_eq!(refined[0]["restart"], true, "{v}");
@@ -465,10 +471,13 @@ fn eval_refine_adds_refined_rows() {
         "--refine-from-truth",
         "--wrist-sigma-deg",
         "5",
+        "--elbow-sigma-deg",
+        "2",
     ]);
     let row = v["rows"].as_array().expect("rows").iter().find(|r| r["refined"] == true).cloned().expect("refined");
     assert_eq!(row["from_truth"], true, "{row}");
     assert_eq!(row["wrist_sigma_deg"].as_f64(), Some(5.0), "{row}");
+    assert_eq!(row["elbow_sigma_deg"].as_f64(), Some(2.0), "{row}");
     let o = bodyshape(&["eval", "--n", "2", "--refine", "--wrist-sigma-deg", "0"]);
     assert!(!o.status.success() && stderr(&o).contains("'0' is not a prior's σ"), "{}", stderr(&o));
     let worst = row["worst_views"].as_array().expect("worst views");

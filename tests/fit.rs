@@ -97,11 +97,12 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
 }
 
 #[test]
-fn the_joint_prior_counts_a_wrist_by_its_own_sigma() {
+fn the_joint_prior_counts_a_wrist_and_an_elbow_by_their_own_sigmas() {
     use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
     let model = common::scape();
     let (_, views, body, truth, _) = setup(0);
-    let options = RefineOptions { wrist_sigma: 5f64.to_radians(), ..RefineOptions::default() };
+    let options =
+        RefineOptions { wrist_sigma: 5f64.to_radians(), elbow_sigma: 2f64.to_radians(), ..RefineOptions::default() };
     let p = Problem::new(&body, &views, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], options)
         .expect("problem");
     let o = body.components() + PLACEMENT;
@@ -109,8 +110,8 @@ fn the_joint_prior_counts_a_wrist_by_its_own_sigma() {
     let corr = p.correspondences(&truth);
     let at_truth = p.terms(&truth, &corr).pose_prior;
     assert!(at_truth.abs() < 1e-12, "the prior is zero at the start: {at_truth}");
-    // The same 3° turn of an elbow and of a wrist: the elbow counts (3/1)², the wrist
-    // (3/5)², times ½ λ_θ.
+    // The same 3° turn of a knee, an elbow and a wrist: the knee counts (3/1)², the
+    // elbow (3/2)², the wrist (3/5)², times ½ λ_θ.
     let turn = 3f64.to_radians();
     let prior_of = |r: usize| {
         let mut theta = truth.clone();
@@ -118,8 +119,9 @@ fn the_joint_prior_counts_a_wrist_by_its_own_sigma() {
         p.terms(&theta, &corr).pose_prior
     };
     let half_weight = 0.5 * p.options.pose_prior_weight;
-    let (elbow, wrist) = (prior_of(row("elbow_l") + 1), prior_of(row("wrist_r") + 2));
-    assert!((elbow - half_weight * 9.0).abs() < 1e-9, "elbow: {elbow}");
+    let (knee, elbow, wrist) = (prior_of(row("knee_r")), prior_of(row("elbow_l") + 1), prior_of(row("wrist_r") + 2));
+    assert!((knee - half_weight * 9.0).abs() < 1e-9, "knee: {knee}");
+    assert!((elbow - half_weight * 2.25).abs() < 1e-9, "elbow: {elbow}");
     assert!((wrist - half_weight * 0.36).abs() < 1e-9, "wrist: {wrist}");
     // Its gradient, with both turned, against central differences.
     let mut theta = truth.clone();
@@ -575,15 +577,18 @@ fn wrists_held() -> RefineOptions {
     RefineOptions { wrist_sigma: default.pose_sigma, wrist_relinearise_rad: 0.0, ..hands_as_found() }
 }
 
-/// The default settings without the restart, and with each rim vertex counted once
-/// (`rim_spacing_px` 0), the energy under which the start of
-/// [`assert_turned_hand_found`] was found to hold the hand in a local minimum and the
-/// hand mechanisms were built. Counted by the outline's length (the default since
-/// session 47), the hand's dense vertices no longer outweigh the arm's, and the same
-/// start is not held (side IoU 0.995 from it with the wrists held); larger turns end
-/// elsewhere (4 mm off), a case neither mechanism was built for.
+/// The default settings without the restart, with each rim vertex counted once
+/// (`rim_spacing_px` 0) and the elbows held as the other joints (`elbow_sigma` 1°, no
+/// elbow proposals): the energy under which the start of [`assert_turned_hand_found`]
+/// was found to hold the hand in a local minimum and the hand mechanisms were built.
+/// Counted by the outline's length (the default since session 47), the hand's dense
+/// vertices no longer outweigh the arm's, and the same start is not held (side IoU
+/// 0.995 from it with the wrists held); larger turns end elsewhere (4 mm off), a case
+/// neither mechanism was built for. With the elbows free to bend (session 48) the arm
+/// too takes the hand out of it (side IoU 0.993).
 fn hands_as_found() -> RefineOptions {
-    RefineOptions { rim_spacing_px: 0.0, ..no_restart() }
+    let default = RefineOptions::default();
+    RefineOptions { rim_spacing_px: 0.0, elbow_sigma: default.pose_sigma, elbow_proposal_rad: 0.0, ..no_restart() }
 }
 
 /// The default settings without the restart (`restart_points_off`), which would
@@ -651,4 +656,32 @@ fn a_wrist_turned_within_its_rebuild_threshold_moves_the_body_as_a_rebuild_would
     );
     assert!(at_wrist < 1e-3, "wrist: {at_wrist} m");
     assert!(at_wrist < elbow_at_wrists, "the hand is the smaller part: {at_wrist} vs {elbow_at_wrists} m");
+}
+
+#[test]
+fn an_elbow_left_bent_off_is_bent_out_of_its_local_minimum() {
+    // Sample 4's truth with its left elbow bent 6° back about x (the family's bend
+    // axis) as the start: without the elbow proposals the fit ends with the side
+    // view at IoU 0.980, energy 280, 4.7 mm off; with them 0.996, energy 38, 0.6 mm.
+    let model = common::scape();
+    let (images, beta, mut pose, world) = truth_start(4);
+    let bend = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::x() * (-6f64).to_radians());
+    pose.rotate(model.body.skeleton.index("elbow_l").expect("joint"), bend);
+    let without = RefineOptions { elbow_proposal_rad: 0.0, ..no_restart() };
+    let stuck = refine(model, &images, &beta, &pose, &without).expect("refines");
+    let fit = refine(model, &images, &beta, &pose, &no_restart()).expect("refines");
+    let side = |f: &bodyshape_fit::Fit| f.iou.iter().find(|v| v.0 == "side").map(|v| v.1).expect("side view");
+    let error = |f: &bodyshape_fit::Fit| mean_vertex_error(&f.mesh.vertices_f64(), &world);
+    eprintln!(
+        "without the elbow proposals: side IoU {:.4}, energy {:.1}, {:.2} mm; with: {:.4}, {:.1}, {:.2} mm",
+        side(&stuck),
+        stuck.terms.start_free(),
+        1e3 * error(&stuck),
+        side(&fit),
+        fit.terms.start_free(),
+        1e3 * error(&fit)
+    );
+    assert!(side(&fit) > 0.99 && side(&fit) > side(&stuck) + 0.005, "side IoU {} vs {}", side(&fit), side(&stuck));
+    assert!(fit.terms.start_free() < 0.5 * stuck.terms.start_free());
+    assert!(error(&fit) < 0.5 * error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
 }

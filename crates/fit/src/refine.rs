@@ -18,7 +18,9 @@
 //! - then, on masks, each wrist turned a few degrees either way about each axis is
 //!   proposed ([`RefineOptions::wrist_proposal_rad`]), the lowest descended, kept
 //!   where the energy falls (a hand whose fingers lie in the gaps between the true
-//!   ones);
+//!   ones), then each elbow bent a few degrees either way about its x axis
+//!   ([`RefineOptions::elbow_proposal_rad`]; a hand left a finger's width off along
+//!   the hip's outline in a side view);
 //! - then, on masks, each hand placed by a pattern search over its wrist's turns on
 //!   the pixels its silhouettes and the masks disagree on near it
 //!   ([`crate::hand_overlap`], [`RefineOptions::hand_search_rad`]), settled, kept
@@ -32,7 +34,8 @@
 //!   and hips for a bust; a hand started the wrong way round);
 //! - priors: the Mahalanobis distance of β under the PCA prior, and a Gaussian on
 //!   each refined joint's change `a_j + ω_j` from the regressor's pose (σ_θ = 1°; the
-//!   wrists', which the regressor cannot read, their own [`RefineOptions::wrist_sigma`]).
+//!   wrists', which the regressor cannot read, their own [`RefineOptions::wrist_sigma`],
+//!   and the elbows', which it reads only in part, [`RefineOptions::elbow_sigma`]).
 //! - with a photo (Guan et al. 2009; [`crate::photo_terms`]):
 //!   - edges: each model edge vertex (on the rendered outline or an internal depth
 //!     edge, normal ⟂ ray, not occluded) reads the distance `D_E` to the photo's
@@ -77,6 +80,9 @@ use rayon::prelude::*;
 /// [`RefineOptions::wrist_sigma`]'s default (°).
 pub const WRIST_SIGMA_DEG: f64 = 10.0;
 
+/// [`RefineOptions::elbow_sigma`]'s default (°).
+pub const ELBOW_SIGMA_DEG: f64 = 3.0;
+
 /// [`RefineOptions::wrist_relinearise_rad`]'s default (°): 8 × `relinearise_rad`.
 pub const WRIST_RELINEARISE_DEG: f64 = 2.0;
 
@@ -118,6 +124,19 @@ pub struct RefineOptions {
     /// the family. 1° is the fit of sessions up to 28. Held out, see the README
     /// ("Hands turned").
     pub wrist_sigma: f64,
+    /// The elbows' standard deviation in the joint prior (rad), in place of
+    /// `pose_sigma`: 3° ([`ELBOW_SIGMA_DEG`]). The measurement-pose family bends an
+    /// elbow up to ±8° about its x axis, and the regressor reads the bend only in
+    /// part (retrained on turned hands in session 46, its elbows are 3.7–3.9° off on
+    /// average; held-out samples 17, 44, 101 and 180, whose side views ended under
+    /// 0.98, started their right elbows 4.6–7.1° off, mostly about x): held at 1°
+    /// the elbow stays where the start put it while the hand's outline is explained
+    /// by the rest. Set before measuring from the regressor's error (session 48): on
+    /// validation seed 5 (100 two-view cases, noisy masks) vertex error 2.192 →
+    /// 2.175 mm, waist 3.92 → 3.68 mm, views at IoU ≥ 0.98 against the true
+    /// silhouettes 199 of 200 either way (lowest 0.9780 → 0.9798); on seed 6 2.327
+    /// → 2.271 mm, 199 of 200 either way, refinement improving 98% → 99%.
+    pub elbow_sigma: f64,
     /// A step that turns a wrist by more than this (rad; or `relinearise_rad` where
     /// that is larger) re-linearises the body: the hand is a rigid part, and turned
     /// alone it needs no rebuild as soon. 2° (session 29, set before measuring, 8 ×
@@ -242,6 +261,23 @@ pub struct RefineOptions {
     /// than the masks'.
     pub wrist_proposal_rad: f64,
     pub wrist_proposals_descended: usize,
+    /// After the wrist proposals, each elbow bent by ± this angle (rad) about its x
+    /// axis, the one the measurement-pose family bends most, is proposed, and the
+    /// `elbow_proposals_descended` lowest in energy as bent are descended; the best
+    /// is kept where the energy with every outline matched falls (0: none), as for
+    /// the wrists. In a side view a bend moves the hand along the hip's outline,
+    /// where its fingers and the hip's edge are easily confused: a start with the
+    /// bend a few degrees off can end with the hand a finger's width too high, out of
+    /// reach of the outline correspondences. 5° and 1 (session 48; 3° and 7° were
+    /// tried on the four held-out cases that showed it, 5° and 2 on validation seeds
+    /// 5 and 6): on seed 5 (100 two-view cases, noisy masks, with `elbow_sigma` 3°)
+    /// vertex error 2.175 → 2.183 mm, views at IoU ≥ 0.98 against the true
+    /// silhouettes 199 of 200 either way, 6 of 100 fits kept a proposal; on seed 6
+    /// 2.271 → 2.265 mm, 199 of 200, lowest IoU 0.9742 → 0.9778, refinement improving
+    /// 99% → 100%. About 0.3 s a two-view case. Not with the photo terms on (see
+    /// `wrist_proposal_rad`).
+    pub elbow_proposal_rad: f64,
+    pub elbow_proposals_descended: usize,
     /// Where the restart runs (`restart_points_off`) and the start turns a wrist more
     /// than this angle (rad) from in line with its forearm (the template's hand, the
     /// body model's rest), the refinement also runs from the start with both hands in
@@ -342,6 +378,7 @@ impl Default for RefineOptions {
             pose_prior_weight: 1.0,
             pose_sigma: 1f64.to_radians(),
             wrist_sigma: WRIST_SIGMA_DEG.to_radians(),
+            elbow_sigma: ELBOW_SIGMA_DEG.to_radians(),
             wrist_relinearise_rad: WRIST_RELINEARISE_DEG.to_radians(),
             refine_pose: true,
             refine_shape: true,
@@ -366,6 +403,8 @@ impl Default for RefineOptions {
             facing_phase: true,
             wrist_proposal_rad: 5f64.to_radians(),
             wrist_proposals_descended: 2,
+            elbow_proposal_rad: 5f64.to_radians(),
+            elbow_proposals_descended: 1,
             wrist_in_line_rad: 3f64.to_radians(),
             hand_search_rad: 4f64.to_radians(),
             hand_search_bound_rad: 12f64.to_radians(),
@@ -1523,6 +1562,15 @@ pub fn refine_best(
     fits.into_iter().min_by(|a, b| a.terms.start_free().total_cmp(&b.terms.start_free())).ok_or(FitError::NoStarts)
 }
 
+/// The proposals of [`Fitting::propose_turns`]: which joints, about which of their
+/// own axes (0–2), by how much (rad), and how many of the turned are descended.
+struct Turns<'n> {
+    joints: &'n [&'n str],
+    axes: &'n [usize],
+    angle: f64,
+    descended: usize,
+}
+
 /// Where a refinement stands: the linearised body, θ, the joint changes made so far
 /// `[3J]` (rad), the correspondences at θ and the energy.
 type State = (LinearBody, Vec<f64>, Vec<f64>, Vec<Correspondences>, f64);
@@ -1690,19 +1738,21 @@ impl Fitting<'_> {
         Ok(((answer, c, e), steps))
     }
 
-    /// Proposals out of a hand's local minimum (see
-    /// [`RefineOptions::wrist_proposal_rad`]): each wrist turned by ± the angle about
-    /// each of its axes (12 proposals), the `wrist_proposals_descended` whose energy
-    /// is lowest as turned descended a few steps (in parallel, as rigid turns of the
-    /// linearised body), the best of them settled with the last phase's settings.
-    /// Returns it where its energy is below `energy`, and the steps taken.
-    fn propose_wrist_turns(
+    /// Proposals out of a limb's local minimum (see
+    /// [`RefineOptions::wrist_proposal_rad`] and
+    /// [`RefineOptions::elbow_proposal_rad`]): each of `turns.joints` turned by ±
+    /// `turns.angle` (rad) about each of `turns.axes` (its own frame), the
+    /// `turns.descended` whose energy is lowest as turned descended a few steps (in
+    /// parallel, as rigid turns of the linearised body), the best of them settled with
+    /// the last phase's settings. Returns it where its energy is below `energy`, and
+    /// the steps taken.
+    fn propose_turns(
         &self,
         images: &Images,
-        last: &RefineOptions,
-        options: &RefineOptions,
+        (last, options): (&RefineOptions, &RefineOptions),
         state: &(LinearBody, Vec<f64>, Vec<f64>),
         energy: f64,
+        turns: &Turns,
     ) -> Result<(Option<Proposed>, usize), FitError> {
         /// Steps each proposal descends: enough to tell a hand that found its true
         /// place from one that falls back.
@@ -1715,18 +1765,18 @@ impl Fitting<'_> {
         let o = body.components() + PLACEMENT;
         let problem = self.problem(body, images, pose_change, &proposal)?;
         let mut turned: Vec<(f64, Vec<f64>)> = Vec::new();
-        for j in ["wrist_l", "wrist_r"].iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
-            for axis in 0..3 {
+        for j in turns.joints.iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
+            for &axis in turns.axes {
                 for sign in [-1.0, 1.0] {
                     let mut t = theta.clone();
-                    t[o + 3 * j + axis] += sign * options.wrist_proposal_rad;
+                    t[o + 3 * j + axis] += sign * turns.angle;
                     let c = problem.correspondences(&t);
                     turned.push((problem.terms(&t, &c).total(), t));
                 }
             }
         }
         turned.sort_by(|a, b| a.0.total_cmp(&b.0));
-        turned.truncate(options.wrist_proposals_descended);
+        turned.truncate(turns.descended);
         let descended: Vec<(State, usize)> = turned
             .into_par_iter()
             .map(|(_, t)| self.descend(images, &proposal, (body.clone(), t, pose_change.clone())))
@@ -1862,10 +1912,19 @@ pub fn limb_set_back(
 /// The two wrists, by their joint names.
 const WRISTS: [&str; 2] = ["wrist_l", "wrist_r"];
 
+/// The two elbows, by their joint names.
+const ELBOWS: [&str; 2] = ["elbow_l", "elbow_r"];
+
 /// The joint prior's standard deviation (rad) of the joint named `name`: the
-/// wrists' `wrist_sigma`, every other joint's `pose_sigma`.
+/// wrists' `wrist_sigma`, the elbows' `elbow_sigma`, every other joint's `pose_sigma`.
 pub fn joint_sigma(options: &RefineOptions, name: &str) -> f64 {
-    if name.starts_with("wrist_") { options.wrist_sigma } else { options.pose_sigma }
+    if name.starts_with("wrist_") {
+        options.wrist_sigma
+    } else if name.starts_with("elbow_") {
+        options.elbow_sigma
+    } else {
+        options.pose_sigma
+    }
 }
 
 /// The turn (rad) of the joint named `name` in one step past which the body is
@@ -2043,7 +2102,11 @@ fn refine_from(
         };
         (level, o)
     }));
+    // With photos, the elbow proposals run on the silhouettes' answer, before the
+    // photo terms (whose steps cost several times theirs).
+    let mut photo_silhouettes = None;
     if photo {
+        photo_silhouettes = Some(phases.len());
         phases.push((images, silhouettes));
     }
     // The photo phase starts from the silhouettes' answer: shorter patience and rarer
@@ -2067,12 +2130,27 @@ fn refine_from(
     let mut state = (body, theta, pose_change);
     let mut corr = Vec::new();
     let mut energy = f64::INFINITY;
-    for (level, current) in &phases {
+    let elbow_turns = Turns {
+        joints: &ELBOWS,
+        axes: &[0],
+        angle: options.elbow_proposal_rad,
+        descended: options.elbow_proposals_descended,
+    };
+    for (phase, (level, current)) in phases.iter().enumerate() {
         if !current.match_facing {
             let ((b, t, p, c, e), steps) = fitting.descend(level, current, state)?;
             iterations += steps;
             state = (b, t, p);
             (corr, energy) = (c, e);
+            if photo_silhouettes == Some(phase) && elbow_turns.angle > 0.0 && elbow_turns.descended > 0 {
+                let (proposed, steps) =
+                    fitting.propose_turns(level, (current, options), &state, energy, &elbow_turns)?;
+                iterations += steps;
+                if let Some((s, c, e)) = proposed {
+                    state = s;
+                    (corr, energy) = (c, e);
+                }
+            }
             continue;
         }
         // The facing phase proposes a way out of a local minimum (a hand a finger's
@@ -2105,12 +2183,21 @@ fn refine_from(
                 }
             }
         }
-        if options.wrist_proposal_rad > 0.0 && options.wrist_proposals_descended > 0 {
-            let (proposed, steps) = fitting.propose_wrist_turns(level, current, options, &state, energy)?;
+        let proposals = [
+            Turns {
+                joints: &WRISTS,
+                axes: &[0, 1, 2],
+                angle: options.wrist_proposal_rad,
+                descended: options.wrist_proposals_descended,
+            },
+            elbow_turns,
+        ];
+        for turns in proposals.iter().filter(|t| t.angle > 0.0 && t.descended > 0) {
+            let (proposed, steps) = fitting.propose_turns(level, (current, options), &state, energy, turns)?;
             iterations += steps;
-            if let Some((s, c, _)) = proposed {
+            if let Some((s, c, e)) = proposed {
                 state = s;
-                corr = c;
+                (corr, energy) = (c, e);
             }
         }
         // Outlines moved by a fitted offset are not the masks' pixels: no search.
