@@ -20,7 +20,8 @@
 //!   where the energy falls (a hand whose fingers lie in the gaps between the true
 //!   ones), then each elbow bent a few degrees either way about its x axis
 //!   ([`RefineOptions::elbow_proposal_rad`]; a hand left a finger's width off along
-//!   the hip's outline in a side view);
+//!   the hip's outline in a side view; with photos they are proposed after the
+//!   silhouettes' phase instead);
 //! - then, on masks, each hand placed by a pattern search over its wrist's turns on
 //!   the pixels its silhouettes and the masks disagree on near it
 //!   ([`crate::hand_overlap`], [`RefineOptions::hand_search_rad`]), settled, kept
@@ -274,8 +275,11 @@ pub struct RefineOptions {
     /// vertex error 2.175 → 2.183 mm, views at IoU ≥ 0.98 against the true
     /// silhouettes 199 of 200 either way, 6 of 100 fits kept a proposal; on seed 6
     /// 2.271 → 2.265 mm, 199 of 200, lowest IoU 0.9742 → 0.9778, refinement improving
-    /// 99% → 100%. About 0.3 s a two-view case. Not with the photo terms on (see
-    /// `wrist_proposal_rad`).
+    /// 99% → 100%. It costs `bench`'s two-view estimate 0.37 s on the median (1.15 →
+    /// 1.52 s, with the 3° `elbow_sigma`). With the photo terms on they are proposed
+    /// after the silhouettes' phase, before the edges and shading, whose steps cost
+    /// several times as much (with the 3° prior and no proposals `tests/fit.rs`'s
+    /// perturbed photo truth ended 4.8 mm off; with them 0.9 mm).
     pub elbow_proposal_rad: f64,
     pub elbow_proposals_descended: usize,
     /// Where the restart runs (`restart_points_off`) and the start turns a wrist more
