@@ -527,10 +527,24 @@ fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
 /// energy 157) — under `stuck` and under `found`, and checks that `found` puts the
 /// hand in its place: a side IoU over 0.99, a lower energy and vertex error.
 fn assert_turned_hand_found(what: &str, stuck: &RefineOptions, found: &RefineOptions) {
+    let turn = Vector3::y() * 14f64.to_radians();
+    assert_way_out_found(what, (1, "wrist_l", turn), (stuck, found), (0.8, 1.0));
+}
+
+/// Refines the truth of sample `index` with the joint `joint` turned by `turn` (its
+/// own frame, axis × rad) under `stuck` and under `found`, and checks that `found`
+/// leaves the local minimum `stuck` ends in: its side IoU over 0.99 and 0.005 over
+/// `stuck`'s, its energy under `energy_ratio` and its vertex error under
+/// `error_ratio` times `stuck`'s.
+fn assert_way_out_found(
+    what: &str,
+    (index, joint, turn): (u64, &str, Vector3<f64>),
+    (stuck, found): (&RefineOptions, &RefineOptions),
+    (energy_ratio, error_ratio): (f64, f64),
+) {
     let model = common::scape();
-    let (images, beta, mut pose, world) = truth_start(1);
-    let turn = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::y() * 14f64.to_radians());
-    pose.rotate(model.body.skeleton.index("wrist_l").expect("joint"), turn);
+    let (images, beta, mut pose, world) = truth_start(index);
+    pose.rotate(model.body.skeleton.index(joint).expect("joint"), nalgebra::UnitQuaternion::from_scaled_axis(turn));
     let stuck = refine(model, &images, &beta, &pose, stuck).expect("refines");
     let fit = refine(model, &images, &beta, &pose, found).expect("refines");
     let side = |f: &bodyshape_fit::Fit| f.iou.iter().find(|v| v.0 == "side").map(|v| v.1).expect("side view");
@@ -545,8 +559,8 @@ fn assert_turned_hand_found(what: &str, stuck: &RefineOptions, found: &RefineOpt
         1e3 * error(&fit)
     );
     assert!(side(&fit) > 0.99 && side(&fit) > side(&stuck) + 0.005, "side IoU {} vs {}", side(&fit), side(&stuck));
-    assert!(fit.terms.start_free() < 0.8 * stuck.terms.start_free());
-    assert!(error(&fit) < error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
+    assert!(fit.terms.start_free() < energy_ratio * stuck.terms.start_free());
+    assert!(error(&fit) < error_ratio * error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
 }
 
 #[test]
@@ -663,25 +677,7 @@ fn an_elbow_left_bent_off_is_bent_out_of_its_local_minimum() {
     // Sample 4's truth with its left elbow bent 6° back about x (the family's bend
     // axis) as the start: without the elbow proposals the fit ends with the side
     // view at IoU 0.980, energy 280, 4.7 mm off; with them 0.996, energy 38, 0.6 mm.
-    let model = common::scape();
-    let (images, beta, mut pose, world) = truth_start(4);
-    let bend = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::x() * (-6f64).to_radians());
-    pose.rotate(model.body.skeleton.index("elbow_l").expect("joint"), bend);
     let without = RefineOptions { elbow_proposal_rad: 0.0, ..no_restart() };
-    let stuck = refine(model, &images, &beta, &pose, &without).expect("refines");
-    let fit = refine(model, &images, &beta, &pose, &no_restart()).expect("refines");
-    let side = |f: &bodyshape_fit::Fit| f.iou.iter().find(|v| v.0 == "side").map(|v| v.1).expect("side view");
-    let error = |f: &bodyshape_fit::Fit| mean_vertex_error(&f.mesh.vertices_f64(), &world);
-    eprintln!(
-        "without the elbow proposals: side IoU {:.4}, energy {:.1}, {:.2} mm; with: {:.4}, {:.1}, {:.2} mm",
-        side(&stuck),
-        stuck.terms.start_free(),
-        1e3 * error(&stuck),
-        side(&fit),
-        fit.terms.start_free(),
-        1e3 * error(&fit)
-    );
-    assert!(side(&fit) > 0.99 && side(&fit) > side(&stuck) + 0.005, "side IoU {} vs {}", side(&fit), side(&stuck));
-    assert!(fit.terms.start_free() < 0.5 * stuck.terms.start_free());
-    assert!(error(&fit) < 0.5 * error(&stuck), "{} m vs {} m", error(&fit), error(&stuck));
+    let bend = Vector3::x() * (-6f64).to_radians();
+    assert_way_out_found("the elbow proposals", (4, "elbow_l", bend), (&without, &no_restart()), (0.5, 0.5));
 }
