@@ -45,17 +45,17 @@ pub fn run(
 ) -> Result<()> {
     faer::set_global_parallelism(faer::Par::Seq);
     let body_load = time(n.min(10), || {
-        let _ = crate::cli::load_model(body_model);
+        let _ = bodyshape_estimate::models::load_body_model(body_model);
     });
-    let model: BodyModel = crate::cli::load_model(body_model)?;
+    let model: BodyModel = bodyshape_estimate::models::load_body_model(body_model)?;
     // The body model each load consumes is cloned before the clock starts.
     let mut bodies: Vec<BodyModel> = (0..n.min(10) + 1).map(|_| model.clone()).collect();
     let scape_load = time(n.min(10), || {
         if let Some(body) = bodies.pop() {
-            let _ = crate::model_cmd::load_scape(scape_model, body);
+            let _ = bodyshape_estimate::models::load_scape(scape_model, body);
         }
     });
-    let scape = crate::model_cmd::load_scape(scape_model, model.clone())?;
+    let scape = bodyshape_estimate::models::load_scape(scape_model, model.clone())?;
     let p = Phenotype { gender: 0.8, weight: 0.7, height: 0.6, ..Default::default() };
     let rest = model.rest_vertices(&p);
     let joints = model.joints(&rest);
@@ -111,7 +111,7 @@ pub fn run(
         sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f.values[0] as f64);
     });
     let mut regression = serde_json::Map::new();
-    if let Ok(set) = crate::learn_cmd::load_set(regressor) {
+    if let Ok(set) = bodyshape_estimate::models::load_regressors(regressor) {
         for (_, reg) in set.entries.iter().filter(|(s, _)| s.views.len() == 2 && !s.known_height) {
             let t = time(n, || {
                 if let Ok(f) = bodyshape_features::extract::mask_features(&views) {
@@ -132,7 +132,7 @@ pub fn run(
         let (mask_cases, photo_cases): (Vec<Vec<bodyshape_fit::View>>, Vec<Vec<bodyshape_fit::View>>) = (0..=cases)
             .map(|i| {
                 let (params, body) = sample::draw_with_body(&scape, &config, HELD_OUT_SEED, i);
-                let masks = crate::learn_cmd::sample_masks(&scape, &params, HELD_OUT_SEED, Some(&noise));
+                let masks = bodyshape_estimate::dataset::sample_masks(&scape, &params, HELD_OUT_SEED, Some(&noise));
                 let masked: Vec<bodyshape_fit::View> = params
                     .rig
                     .views
@@ -168,15 +168,15 @@ pub fn run(
         let mut per_case = |all: &[Vec<bodyshape_fit::View>]| -> serde_json::Value {
             let mut estimate = |views: &[bodyshape_fit::View]| {
                 let from_photos = views.iter().any(|v| v.photo.is_some());
-                let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(from_photos);
+                let options = bodyshape_estimate::MaskOffset::Auto.refine_options(from_photos);
                 let started = Instant::now();
-                let fitted = crate::estimate_cmd::fit_views(
+                let fitted = bodyshape_estimate::fitting::fit_views(
                     &scape,
                     &set,
                     views,
                     None,
                     Some(&options),
-                    crate::estimate_cmd::MAX_BODY_SPAN_PX,
+                    bodyshape_estimate::fitting::MAX_BODY_SPAN_PX,
                 )
                 .ok()?;
                 sink += fitted.beta[0];
@@ -210,8 +210,8 @@ pub fn run(
         // is, and stored as JPEG (quality 90) and decoded, as `estimate` segments a
         // JPEG file (through a 3 × 3 median as well).
         use bodyshape_features::segment::{Compression, segment_person};
-        let person_box = crate::estimate_cmd::person_box(&front);
-        let jpeg = crate::learn_cmd::jpeg_round_trip(&photo, front.width, front.height, 90);
+        let person_box = bodyshape_estimate::cameras::person_box(&front);
+        let jpeg = bodyshape_estimate::dataset::jpeg_round_trip(&photo, front.width, front.height, 90);
         let pictures = [
             ("segment_photo_front", Some(photo.clone()), Compression::Lossless),
             ("segment_photo_front_jpeg", jpeg, Compression::Lossy),
@@ -228,15 +228,15 @@ pub fn run(
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
         // As `reshape --mask` fits (the mask's outline offset checked for).
-        let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(false);
+        let options = bodyshape_estimate::MaskOffset::Auto.refine_options(false);
         let fit_front = || {
-            crate::estimate_cmd::fit_views(
+            bodyshape_estimate::fitting::fit_views(
                 &scape,
                 &set,
                 &front_view,
                 None,
                 Some(&options),
-                crate::estimate_cmd::MAX_BODY_SPAN_PX,
+                bodyshape_estimate::fitting::MAX_BODY_SPAN_PX,
             )
         };
         let t = time(n.min(5), || {

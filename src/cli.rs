@@ -122,11 +122,11 @@ pub fn run() -> Result<()> {
     match cli.command {
         Command::Assets { command: AssetsCommand::Build { wheel, out } } => assets_build(&wheel, &out),
         Command::Body { phenotype, pose, skinning, out, joints_out } => {
-            let model = load_model(cli.body_model.as_deref())?;
+            let model = bodyshape_estimate::models::load_body_model(cli.body_model.as_deref())?;
             cmd_body(&model, &phenotype, &pose, &skinning, &out, joints_out.as_deref())
         }
         Command::Measure { mesh, density, json } => {
-            let model = load_model(cli.body_model.as_deref())?;
+            let model = bodyshape_estimate::models::load_body_model(cli.body_model.as_deref())?;
             cmd_measure(&model, &mesh, density, json)
         }
         Command::Bench { json, model, regressor, n } => {
@@ -144,28 +144,9 @@ pub fn run() -> Result<()> {
         Command::Synth(args) => crate::synth_cmd::run(args, cli.body_model.as_deref()),
         Command::Model { command } => crate::model_cmd::run(command, cli.body_model.as_deref()),
         Command::Demo { seed, out } => {
-            let model = load_model(cli.body_model.as_deref())?;
+            let model = bodyshape_estimate::models::load_body_model(cli.body_model.as_deref())?;
             cmd_demo(model, seed, &out)
         }
-    }
-}
-
-#[cfg(embedded_body_model)]
-const EMBEDDED_MODEL: Option<&[u8]> = Some(include_bytes!("../assets/makehuman-body.bsb.gz"));
-#[cfg(not(embedded_body_model))]
-const EMBEDDED_MODEL: Option<&[u8]> = None;
-
-/// The body model from `path`, or the one embedded at build time.
-pub fn load_model(path: Option<&Path>) -> Result<BodyModel> {
-    match path {
-        Some(p) => BodyModel::load(p).with_context(|| format!("body model {}", p.display())),
-        None => match EMBEDDED_MODEL {
-            Some(bytes) => BodyModel::from_bytes(bytes).context("embedded body model"),
-            None => bail!(
-                "this binary was built without assets/{}; run `bodyshape assets build --wheel anny-0.6.2-py3-none-any.whl` and rebuild, or pass --body-model FILE",
-                bodyshape_body::DEFAULT_MODEL_FILE
-            ),
-        },
     }
 }
 
@@ -353,28 +334,22 @@ fn print_measurements(m: &Measurements, json: bool) -> Result<()> {
 }
 
 fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
-    use bodyshape_synth::render::{Background, Layer, Lighting, render};
-    use bodyshape_synth::sample::{self, SamplerConfig};
     let started = std::time::Instant::now();
-    let scape = crate::model_cmd::load_scape(None, model)?;
-    let config = SamplerConfig::default();
-    let params = sample::draw(&scape, &config, seed, 0);
-    let posed = sample::body(&scape, &params);
-    let standard = sample::standard_body(&scape, &params);
+    let scape = bodyshape_estimate::models::load_scape(None, model)?;
+    let person = bodyshape_estimate::demo::photographed(&scape, seed)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let background = Background::Texture(seed);
-    for (name, cam) in &params.rig.views {
-        let img = render(&posed.mesh, cam, &[Layer::Mask, Layer::Photo], &Lighting::default(), background);
-        crate::synth_cmd::write_images(out, name, &img)?;
+    for ((name, img), input) in person.images.iter().zip(&person.inputs) {
+        crate::synth_cmd::write_images(out, name, img)?;
         // The background plate: the same camera with nobody in front of it.
-        let plate = bodyshape_synth::render::background_image(background, cam.width as usize, cam.height as usize);
-        let png = crate::estimate_cmd::png(&plate.concat(), cam.width, cam.height, image::ExtendedColorType::Rgb8)?;
-        write_atomic(&out.join(format!("plate_{name}.png")), &png)?;
+        if let Some(plate) = &input.plate {
+            write_atomic(&out.join(&plate.name), &plate.bytes)?;
+        }
     }
-    write_mesh(&out.join("mesh.obj"), &posed.mesh)?;
-    write_mesh(&out.join("mesh_standard.obj"), &standard.mesh)?;
-    write_atomic(&out.join("cameras.json"), serde_json::to_string_pretty(&params.rig.to_json())?.as_bytes())?;
-    let m = measure_body(&standard.mesh, &scape.body, DEFAULT_DENSITY_KG_PER_L)?;
+    write_mesh(&out.join("mesh.obj"), &person.posed)?;
+    write_mesh(&out.join("mesh_standard.obj"), &person.standard)?;
+    let rig = &person.params.rig;
+    write_atomic(&out.join("cameras.json"), serde_json::to_string_pretty(&rig.to_json())?.as_bytes())?;
+    let m = person.truth;
     println!("A person sampled from the SCAPE shape prior (seed {seed}), photographed by the default rig:");
     println!(
         "  {}/photo_*.png, plate_*.png (the background alone), cameras.json; mask_*.png, mesh.obj, mesh_standard.obj (the truth)",
@@ -399,9 +374,9 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             no_refine: false,
             photo_terms: false,
             allow_poor_fit: false,
-            mask_offset: crate::estimate_cmd::MaskOffset::Auto,
-            camera_tilt: crate::estimate_cmd::CameraTilt::Auto,
-            max_body_px: crate::estimate_cmd::MAX_BODY_SPAN_PX,
+            mask_offset: bodyshape_estimate::MaskOffset::Auto,
+            camera_tilt: bodyshape_estimate::CameraTilt::Auto,
+            max_body_px: bodyshape_estimate::fitting::MAX_BODY_SPAN_PX,
             models: Default::default(),
         },
         None,

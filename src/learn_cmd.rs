@@ -2,16 +2,24 @@
 //! ridge, mixture of experts) and its held-out evaluation table.
 
 use anyhow::{Context, Result, bail};
-use bodyshape_body::Pose;
-use bodyshape_features::extract::mask_features;
+use bodyshape_estimate::dataset::{Pictures, SampleFamily, dataset, sample_masks, sample_photos};
+use bodyshape_estimate::models::load_regressors as load_set;
+use bodyshape_estimate::regressors::standard_height;
+use bodyshape_estimate::regressors::{
+    FEATURE_BLOCKS, HeightModel, RegressorSet, SetEntry, Setting, best_regressor, parse_feature_blocks, parse_views,
+    write_set,
+};
+use bodyshape_estimate::starts::{
+    add_ground, mirrored_start, mirrored_targets, refinement_starts, rig_directions, seen_mirrored, split_targets,
+    targets,
+};
 use bodyshape_fit::{Images, RefineOptions, View, refine, refine_best};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_learn::{FitOptions, Method, Regressor};
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
-use bodyshape_synth::noise::{MaskNoise, perturb_mask};
-use bodyshape_synth::render::Layer;
+use bodyshape_synth::noise::MaskNoise;
 use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
@@ -208,8 +216,8 @@ pub struct EvalArgs {
     /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
     /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
     /// check found.
-    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, requires = "refine")]
-    pub mask_offset: crate::estimate_cmd::MaskOffset,
+    #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::MaskOffset::parse, requires = "refine")]
+    pub mask_offset: bodyshape_estimate::MaskOffset,
     /// With --refine: write every refined view whose silhouette agrees with the true
     /// body's under IoU 0.98 to DIR/SAMPLE_VIEW.png (white: both; red: the true
     /// silhouette only; cyan: the fit only; grey: the input mask only), to see
@@ -233,140 +241,6 @@ fn eval_mask_noise(args: &EvalArgs) -> Option<MaskNoise> {
     (!args.clean).then(|| MaskNoise { boundary_px: args.mask_noise, bias_px: args.mask_bias, ..MaskNoise::default() })
 }
 
-fn parse_views(v: &str) -> Result<Rig> {
-    let names: Vec<String> = v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
-    if names.is_empty() {
-        bail!("--views names no view");
-    }
-    Rig::default_rig().select(&names).map_err(anyhow::Error::msg).context("--views")
-}
-
-/// The feature blocks of one view, in the order [`mask_features`] writes them:
-/// name and length.
-const FEATURE_BLOCKS: [(&str, usize); 2] = [
-    ("contour", 2 * bodyshape_features::descriptors::CONTOUR_POINTS),
-    ("distance", bodyshape_features::descriptors::DISTANCE_GRID.0 * bodyshape_features::descriptors::DISTANCE_GRID.1),
-];
-
-/// Parses a comma-separated list of [`FEATURE_BLOCKS`] names into their indices.
-fn parse_feature_blocks(list: &str) -> Result<Vec<usize>> {
-    let mut blocks: Vec<usize> = list
-        .split(',')
-        .map(|b| {
-            FEATURE_BLOCKS
-                .iter()
-                .position(|(n, _)| *n == b.trim())
-                .with_context(|| format!("unknown feature block {b:?} (known: contour, distance)"))
-        })
-        .collect::<Result<_>>()?;
-    blocks.sort_unstable();
-    blocks.dedup();
-    Ok(blocks)
-}
-
-/// What a regressor reads: calibrated views, which feature blocks of each, and
-/// optionally the known height.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Setting {
-    pub views: Vec<String>,
-    /// Indices into [`FEATURE_BLOCKS`], ascending.
-    pub blocks: Vec<usize>,
-    /// The person's height (m, standard pose) is a feature too (`--height-m`).
-    pub known_height: bool,
-}
-
-impl Setting {
-    /// `front,side`, `front,side+height`, `front#contour` (a subset of the feature
-    /// blocks), as the regressor file stores it.
-    pub fn label(&self) -> String {
-        let mut s = self.views.join(",");
-        if self.known_height {
-            s.push_str("+height");
-        }
-        if self.blocks.len() != FEATURE_BLOCKS.len() {
-            let names: Vec<&str> = self.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect();
-            s.push('#');
-            s.push_str(&names.join(","));
-        }
-        s
-    }
-
-    /// Parses [`Setting::label`]; views must be in the default rig.
-    pub fn parse(label: &str) -> Result<Self> {
-        let (rest, blocks) = match label.split_once('#') {
-            Some((r, b)) => (r, parse_feature_blocks(b)?),
-            None => (label, (0..FEATURE_BLOCKS.len()).collect()),
-        };
-        let mut parts = rest.split('+');
-        let views = parse_views(parts.next().unwrap_or(""))?.views.into_iter().map(|v| v.0).collect();
-        let mut known_height = false;
-        for input in parts {
-            match input.trim() {
-                "height" => known_height = true,
-                other => bail!("{label:?}: unknown input {other:?} (the known input is height)"),
-            }
-        }
-        Ok(Self { views, blocks, known_height })
-    }
-
-    /// Features this setting reads.
-    pub fn len(&self) -> usize {
-        self.views.len() * self.blocks.iter().map(|&b| FEATURE_BLOCKS[b].1).sum::<usize>()
-            + usize::from(self.known_height)
-    }
-
-    /// The feature vector of this setting from a sample's full-rig features and
-    /// (if needed) its height.
-    pub fn features(&self, all_views: &[f32], rig: &Rig, height_m: f64) -> Vec<f32> {
-        let per_view: usize = FEATURE_BLOCKS.iter().map(|b| b.1).sum();
-        let mut f = Vec::with_capacity(self.len());
-        for name in &self.views {
-            if let Some(k) = rig.views.iter().position(|v| &v.0 == name) {
-                let view = &all_views[k * per_view..((k + 1) * per_view).min(all_views.len())];
-                let mut start = 0;
-                for (b, (_, len)) in FEATURE_BLOCKS.iter().enumerate() {
-                    if self.blocks.contains(&b) {
-                        f.extend_from_slice(&view[start..(start + len).min(view.len())]);
-                    }
-                    start += len;
-                }
-            }
-        }
-        if self.known_height {
-            f.push(height_m as f32);
-        }
-        f
-    }
-}
-
-/// Seed offset of the mask-noise stream, so noise is independent of the sample.
-const NOISE_STREAM: u64 = 0x006E_6F69_7365;
-
-/// One rendered sample as the learning stage sees it.
-pub struct Example {
-    pub params: SampleParams,
-    /// Features of every view of the rig, view by view.
-    pub features: Vec<f32>,
-    /// The first view's ground point, horizontal (m, y = 0): the root translation is
-    /// regressed relative to it ([`targets`]).
-    pub ground: Vector3<f64>,
-    /// Seconds spent extracting the features.
-    pub feature_seconds: f64,
-    /// True when the rig sees the mirror image of the training rig ([`seen_mirrored`]):
-    /// the features (and `ground`) are then of the mirrored views — cameras
-    /// [`bodyshape_synth::Camera::mirrored`], masks flipped — as `estimate` reads them,
-    /// and a regression from them is mirrored back ([`mirrored_targets`]).
-    pub mirrored: bool,
-}
-
-/// What a dataset shows the estimate: rendered masks, or photos (segmented
-/// automatically) lit by the default or a random light ([`sample::lighting`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pictures {
-    Masks,
-    Photos { random_lighting: bool, jpeg_quality: Option<u8> },
-}
-
 /// A weight given on the command line: a finite number ≥ 0.
 fn parse_positive_weight(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
@@ -383,239 +257,6 @@ fn parse_sigma_deg(text: &str) -> Result<f64, String> {
     }
 }
 
-/// How a dataset's bodies are drawn and stand (`synth::SamplerConfig`'s fields of
-/// the same names, °).
-#[derive(Clone, Copy, Debug)]
-struct SampleFamily {
-    shape: ShapeSource,
-    arm_abduction_deg: (f64, f64),
-    leg_abduction_deg: (f64, f64),
-    one_leg_out: bool,
-    wrist_turn_deg: f64,
-}
-
-/// Features of samples `0..n` of dataset `seed` in every view of `rig`, the masks
-/// perturbed by `noise` (seeded by the sample) when given.
-fn dataset(
-    model: &ScapeModel,
-    rig: &Rig,
-    seed: u64,
-    n: u64,
-    noise: Option<MaskNoise>,
-    camera_jitter: Option<sample::CameraJitter>,
-    family: SampleFamily,
-    pictures: Pictures,
-) -> Result<Vec<Example>> {
-    let photo = pictures != Pictures::Masks;
-    let (random_lighting, jpeg_quality) = match pictures {
-        Pictures::Photos { random_lighting, jpeg_quality } => (random_lighting, jpeg_quality),
-        Pictures::Masks => (false, None),
-    };
-    let config = SamplerConfig {
-        rig: rig.clone(),
-        camera_jitter: camera_jitter.is_some(),
-        jitter: camera_jitter.unwrap_or_default(),
-        random_lighting,
-        arm_abduction_deg: family.arm_abduction_deg,
-        leg_abduction_deg: family.leg_abduction_deg,
-        one_leg_out: family.one_leg_out,
-        wrist_turn_deg: family.wrist_turn_deg,
-        shape: family.shape,
-        ..SamplerConfig::default()
-    };
-    let layers: &[Layer] = if photo { &[Layer::Mask, Layer::Photo] } else { &[Layer::Mask] };
-    let progress = indicatif::ProgressBar::new(n).with_style(
-        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} [{elapsed_precise}, eta {eta}]")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    progress.set_message(format!("rendering seed {seed}"));
-    let out = sample::stream(model, &config, seed, 0..n, layers)
-        .filter_map(|(params, images)| {
-            let masks = if photo {
-                match segmented_masks(&params, images, jpeg_quality) {
-                    Some(m) => m,
-                    None => return None,
-                }
-            } else {
-                with_noise(&params, images.into_iter().map(|(_, img)| img.mask).collect(), seed, noise.as_ref())
-            };
-            Some((params, masks))
-        })
-        .map(|(params, masks)| -> Result<Option<Example>> {
-            let started = std::time::Instant::now();
-            let mirrored = seen_mirrored(&rig_directions(&params.rig));
-            let mirror_views: Vec<(bodyshape_synth::Camera, Vec<u8>)> = if mirrored {
-                params
-                    .rig
-                    .views
-                    .iter()
-                    .zip(&masks)
-                    .map(|((_, c), m)| {
-                        (c.mirrored(), bodyshape_synth::camera::mirror_image_columns(m, c.width as usize))
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            };
-            let views: Vec<(&bodyshape_synth::Camera, &[u8])> = if mirrored {
-                mirror_views.iter().map(|(c, m)| (c, m.as_slice())).collect()
-            } else {
-                params.rig.views.iter().zip(&masks).map(|((_, c), m)| (c, m.as_slice())).collect()
-            };
-            let f = match mask_features(&views) {
-                Ok(f) => f,
-                // An automatic segmentation that kept a wrong region (the legs lost
-                // against the backdrop, say) is a failed segmentation, counted as one.
-                Err(e) if photo => {
-                    progress.suspend(|| eprintln!("sample {}: segmented mask unusable: {e} (left out)", params.index));
-                    return Ok(None);
-                }
-                Err(e) => return Err(anyhow::Error::new(e).context(format!("sample {}", params.index))),
-            };
-            let feature_seconds = started.elapsed().as_secs_f64();
-            progress.inc(1);
-            let ground = ground_offset(&f);
-            Ok(Some(Example { params, features: f.values, ground, feature_seconds, mirrored }))
-        })
-        .filter_map(Result::transpose)
-        .collect::<Result<Vec<_>>>();
-    progress.finish_and_clear();
-    out
-}
-
-/// The masks of a sample (one per view of its rig) with the sample's seeded noise.
-fn with_noise(params: &SampleParams, masks: Vec<Vec<u8>>, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
-    let Some(z) = noise else { return masks };
-    let mut rng = sample::sample_rng(seed ^ NOISE_STREAM, params.index);
-    params.rig.views.iter().zip(masks).map(|((_, c), m)| perturb_mask(&m, c.width, c.height, z, &mut rng)).collect()
-}
-
-/// The masks `dataset` made for a sample, rendered again (for refinement).
-pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise: Option<&MaskNoise>) -> Vec<Vec<u8>> {
-    let mesh = sample::body(model, params).mesh;
-    let clean = params.rig.views.iter().map(|(_, c)| bodyshape_synth::raster::rasterise_mask(&mesh, c)).collect();
-    with_noise(params, clean, seed, noise)
-}
-
-/// The masks automatic segmentation makes of a sample's photos (None when a view
-/// cannot be segmented into one plausible person).
-fn segmented_masks(
-    params: &SampleParams,
-    images: Vec<(String, bodyshape_synth::render::Images)>,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<Vec<u8>>> {
-    Some(segmented_photos(params, images, jpeg_quality)?.into_iter().map(|p| p.0).collect())
-}
-
-/// Per view, the automatically segmented mask of the photo and its intensity; with
-/// `jpeg_quality`, of the photo stored as JPEG of that quality and decoded again
-/// ([`jpeg_round_trip`]).
-fn segmented_photos(
-    params: &SampleParams,
-    images: Vec<(String, bodyshape_synth::render::Images)>,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
-    params
-        .rig
-        .views
-        .iter()
-        .zip(images)
-        .map(|((_, camera), (_, img))| {
-            let (w, h) = (camera.width, camera.height);
-            let rendered: Vec<u8> = img.photo?.concat();
-            let (rgb, compression) = match jpeg_quality {
-                Some(q) => (jpeg_round_trip(&rendered, w, h, q)?, bodyshape_features::segment::Compression::Lossy),
-                None => (rendered, bodyshape_features::segment::Compression::Lossless),
-            };
-            let photo: Vec<[u8; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-            let person_box = Some(crate::estimate_cmd::person_box(camera));
-            let raw = bodyshape_features::segment::segment_person(&rgb, w, h, person_box, compression).ok()?;
-            let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
-            Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
-        })
-        .collect()
-}
-
-/// An RGB picture (`[H·W·3]`, `w × h`) stored as JPEG of `quality` (the image
-/// crate's encoder, 4:2:0 chroma) and decoded again; None if either step fails.
-pub fn jpeg_round_trip(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8>> {
-    let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, quality)
-        .encode(rgb, w, h, image::ExtendedColorType::Rgb8)
-        .ok()?;
-    Some(image::load_from_memory(&jpeg).ok()?.to_rgb8().into_raw())
-}
-
-/// The photo inputs of one sample, rendered again (for refinement) as [`dataset`]
-/// with photos made them: per view, the segmented mask and the photo's intensity.
-pub fn sample_photos(
-    model: &ScapeModel,
-    params: &SampleParams,
-    seed: u64,
-    random_lighting: bool,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
-    let mesh = sample::body(model, params).mesh;
-    let config = SamplerConfig { random_lighting, ..SamplerConfig::default() };
-    let lighting = sample::lighting(&config, seed, params.index);
-    let background = bodyshape_synth::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(params.index));
-    let images = params
-        .rig
-        .views
-        .iter()
-        .map(|(name, cam)| {
-            let layers = [Layer::Mask, Layer::Photo];
-            (name.clone(), bodyshape_synth::render::render(&mesh, cam, &layers, &lighting, background))
-        })
-        .collect();
-    segmented_photos(params, images, jpeg_quality)
-}
-
-/// Regression targets of a sample `[K + 3J + 3]`: β, then the pose's axis-angle
-/// rotations per joint (rad; joint 0's is the rotation about the vertical) and the
-/// root translation (m) less `ground` (the first view's ground point, so the
-/// translation is relative to where the silhouette stands; zero for absolute targets).
-pub fn targets(params: &SampleParams, components: usize, ground: &Vector3<f64>) -> Vec<f64> {
-    let mut t = params.beta.clone().unwrap_or_else(|| vec![0.0; components]);
-    t.extend(params.pose.axis_angle.iter().flat_map(|a| [a.x, a.y, a.z]));
-    t.extend((params.pose.root_translation - ground).iter());
-    t
-}
-
-/// The horizontal ground point (m, y = 0) of the first view of `features`.
-pub fn ground_offset(features: &bodyshape_features::extract::MaskFeatures) -> Vector3<f64> {
-    features.ground.first().map_or(Vector3::zeros(), |g| Vector3::new(g.point.x, 0.0, g.point.z))
-}
-
-/// A prediction of [`targets`] relative to `ground` made absolute (in place).
-pub fn add_ground(t: &mut [f64], components: usize, joints: usize, ground: &Vector3<f64>) {
-    let r = components + 3 * joints;
-    if r + 2 < t.len() {
-        for c in 0..3 {
-            t[r + c] += ground[c];
-        }
-    }
-}
-
-/// The refinement's starts `(β [K], pose)` from features `x`: the blended regression
-/// first, then, where the mixture is ambiguous, each likely expert's answer
-/// ([`Regressor::ambiguous_experts`]); the root placed from `ground` (world, m).
-pub fn refinement_starts(
-    reg: &Regressor,
-    x: &[f32],
-    components: usize,
-    joints: usize,
-    ground: &Vector3<f64>,
-) -> Vec<(Vec<f64>, Pose)> {
-    std::iter::once(reg.predict(x))
-        .chain(reg.ambiguous_experts(x, bodyshape_learn::regressor::AMBIGUOUS_POSTERIOR).into_iter().map(|(_, t)| t))
-        .map(|mut t| {
-            add_ground(&mut t, components, joints, ground);
-            split_targets(&t, components, joints)
-        })
-        .collect()
-}
-
 /// `--camera-jitter-range D,H,T`: distance (m), height (m), tilt (°), each ≥ 0 and
 /// at most 2 m, 1 m and 20°.
 fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
@@ -630,16 +271,6 @@ fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
     }
     Ok(sample::CameraJitter { distance_m: d, height_m: h, tilt_deg: t })
 }
-
-/// Horizontal unit directions (world) from the origin toward each view's camera of
-/// `rig` (views whose camera stands on the vertical through the origin left out).
-fn rig_directions(rig: &Rig) -> Vec<(String, Vector3<f64>)> {
-    rig.views
-        .iter()
-        .filter_map(|(n, c)| Vector3::new(c.position.x, 0.0, c.position.z).try_normalize(1e-9).map(|d| (n.clone(), d)))
-        .collect()
-}
-
 /// The held-out rig of `eval --cameras`: the camera file at `path`, which must name
 /// every view of the regressors in `set`. A rig that sees the mirror image of the
 /// training rig ([`seen_mirrored`]: the side camera at −x) is regressed mirrored, as
@@ -664,294 +295,6 @@ fn eval_rig(path: &Path, set: &[SetEntry]) -> Result<Rig> {
     }
     Ok(rig)
 }
-
-/// The regressor's starts for calibrated views, and how the views were read.
-pub struct Regressed {
-    /// Refinement starts `(β [K], pose)`, world frame of the views ([`refinement_starts`]).
-    pub starts: Vec<(Vec<f64>, Pose)>,
-    /// True when the views were regressed as their mirror image ([`seen_mirrored`]).
-    pub mirrored: bool,
-    /// Views whose camera stands far (> 30°, about the vertical) from where the
-    /// training rig had that view, with the angle (°): their regression start may be poor.
-    pub off_rig: Vec<(String, f64)>,
-}
-
-/// Horizontal unit direction (world) from the body toward the camera of view `name`
-/// in the rig the regressors were trained on (the default rig, the body at the origin).
-pub fn trained_direction(name: &str) -> Option<Vector3<f64>> {
-    let rig = Rig::default_rig();
-    let c = rig.views.iter().find(|v| v.0 == name)?.1.position;
-    Vector3::new(c.x, 0.0, c.z).try_normalize(1e-9)
-}
-
-/// Whether `directions` (horizontal unit vectors from the body toward each named
-/// view's camera, world) match the mirror image of the training rig (x ↦ −x) better
-/// than the rig itself: a "side" camera at −x sees the body's right side, which the
-/// regressors, trained with the left side in view, only read correctly mirrored.
-pub fn seen_mirrored(directions: &[(String, Vector3<f64>)]) -> bool {
-    let (mut direct, mut mirror) = (0.0, 0.0);
-    for (name, d) in directions {
-        if let Some(t) = trained_direction(name) {
-            direct += d.dot(&t);
-            mirror += d.dot(&Vector3::new(-t.x, t.y, t.z));
-        }
-    }
-    mirror > direct + 1e-6
-}
-
-/// Regresses starts for `views` with `reg` (setting `setting`, known height `height_m`
-/// or 0): the masks' features, the mixture's starts placed from the first view's
-/// ground point. Views that see the mirror image of the training rig
-/// ([`seen_mirrored`]) are regressed mirrored — cameras [`bodyshape_synth::Camera::mirrored`], masks
-/// flipped — and each start mirrored back ([`Pose::mirrored`]; β is kept, the body
-/// model's shape space being left-right symmetric).
-pub fn regression_starts(
-    model: &ScapeModel,
-    reg: &Regressor,
-    setting: &Setting,
-    views: &[View],
-    height_m: f64,
-) -> Result<Regressed> {
-    let features_of = |views: &[View]| {
-        let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> =
-            views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
-        mask_features(&pairs)
-    };
-    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
-    let label = names.join(" and ");
-    let features = features_of(views).with_context(|| format!("features of the {label} mask"))?;
-    let directions: Vec<(String, Vector3<f64>)> =
-        names.iter().cloned().zip(features.ground.iter().map(|g| g.toward_camera)).collect();
-    let mirrored = seen_mirrored(&directions);
-    let off_rig = directions
-        .iter()
-        .filter_map(|(name, d)| {
-            let t = trained_direction(name)?;
-            let t = if mirrored { Vector3::new(-t.x, t.y, t.z) } else { t };
-            let degrees = d.dot(&t).clamp(-1.0, 1.0).acos().to_degrees();
-            (degrees > 30.0).then(|| (name.clone(), degrees))
-        })
-        .collect();
-    let (k, joints) = (model.components(), model.body.skeleton.len());
-    let regress = |views: &[View], features: &bodyshape_features::extract::MaskFeatures| {
-        let rig = Rig { views: views.iter().map(|v| (v.name.clone(), v.camera.clone())).collect() };
-        refinement_starts(reg, &setting.features(&features.values, &rig, height_m), k, joints, &ground_offset(features))
-    };
-    if !mirrored {
-        return Ok(Regressed { starts: regress(views, &features), mirrored, off_rig });
-    }
-    let mirror_views: Vec<View> = views
-        .iter()
-        .map(|v| View {
-            name: v.name.clone(),
-            camera: v.camera.mirrored(),
-            mask: bodyshape_synth::camera::mirror_image_columns(&v.mask, v.camera.width as usize),
-            photo: None,
-        })
-        .collect();
-    let features = features_of(&mirror_views).with_context(|| format!("features of the mirrored {label} mask"))?;
-    let starts = regress(&mirror_views, &features)
-        .into_iter()
-        .map(|start| mirrored_start(model, start))
-        .collect::<Result<_>>()?;
-    Ok(Regressed { starts, mirrored, off_rig })
-}
-
-/// A start `(β [K], pose)` regressed from mirrored views, mirrored back: β kept (the
-/// shape space is left-right symmetric), the pose [`Pose::mirrored`] about β's rest root.
-pub fn mirrored_start(model: &ScapeModel, (beta, pose): (Vec<f64>, Pose)) -> Result<(Vec<f64>, Pose)> {
-    let rest_root = model.body(&beta, &Pose::rest(model.body.skeleton.len())).joints[0];
-    let pose = pose.mirrored(&model.body.skeleton, rest_root).map_err(anyhow::Error::msg)?;
-    Ok((beta, pose))
-}
-
-/// A [`targets`] vector (absolute, `[K + 3J + 3]`) regressed from mirrored views,
-/// mirrored back ([`mirrored_start`]).
-pub fn mirrored_targets(model: &ScapeModel, t: &[f64]) -> Result<Vec<f64>> {
-    let (k, joints) = (model.components(), model.body.skeleton.len());
-    let (beta, pose) = mirrored_start(model, split_targets(t, k, joints))?;
-    let mut out = beta;
-    out.extend(pose.axis_angle.iter().flat_map(|a| [a.x, a.y, a.z]));
-    out.extend(pose.root_translation.iter());
-    Ok(out)
-}
-
-/// β and pose out of a [`targets`] vector.
-pub fn split_targets(t: &[f64], components: usize, joints: usize) -> (Vec<f64>, Pose) {
-    let mut pose = Pose::rest(joints);
-    for (j, a) in pose.axis_angle.iter_mut().enumerate() {
-        let k = components + 3 * j;
-        if k + 2 < t.len() {
-            *a = Vector3::new(t[k], t[k + 1], t[k + 2]);
-        }
-    }
-    let r = components + 3 * joints;
-    if r + 2 < t.len() {
-        pose.root_translation = Vector3::new(t[r], t[r + 1], t[r + 2]);
-    }
-    (t[..components.min(t.len())].to_vec(), pose)
-}
-
-/// Stature as a linear function of β, `h ≈ a·β + b` (least squares over the
-/// training bodies), and the direction `g = Σ a / (aᵀ Σ a)` (Σ the PCA prior's
-/// covariance) along which a known height moves β: conditioning a Gaussian with
-/// covariance Σ on the linear observation `a·β = h − b`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct HeightModel {
-    pub gradient: Vec<f64>,
-    pub offset: f64,
-    pub direction: Vec<f64>,
-}
-
-impl HeightModel {
-    /// Fits on β `[N][K]` and statures `[N]` (m), with the prior covariance `[K × K]`.
-    pub fn fit(betas: &[Vec<f64>], heights: &[f64], prior_covariance: &[f64]) -> Result<Self> {
-        let x: Vec<Vec<f32>> = betas.iter().map(|b| b.iter().map(|&v| v as f32).collect()).collect();
-        let y: Vec<Vec<f64>> = heights.iter().map(|&h| vec![h]).collect();
-        let k = betas.first().map_or(0, Vec::len);
-        let ridge = Regressor::least_squares(&x, &y)?;
-        // Undo the standardisations: h = mean_h + scale_h (w₀ + Σ w_j (β_j − μ_j)/s_j).
-        let (map, head) = (&ridge.map, &ridge.heads[0]);
-        let (th, ts) = (ridge.target_mean[0], ridge.target_scale[0]);
-        let gradient: Vec<f64> = (0..k).map(|j| ts * head[1 + j] as f64 / map.scale[j]).collect();
-        let offset = th + ts * head[0] as f64 - (0..k).map(|j| gradient[j] * map.mean[j]).sum::<f64>();
-        let sa: Vec<f64> = (0..k).map(|r| (0..k).map(|c| prior_covariance[r * k + c] * gradient[c]).sum()).collect();
-        let asa: f64 = gradient.iter().zip(&sa).map(|(a, b)| a * b).sum();
-        if !(asa.is_finite() && asa > 0.0) {
-            bail!("stature does not depend on β in this model");
-        }
-        Ok(Self { gradient, offset, direction: sa.iter().map(|v| v / asa).collect() })
-    }
-
-    /// β moved so its body's stature is `height_m`: Newton steps along the
-    /// direction, each measuring the rebuilt body.
-    pub fn condition(&self, model: &ScapeModel, params: &SampleParams, beta: &[f64], height_m: f64) -> Vec<f64> {
-        let mut b = beta.to_vec();
-        for _ in 0..2 {
-            let p = SampleParams { beta: Some(b.clone()), phenotype: None, ..params.clone() };
-            let dh = height_m - standard_height(model, &p);
-            b.iter_mut().zip(&self.direction).for_each(|(v, g)| *v += g * dh);
-        }
-        b
-    }
-}
-
-/// The best regressor of `entries` for `setting`: the mixture of experts, else
-/// kernel ridge, else ridge (the order of the eval table).
-pub fn best_regressor<'a>(entries: &'a [SetEntry], setting: &Setting) -> Option<&'a Regressor> {
-    let rank = |m: Method| match m {
-        Method::Ridge => 0,
-        Method::Kernel => 1,
-        Method::Mixture => 2,
-    };
-    entries.iter().filter(|(s, _)| s == setting).max_by_key(|(_, r)| rank(r.method)).map(|(_, r)| r)
-}
-
-/// Magic tag and version of a regressor set file (regressors per view setting).
-pub const SET_MAGIC: &str = "BSREGSET";
-/// v3: features of contours rectified to a canonical camera, root translation from
-/// the first view's ground point (v2 files were learned on unrectified features).
-pub const SET_VERSION: u32 = 3;
-
-/// One regressor of a set: what it reads and the model.
-pub type SetEntry = (Setting, Regressor);
-
-/// The regressors of a file and the stature model the known-height settings use.
-#[derive(Debug)]
-pub struct RegressorSet {
-    pub entries: Vec<SetEntry>,
-    pub height: Option<HeightModel>,
-}
-
-/// Reads a regressor set.
-pub fn read_set(bytes: &[u8]) -> Result<RegressorSet> {
-    let mut r = bodyshape_geometry::binio::Reader::new(bytes, SET_MAGIC, SET_VERSION)?;
-    let n = r.u32("entry count")? as usize;
-    if n == 0 || n > 64 {
-        bail!("regressor file: {n} entries (expected 1 to 64)");
-    }
-    let mut out = Vec::new();
-    for _ in 0..n {
-        let setting = Setting::parse(&r.str("setting")?)?;
-        let blob = r.u32s("regressor")?;
-        let bytes: Vec<u8> = blob.iter().flat_map(|w| w.to_le_bytes()).collect();
-        let len = r.u32("regressor length")? as usize;
-        if len > bytes.len() {
-            bail!("regressor file: a regressor block is shorter than its length");
-        }
-        let reg = Regressor::from_bytes(&bytes[..len])?;
-        let expected = setting.len();
-        if reg.inputs() != expected {
-            bail!(
-                "regressor file: a {} regressor reads {} features, its setting {} needs {expected}",
-                reg.method.name(),
-                reg.inputs(),
-                setting.label()
-            );
-        }
-        out.push((setting, reg));
-    }
-    let height = match r.u32("height model flag")? {
-        0 => None,
-        _ => {
-            let (gradient, direction) = (r.f32s("height gradient")?, r.f32s("height direction")?);
-            let offset = r.f64("height offset")?;
-            if gradient.len() != direction.len() || gradient.iter().chain(&direction).any(|v| !v.is_finite()) {
-                bail!("regressor file: malformed height model");
-            }
-            let f = |v: Vec<f32>| v.into_iter().map(f64::from).collect();
-            Some(HeightModel { gradient: f(gradient), offset, direction: f(direction) })
-        }
-    };
-    r.finish()?;
-    if out.iter().any(|(s, _)| s.known_height) && height.is_none() {
-        bail!("regressor file: known-height regressors without a height model");
-    }
-    Ok(RegressorSet { entries: out, height })
-}
-
-fn write_set(set: &[SetEntry], height: Option<&HeightModel>) -> Vec<u8> {
-    let mut w = bodyshape_geometry::binio::Writer::new(SET_MAGIC, SET_VERSION);
-    w.u32(set.len() as u32);
-    for (setting, reg) in set {
-        w.str(&setting.label());
-        let mut bytes = reg.to_bytes();
-        let len = bytes.len();
-        bytes.resize(len.div_ceil(4) * 4, 0);
-        let words: Vec<u32> = bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        w.u32s(&words);
-        w.u32(len as u32);
-    }
-    match height {
-        None => w.u32(0),
-        Some(h) => {
-            w.u32(1);
-            let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-            w.f32s(&f(&h.gradient));
-            w.f32s(&f(&h.direction));
-            w.f64(h.offset);
-        }
-    }
-    w.bytes
-}
-
-#[cfg(embedded_regressor)]
-const EMBEDDED: Option<&[u8]> = Some(include_bytes!("../assets/regressor.bsr.gz"));
-#[cfg(not(embedded_regressor))]
-const EMBEDDED: Option<&[u8]> = None;
-
-/// The regressor set from `path` or the embedded default.
-pub fn load_set(path: Option<&Path>) -> Result<RegressorSet> {
-    let bytes = match path {
-        Some(p) => std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?,
-        None => EMBEDDED.context("this binary was built without assets/regressor.bsr.gz; run `bodyshape train` and rebuild, or pass --model FILE")?.to_vec(),
-    };
-    let name = path.map_or("embedded regressor".to_string(), |p| p.display().to_string());
-    let raw = bodyshape_geometry::binio::gunzip(&bytes)
-        .with_context(|| format!("{name} is not a regressor file (not gzip data)"))?;
-    read_set(&raw).with_context(|| name.clone())
-}
-
 /// The fitting options for `n` examples of `outputs` targets of which the first
 /// `components` are β: β counts fully in validation, each pose target a quarter.
 fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOptions {
@@ -1008,7 +351,10 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         })
         .collect::<Result<_>>()
         .context("--views")?;
-    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let model = bodyshape_estimate::models::load_scape(
+        args.scape.as_deref(),
+        bodyshape_estimate::models::load_body_model(body_model)?,
+    )?;
     let started = std::time::Instant::now();
     let all = Rig::default_rig();
     let noise = (!args.clean).then(MaskNoise::default);
@@ -1092,17 +438,6 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!("[{:.1}s] wrote {}", started.elapsed().as_secs_f64(), args.out.display());
     Ok(())
-}
-
-/// Height (m) of a sample's body in the standard measurement pose: its top, the
-/// lowest vertex standing on y = 0.
-fn standard_height(model: &ScapeModel, params: &SampleParams) -> f64 {
-    let mesh = sample::standard_body(model, params).mesh;
-    let (lo, hi) = mesh
-        .vertices
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[1] as f64), hi.max(v[1] as f64)));
-    hi - lo
 }
 
 /// Mean, median and 90th percentile of absolute errors.
@@ -1296,7 +631,10 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
             bail!("--views {v}: the regressor file has no regressor for this view setting");
         }
     }
-    let model = crate::model_cmd::load_scape(args.scape.as_deref(), crate::cli::load_model(body_model)?)?;
+    let model = bodyshape_estimate::models::load_scape(
+        args.scape.as_deref(),
+        bodyshape_estimate::models::load_body_model(body_model)?,
+    )?;
     let (k, joints) = (model.components(), model.body.skeleton.len());
     if let Some((_, r)) = set.iter().find(|(_, r)| r.outputs != k + 3 * joints + 3) {
         bail!(
@@ -1768,7 +1106,8 @@ fn write_view_overlay(path: &Path, view: &View, truth: &[u8], fitted: &[u8]) -> 
             (false, false) => [0, 0, 0],
         })
         .collect();
-    let bytes = crate::estimate_cmd::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
+    let bytes =
+        bodyshape_estimate::output::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
     write_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
@@ -1906,7 +1245,11 @@ mod tests {
             training_family(&cli.train).expect("family")
         };
         assert!(<Cli as clap::Parser>::try_parse_from(["train", "--wrist-turn", "50"]).is_err());
-        let model = crate::model_cmd::load_scape(None, crate::cli::load_model(None).expect("body")).expect("scape");
+        let model = bodyshape_estimate::models::load_scape(
+            None,
+            bodyshape_estimate::models::load_body_model(None).expect("body"),
+        )
+        .expect("scape");
         let rig = Rig::default_rig();
         let draw = |f: SampleFamily| dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset");
         assert_eq!(family(&[]).wrist_turn_deg, 15.0, "the committed regressor's hands");

@@ -7,7 +7,6 @@ mod estimate_cmd;
 mod learn_cmd;
 mod model_cmd;
 mod register_cmd;
-mod report;
 mod reshape_cmd;
 mod synth_cmd;
 mod weight_change_cmd;

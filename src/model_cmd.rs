@@ -1,8 +1,9 @@
 //! `bodyshape model build | eval | sample`: the SCAPE model's command line.
 
-use crate::cli::{load_model, read_mesh, write_mesh};
+use crate::cli::{read_mesh, write_mesh};
 use anyhow::{Context, Result, bail};
 use bodyshape_body::{BodyModel, Pose};
+use bodyshape_estimate::models::{load_body_model as load_model, load_scape};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_scape::ScapeModel;
 use bodyshape_scape::train::{self, Example, LearnOptions};
@@ -68,24 +69,6 @@ pub enum ModelCommand {
         #[arg(long)]
         out: PathBuf,
     },
-}
-
-#[cfg(embedded_scape_model)]
-const EMBEDDED: Option<&[u8]> = Some(include_bytes!("../assets/scape.bsm.gz"));
-#[cfg(not(embedded_scape_model))]
-const EMBEDDED: Option<&[u8]> = None;
-
-/// The SCAPE model from `path`, or the embedded default.
-pub fn load_scape(path: Option<&Path>, body: BodyModel) -> Result<ScapeModel> {
-    match path {
-        Some(p) => ScapeModel::load(p, body).with_context(|| format!("SCAPE model {}", p.display())),
-        None => match EMBEDDED {
-            Some(b) => ScapeModel::from_bytes(b, body).context("embedded SCAPE model"),
-            None => bail!(
-                "this binary was built without assets/scape.bsm.gz; run `bodyshape model build` and rebuild, or pass --model FILE"
-            ),
-        },
-    }
 }
 
 pub fn run(command: ModelCommand, body_model: Option<&Path>) -> Result<()> {

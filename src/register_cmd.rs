@@ -120,7 +120,7 @@ pub fn register_logged(
 
 pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
     let options = registration_options(&args.start)?;
-    let body = crate::cli::load_model(body_model)?;
+    let body = bodyshape_estimate::models::load_body_model(body_model)?;
     crate::cli::mesh_format_checked(&args.out)?;
     let truth = match &args.truth {
         Some(p) => {
@@ -244,8 +244,8 @@ pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()>
     }
     let shape = scan_shape_source(&args.shape)?;
     let options = registration_options(&args.start)?;
-    let body = crate::cli::load_model(body_model)?;
-    let model = crate::model_cmd::load_scape(None, body)?;
+    let body = bodyshape_estimate::models::load_body_model(body_model)?;
+    let model = bodyshape_estimate::models::load_scape(None, body)?;
     let mut rows = Vec::new();
     let mut scans = Vec::new();
     for i in 0..args.n {

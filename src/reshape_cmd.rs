@@ -3,9 +3,11 @@
 //! follows the changed body (crates/reshape). `bodyshape reshape-eval`: the same on
 //! synthetic photos, against direct renders of the changed true body.
 
-use crate::estimate_cmd::{CameraTilt, Fitted, ModelFiles, fit_views, read_mask};
-use crate::learn_cmd::RegressorSet;
+use crate::estimate_cmd::ModelFiles;
 use anyhow::{Context, Result, bail};
+use bodyshape_estimate::fitting::fit_views;
+use bodyshape_estimate::pictures::read_mask;
+use bodyshape_estimate::{CameraTilt, Fitted, Picture, RegressorSet, ViewInput};
 use bodyshape_fit::View;
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
@@ -36,8 +38,8 @@ pub struct ReshapeArgs {
     /// How far an uncalibrated camera (--focal-px or EXIF) looks down (°; negative:
     /// up), or `auto`: searched by rough fits, as `estimate --camera-tilt`. One photo
     /// tells its tilt less well than two: give 0 for a phone held level (a tripod).
-    #[arg(long, default_value = "auto", value_parser = crate::estimate_cmd::parse_camera_tilt)]
-    pub camera_tilt: crate::estimate_cmd::CameraTilt,
+    #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::CameraTilt::parse)]
+    pub camera_tilt: bodyshape_estimate::CameraTilt,
     /// The view the photo was taken from: a view of the camera file, or, for an
     /// estimated camera, front or side.
     #[arg(long, default_value = "front")]
@@ -73,11 +75,11 @@ pub struct ReshapeArgs {
     /// reshape, a heavier body than the photo shows); `fit` fits it throughout; `off`
     /// takes the mask as exact. A mask segmented here is taken as exact. Written as
     /// `fit.mask_offset_px`.
-    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
-    pub mask_offset: crate::estimate_cmd::MaskOffset,
+    #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::MaskOffset::parse, conflicts_with = "no_refine")]
+    pub mask_offset: bodyshape_estimate::MaskOffset,
     /// The most pixels the person may span in the picture the fit works on, as
     /// `estimate --max-body-px` (0: full resolution); the warp is at full resolution.
-    #[arg(long, default_value_t = crate::estimate_cmd::MAX_BODY_SPAN_PX)]
+    #[arg(long, default_value_t = bodyshape_estimate::fitting::MAX_BODY_SPAN_PX)]
     pub max_body_px: u32,
     #[command(flatten)]
     pub models: ModelFiles,
@@ -86,14 +88,9 @@ pub struct ReshapeArgs {
     pub json: bool,
 }
 
-/// An RGB photo `[H·W·3]` read from `path`, checked against the camera's size.
-fn read_photo(path: &Path, view: &str, camera: &Camera) -> Result<Vec<u8>> {
-    Ok(crate::estimate_cmd::read_image(path, view, camera)?.to_rgb8().into_raw())
-}
-
 /// PNG bytes of an RGB image.
 fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
-    crate::estimate_cmd::png(data, w, h, image::ExtendedColorType::Rgb8)
+    bodyshape_estimate::output::png(data, w, h, image::ExtendedColorType::Rgb8)
 }
 
 /// Two RGB images of one size side by side.
@@ -143,7 +140,7 @@ pub fn reshape_fitted(
 
 pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     let started = std::time::Instant::now();
-    crate::estimate_cmd::check_density_and_height(args.density, args.height_m)?;
+    bodyshape_estimate::estimator::check_density_and_height(args.density, args.height_m)?;
     let change = Change { mass_kg: args.delta_mass_kg, height_m: args.delta_height_m, waist_m: args.delta_waist_m };
     if change == Change::default() {
         bail!("nothing to change: give --delta-mass-kg, --delta-height-m and/or --delta-waist-m");
@@ -152,17 +149,29 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some(p) = &args.side_by_side {
         check_png_path(p, "--side-by-side")?;
     }
-    let mut warnings: Vec<String> = Vec::new();
+    let mut warnings = Vec::new();
     // An estimated camera is placed from the mask where one is given, else from the
     // person segmented from the photo; its focal length may come from the photo's EXIF.
-    let placed_from = args.mask.as_deref().unwrap_or(&args.photo);
-    let (rig, estimated_camera) = crate::estimate_cmd::pictures_rig(
-        args.cameras.as_deref(),
-        args.focal_px,
+    let photo_picture = Picture::read(&args.photo)?;
+    let placed_from = match &args.mask {
+        Some(m) => Picture::read(m)?,
+        None => photo_picture.clone(),
+    };
+    if let (Some(p), CameraTilt::Down(t)) = (&args.cameras, args.camera_tilt) {
+        bail!(
+            "--camera-tilt {:.1}: the tilt is for estimated cameras; the camera file {} gives its cameras' own rotation",
+            t.to_degrees(),
+            p.display()
+        );
+    }
+    let source = crate::estimate_cmd::camera_source(args.cameras.as_deref(), args.focal_px)?;
+    let input = ViewInput { view: args.view.clone(), picture: placed_from, plate: None };
+    let (rig, estimated_camera) = bodyshape_estimate::cameras::pictures_rig(
+        &source,
         args.height_m,
         args.camera_tilt,
-        &args.photo,
-        &[(args.view.as_str(), placed_from, None)],
+        &photo_picture,
+        std::slice::from_ref(&input),
         &mut warnings,
     )?;
     let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
@@ -172,10 +181,10 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         .find(|v| v.0 == args.view)
         .map(|v| v.1.clone())
         .with_context(|| format!("{cameras_name} has no view named '{}'", args.view))?;
-    let photo = read_photo(&args.photo, &args.view, &camera)?;
+    let photo = photo_picture.decode(&args.view, &camera)?.to_rgb8().into_raw();
     let mask = match &args.mask {
-        Some(mask_path) => {
-            let (mask, note) = read_mask(mask_path, &args.view, &camera)?;
+        Some(_) => {
+            let (mask, note) = read_mask(&input.picture, &args.view, &camera)?;
             if let Some(note) = note {
                 eprintln!("note: {note}");
             }
@@ -187,8 +196,8 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
                 &photo,
                 w,
                 h,
-                Some(crate::estimate_cmd::person_box(&camera)),
-                crate::estimate_cmd::compression_of(&args.photo),
+                Some(bodyshape_estimate::cameras::person_box(&camera)),
+                photo_picture.compression(),
             )
             .with_context(|| format!("{}: automatic segmentation", args.photo.display()))?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
@@ -198,18 +207,26 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             mask
         }
     };
-    let (model, set) = args.models.load(body_model)?;
+    let models = args.models.load(body_model)?;
+    let (model, set) = (&models.scape, &models.regressors);
     let mut views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
     let options = args.mask_offset.refine_options(args.mask.is_none());
     if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_camera && !args.no_refine, args.height_m) {
-        warnings.extend(crate::estimate_cmd::searched_tilts(&model, &set, h, &options, args.max_body_px, &mut views));
+        warnings.extend(bodyshape_estimate::tilt::searched_tilts(
+            model,
+            set,
+            h,
+            &options,
+            args.max_body_px,
+            &mut views,
+        ));
         camera = views[0].camera.clone();
     }
     let mut fitted =
-        fit_views(&model, &set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)?;
-    fitted.warnings.extend(crate::estimate_cmd::mask_offset_warning(fitted.outline_offset_px));
+        fit_views(model, set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)?;
+    fitted.warnings.extend(bodyshape_estimate::fitting::mask_offset_warning(fitted.outline_offset_px));
     warnings.append(&mut fitted.warnings);
-    let r = reshape_fitted(&model, &fitted, &camera, &photo, &mask, change, args.density)?;
+    let r = reshape_fitted(model, &fitted, &camera, &photo, &mask, change, args.density)?;
     let (w, h) = (camera.width, camera.height);
     let out_png = png_bytes(&r.photo, w, h)?;
     let pair_png = match &args.side_by_side {
@@ -241,7 +258,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             "smoothness": r.field.smoothness,
         },
         "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
-        "warnings": warnings,
+        "warnings": warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
     });
     if let Some((kept, seen)) = fitted.outline_offset_px {
         summary["fit"]["mask_offset_px"] = serde_json::json!(kept);
@@ -302,8 +319,8 @@ pub struct ReshapeEvalArgs {
     #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = clap::value_parser!(i32).range(-3..=3))]
     pub mask_bias: i32,
     /// How the masks' outline offset is treated, as `reshape --mask-offset` does.
-    #[arg(long, value_enum, default_value_t = crate::estimate_cmd::MaskOffset::Auto, conflicts_with = "no_refine")]
-    pub mask_offset: crate::estimate_cmd::MaskOffset,
+    #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::MaskOffset::parse, conflicts_with = "no_refine")]
+    pub mask_offset: bodyshape_estimate::MaskOffset,
     /// Camera file whose front view photographs the bodies (default: the default rig).
     #[arg(long)]
     pub cameras: Option<PathBuf>,
@@ -329,7 +346,7 @@ pub struct EvalPhotos {
     pub camera_jitter: bool,
     /// Whole pixels the fit's mask is grown (+) or shrunk (−) by.
     pub mask_bias: i32,
-    pub mask_offset: crate::estimate_cmd::MaskOffset,
+    pub mask_offset: bodyshape_estimate::MaskOffset,
     /// Fit and warp through a camera estimated from the mask, the true focal length
     /// and the true height (`reshape` without a camera file).
     pub estimated_camera: bool,
@@ -438,19 +455,26 @@ pub fn evaluate_photo(
         .transpose()?;
     let fit_camera = match (how.estimated_camera, height_m) {
         (true, Some(h)) => {
-            let level = crate::estimate_cmd::level_camera("front", camera.width, camera.height, camera.fx)?;
-            crate::estimate_cmd::camera_placed_by_mask(&level, &mask, h, 0.0).map_err(|e| anyhow::anyhow!("{e}"))?
+            let level = bodyshape_estimate::cameras::level_camera("front", camera.width, camera.height, camera.fx)?;
+            bodyshape_estimate::cameras::camera_placed_by_mask(&level, &mask, h, 0.0)
+                .map_err(|e| anyhow::anyhow!("{e}"))?
         }
         _ => camera.clone(),
     };
     let mut views = vec![View { name: "front".into(), camera: fit_camera, mask: mask.clone(), photo: None }];
     if let (true, true, Some(h)) = (how.estimated_camera, how.refine, height_m) {
-        let max_px = crate::estimate_cmd::MAX_BODY_SPAN_PX;
-        crate::estimate_cmd::searched_tilts(model, set, h, &options, max_px, &mut views);
+        let max_px = bodyshape_estimate::fitting::MAX_BODY_SPAN_PX;
+        bodyshape_estimate::tilt::searched_tilts(model, set, h, &options, max_px, &mut views);
     }
     let fit_camera = views[0].camera.clone();
-    let fitted =
-        fit_views(model, set, &views, height_m, how.refine.then_some(&options), crate::estimate_cmd::MAX_BODY_SPAN_PX)?;
+    let fitted = fit_views(
+        model,
+        set,
+        &views,
+        height_m,
+        how.refine.then_some(&options),
+        bodyshape_estimate::fitting::MAX_BODY_SPAN_PX,
+    )?;
     let fit_s = t.elapsed().as_secs_f64();
     let beta_true = params.beta.clone().context("PCA sample without β")?;
     let (w, h) = (camera.width, camera.height);
@@ -504,7 +528,7 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
     if args.n == 0 || args.n > 10_000 {
         bail!("--n must be in 1–10000, got {}", args.n);
     }
-    let (model, set) = args.models.load(body_model)?;
+    let bodyshape_estimate::Models { scape: model, regressors: set } = args.models.load(body_model)?;
     let rig = match &args.cameras {
         None => Rig::default_rig(),
         Some(p) => {

@@ -196,8 +196,8 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
     if args.out.exists() && !args.out.is_dir() {
         bail!("--out {} exists and is not a folder", args.out.display());
     }
-    let body = crate::cli::load_model(body_model)?;
-    let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
+    let body = bodyshape_estimate::models::load_body_model(body_model)?;
+    let model = bodyshape_estimate::models::load_scape(args.model.as_deref(), body)?;
     let config = SamplerConfig {
         shape,
         wide_poses: args.wide_poses,
@@ -265,8 +265,8 @@ fn run_scans(args: &SynthArgs, body_model: Option<&Path>) -> Result<()> {
         bail!("--out {} exists and is not a folder", args.out.display());
     }
     let shape = crate::register_cmd::scan_shape_source(args.shape.as_deref().unwrap_or("phenotype"))?;
-    let body = crate::cli::load_model(body_model)?;
-    let model = crate::model_cmd::load_scape(args.model.as_deref(), body)?;
+    let body = bodyshape_estimate::models::load_body_model(body_model)?;
+    let model = bodyshape_estimate::models::load_scape(args.model.as_deref(), body)?;
     let (shard, shards) = match &args.shard {
         Some(s) => parse_shard(s)?,
         None => (0, 1),

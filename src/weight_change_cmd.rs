@@ -108,7 +108,7 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
         if mb.triangles != ma.triangles {
             bail!("{} and {} are not in the same topology: no displacement to show", b.display(), a.display());
         }
-        let (png, largest) = crate::report::displacement_render(&mb, &ma, 0.02)?;
+        let (png, largest) = bodyshape_estimate::report::displacement_render(&mb, &ma, 0.02)?;
         bodyshape_geometry::atomic::write_atomic(path, &png)
             .with_context(|| format!("cannot write {}", path.display()))?;
         doc["displacement_render"] =
@@ -156,7 +156,7 @@ fn estimated_mass(
 ) -> Result<f64> {
     use bodyshape_fit::{Images, View, refine_best};
     let noise = bodyshape_synth::noise::MaskNoise::default();
-    let masks = crate::learn_cmd::sample_masks(model, params, seed, Some(&noise));
+    let masks = bodyshape_estimate::dataset::sample_masks(model, params, seed, Some(&noise));
     let views: Vec<View> = params
         .rig
         .views
@@ -167,15 +167,15 @@ fn estimated_mass(
     let pairs: Vec<(&bodyshape_synth::Camera, &[u8])> = views.iter().map(|v| (&v.camera, v.mask.as_slice())).collect();
     let features = bodyshape_features::extract::mask_features(&pairs)?;
     let (k, joints) = (model.components(), model.body.skeleton.len());
-    let starts = crate::learn_cmd::refinement_starts(
+    let starts = bodyshape_estimate::starts::refinement_starts(
         reg,
         &features.values,
         k,
         joints,
-        &crate::learn_cmd::ground_offset(&features),
+        &bodyshape_estimate::starts::ground_offset(&features),
     );
     // As `estimate` refines mask files.
-    let options = crate::estimate_cmd::MaskOffset::Auto.refine_options(false);
+    let options = bodyshape_estimate::MaskOffset::Auto.refine_options(false);
     let fit = refine_best(model, &Images::new(views)?, &starts, &options)?;
     let p = bodyshape_synth::sample::SampleParams { beta: Some(fit.beta), ..params.clone() };
     let mesh = bodyshape_synth::sample::standard_body(model, &p).mesh;
@@ -192,15 +192,15 @@ pub fn run_eval(args: WeightChangeEvalArgs, body_model: Option<&Path>) -> Result
     if args.n == 0 {
         bail!("--n must be at least 1");
     }
-    let model = crate::model_cmd::load_scape(None, crate::cli::load_model(body_model)?)?;
-    let set = crate::learn_cmd::load_set(None)?;
-    let two = crate::learn_cmd::Setting {
+    let model = bodyshape_estimate::models::load_scape(None, bodyshape_estimate::models::load_body_model(body_model)?)?;
+    let set = bodyshape_estimate::models::load_regressors(None)?;
+    let two = bodyshape_estimate::regressors::Setting {
         views: vec!["front".into(), "side".into()],
         blocks: vec![0, 1],
         known_height: false,
     };
-    let reg =
-        crate::learn_cmd::best_regressor(&set.entries, &two).context("no two-view regressor in the default file")?;
+    let reg = bodyshape_estimate::regressors::best_regressor(&set.entries, &two)
+        .context("no two-view regressor in the default file")?;
     let config = SamplerConfig { camera_jitter: true, ..SamplerConfig::default() };
     let per_kg = model.semantic.direction(1);
     let truth_mass = |p: &SampleParams| {

@@ -10,7 +10,7 @@ use bodyshape_synth::render::{Background, Layer, Lighting, render};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// The measurement definitions table of docs/measurements.md, compiled in.
-const DEFINITIONS: &str = include_str!("../docs/measurements.md");
+const DEFINITIONS: &str = include_str!("../../../docs/measurements.md");
 
 /// (measure, definition) of a measurement key, from [`DEFINITIONS`].
 fn definition(key: &str) -> Option<(String, String)> {
@@ -75,7 +75,7 @@ pub fn renders(mesh: &Mesh) -> Result<Vec<(String, Vec<u8>)>> {
         let shading = images.shading.unwrap_or_default();
         let grey: Vec<u8> =
             images.mask.iter().zip(&shading).map(|(&m, &s)| if m > 127 { s.max(20) } else { 255 }).collect();
-        let png = crate::estimate_cmd::png(&grey, camera.width, camera.height, image::ExtendedColorType::L8)?;
+        let png = crate::output::png(&grey, camera.width, camera.height, image::ExtendedColorType::L8)?;
         out.push((label.to_string(), png));
     }
     Ok(out)
@@ -122,7 +122,7 @@ pub fn displacement_render(before: &Mesh, after: &Mesh, scale_m: f64) -> Result<
             }
         }
     }
-    let png = crate::estimate_cmd::png(&rgb, 2 * w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
+    let png = crate::output::png(&rgb, 2 * w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
     Ok((png, largest))
 }
 

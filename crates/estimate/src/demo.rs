@@ -1,0 +1,62 @@
+//! The demo's person: a body drawn from the SCAPE shape prior by a seed,
+//! photographed front and side by the default rig against a textured background,
+//! with the background plates — the pictures and cameras an estimate is given, and
+//! the truth to compare it with.
+
+use crate::cameras::{CameraSource, ViewInput};
+use crate::output::png;
+use crate::pictures::Picture;
+use anyhow::Result;
+use bodyshape_geometry::Mesh;
+use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, Measurements, measure_body};
+use bodyshape_scape::ScapeModel;
+use bodyshape_synth::render::{Background, Images, Layer, Lighting, background_image, render};
+use bodyshape_synth::sample::{self, SampleParams, SamplerConfig};
+
+/// A photographed person and the truth.
+#[derive(Debug)]
+pub struct DemoPerson {
+    pub params: SampleParams,
+    /// The body as photographed and standing (world frame, m).
+    pub posed: Mesh,
+    pub standard: Mesh,
+    /// The standard body's measurements at the default density.
+    pub truth: Measurements,
+    /// Each view's rendered mask and photo.
+    pub images: Vec<(String, Images)>,
+    /// Per view the photo and its plate as PNG pictures (named `photo_<view>.png`,
+    /// `plate_<view>.png`), with the camera file's rig: an estimate's inputs.
+    pub inputs: Vec<ViewInput>,
+    pub cameras: CameraSource,
+}
+
+/// The demo's person for `seed`, photographed by the default rig.
+pub fn photographed(scape: &ScapeModel, seed: u64) -> Result<DemoPerson> {
+    let params = sample::draw(scape, &SamplerConfig::default(), seed, 0);
+    let posed = sample::body(scape, &params).mesh;
+    let standard = sample::standard_body(scape, &params).mesh;
+    let truth = measure_body(&standard, &scape.body, DEFAULT_DENSITY_KG_PER_L)?;
+    let background = Background::Texture(seed);
+    let mut images = Vec::new();
+    let mut inputs = Vec::new();
+    for (name, cam) in &params.rig.views {
+        let img = render(&posed, cam, &[Layer::Mask, Layer::Photo], &Lighting::default(), background);
+        let (w, h) = (cam.width, cam.height);
+        let photo = img.photo.as_ref().map(|p| p.concat()).unwrap_or_default();
+        let plate = background_image(background, w as usize, h as usize).concat();
+        inputs.push(ViewInput {
+            view: name.clone(),
+            picture: Picture::from_bytes(
+                format!("photo_{name}.png"),
+                png(&photo, w, h, image::ExtendedColorType::Rgb8)?,
+            ),
+            plate: Some(Picture::from_bytes(
+                format!("plate_{name}.png"),
+                png(&plate, w, h, image::ExtendedColorType::Rgb8)?,
+            )),
+        });
+        images.push((name.clone(), img));
+    }
+    let cameras = CameraSource::Calibrated { rig: params.rig.clone(), name: "cameras.json".into() };
+    Ok(DemoPerson { params, posed, standard, truth, images, inputs, cameras })
+}
