@@ -2,26 +2,19 @@
 //! ridge, mixture of experts) and its held-out evaluation table.
 
 use anyhow::{Context, Result, bail};
-use bodyshape_estimate::dataset::{Pictures, SampleFamily, dataset, sample_masks, sample_photos};
+use bodyshape_estimate::dataset::{Pictures, SampleFamily, dataset};
+use bodyshape_estimate::eval::{EvalOptions, RefineEval};
 use bodyshape_estimate::models::load_regressors as load_set;
 use bodyshape_estimate::regressors::standard_height;
 use bodyshape_estimate::regressors::{
-    FEATURE_BLOCKS, HeightModel, RegressorSet, SetEntry, Setting, best_regressor, parse_feature_blocks, parse_views,
-    write_set,
+    FEATURE_BLOCKS, HeightModel, Setting, parse_feature_blocks, parse_views, write_set,
 };
-use bodyshape_estimate::starts::{
-    add_ground, mirrored_start, mirrored_targets, refinement_starts, rig_directions, seen_mirrored, split_targets,
-    targets,
-};
-use bodyshape_fit::{Images, RefineOptions, View, refine, refine_best};
+use bodyshape_estimate::starts::targets;
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_learn::{FitOptions, Method, Regressor};
-use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
-use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
 use bodyshape_synth::noise::MaskNoise;
-use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
-use nalgebra::{UnitQuaternion, Vector3};
+use bodyshape_synth::sample::{self, ShapeSource};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -271,30 +264,6 @@ fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
     }
     Ok(sample::CameraJitter { distance_m: d, height_m: h, tilt_deg: t })
 }
-/// The held-out rig of `eval --cameras`: the camera file at `path`, which must name
-/// every view of the regressors in `set`. A rig that sees the mirror image of the
-/// training rig ([`seen_mirrored`]: the side camera at −x) is regressed mirrored, as
-/// `estimate` does, which is said on stderr.
-fn eval_rig(path: &Path, set: &[SetEntry]) -> Result<Rig> {
-    let text = crate::cli::read_json_text(path)?;
-    let rig = Rig::from_json_str(&text).with_context(|| format!("{}", path.display()))?;
-    for (setting, _) in set {
-        if let Some(missing) = setting.views.iter().find(|v| !rig.views.iter().any(|(n, _)| n == *v)) {
-            bail!(
-                "{}: no view named '{missing}', which the regressor setting {} needs",
-                path.display(),
-                setting.label()
-            );
-        }
-    }
-    if seen_mirrored(&rig_directions(&rig)) {
-        eprintln!(
-            "{}: its side camera stands on the body's right (−x), where the regressors were trained with the left side in view: regressed from the mirror image (cameras mirrored, masks flipped, the answers mirrored back) and refined as photographed, as `estimate` does",
-            path.display()
-        );
-    }
-    Ok(rig)
-}
 /// The fitting options for `n` examples of `outputs` targets of which the first
 /// `components` are β: β counts fully in validation, each pose target a quarter.
 fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOptions {
@@ -440,166 +409,6 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// Mean, median and 90th percentile of absolute errors.
-fn stats(mut v: Vec<f64>) -> serde_json::Value {
-    v.sort_by(f64::total_cmp);
-    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-    serde_json::json!({ "mean": v.iter().sum::<f64>() / v.len() as f64, "median": q(0.5), "p90": q(0.9) })
-}
-
-/// A method's prediction (a [`targets`] vector) for held-out case i.
-type Predictor<'a> = Box<dyn Fn(usize) -> Result<Vec<f64>> + Sync + 'a>;
-
-/// Angle (rad) between two axis-angle rotations.
-fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let (qa, qb) = (UnitQuaternion::from_scaled_axis(*a), UnitQuaternion::from_scaled_axis(*b));
-    qa.angle_to(&qb)
-}
-
-/// One held-out case as `eval --refine` refined it.
-struct RefinedCase {
-    /// [`case_errors`] of the refined body.
-    errors: [f64; 12],
-    /// The fitted silhouette's IoU against each view's input mask, in the rig's order.
-    iou_vs_input: Vec<f64>,
-    /// The true body's IoU against each input mask (the noise's ceiling).
-    truth_iou_vs_input: Vec<f64>,
-    /// With --refine-perturbed: whether the start 2σ off ended within 5 mm.
-    converged_from_2_sigma: Option<bool>,
-    /// The fitted silhouette's IoU against the true body's noise-free one, per view.
-    iou_vs_true_silhouette: Vec<f64>,
-    /// The outline offset taken out (px; 0 when none was) and what the check read.
-    outline_offset_px: f64,
-    outline_offset_seen_px: Option<f64>,
-    /// The fit's energy less the joint and placement priors (which centre on the start).
-    energy: f64,
-    /// Gauss–Newton steps the fit took.
-    iterations: usize,
-    /// Outline points over 3 px off at the fit (`fit::Fit::outline_points_off`), and
-    /// whether the answer is the restart's.
-    outline_points_off: usize,
-    restarted: bool,
-    /// Each varied joint's rotation error (deg), by name, the skeleton's order.
-    joint_deg: Vec<(String, f64)>,
-}
-
-impl RefinedCase {
-    /// The case as the refined row's `cases` list gives it: the sample index (as
-    /// `synth --seed S` writes it), the regressor's and the refined errors, the
-    /// fit's energy and steps, and per view (named `views`, in the rig's order) the
-    /// three IoUs.
-    fn to_json(&self, sample: u64, views: &[&String], regression_vertex_mm: Option<f64>) -> serde_json::Value {
-        let e = &self.errors;
-        let per_view: serde_json::Map<String, serde_json::Value> = views
-            .iter()
-            .enumerate()
-            .map(|(v, name)| {
-                let at = |x: &[f64]| x.get(v).copied();
-                let value = serde_json::json!({
-                    "iou_vs_input": at(&self.iou_vs_input),
-                    "iou_of_truth_vs_input": at(&self.truth_iou_vs_input),
-                    "iou_vs_true_silhouette": at(&self.iou_vs_true_silhouette),
-                });
-                (name.to_string(), value)
-            })
-            .collect();
-        serde_json::json!({
-            "sample": sample,
-            "regression_vertex_mm": regression_vertex_mm,
-            "vertex_mm": e[0], "height_mm": e[1], "chest_mm": e[2], "waist_mm": e[3], "hip_mm": e[4],
-            "volume_pct": e[5], "volume_signed_pct": e[11], "mass_kg": e[6], "pose_deg": e[7],
-            "seconds": e[10],
-            "energy": self.energy,
-            "iterations": self.iterations,
-            "outline_points_off": self.outline_points_off,
-            "restarted": self.restarted,
-            "converged_from_2_sigma": self.converged_from_2_sigma,
-            "outline_offset_px": self.outline_offset_px,
-            "outline_offset_seen_px": self.outline_offset_seen_px,
-            "views": per_view,
-            "pose_deg_by_joint": self.joint_deg.iter().map(|(n, e)| (n.clone(), serde_json::json!((e * 1e3).round() / 1e3)))
-                .collect::<serde_json::Map<_, _>>(),
-        })
-    }
-}
-
-/// Errors of one case: vertex, height, chest, waist, hip (mm), volume (%), mass
-/// (kg), pose (deg, mean over the varied joints), yaw (deg), translation (mm),
-/// seconds, signed volume error (%, estimate − truth).
-fn case_errors(
-    model: &ScapeModel,
-    truth: &(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements),
-    prediction: &[f64],
-    varied: &[usize],
-    seconds: f64,
-) -> Result<[f64; 12]> {
-    let (tp, tb, t) = truth;
-    let (beta, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
-    let p = SampleParams { beta: Some(beta), phenotype: None, ..tp.clone() };
-    let body = sample::standard_body(model, &p);
-    let m = measure_body(&body.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)
-        .with_context(|| format!("sample {}: the estimated body", tp.index))?;
-    let vertex = body.mesh.vertices_f64().iter().zip(tb.mesh.vertices_f64()).map(|(a, b)| (a - b).norm()).sum::<f64>()
-        / body.mesh.vertices.len() as f64;
-    let d = |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)).abs() * 1e3;
-    let pose_deg = varied.iter().map(|&j| rotation_error(&pose.axis_angle[j], &tp.pose.axis_angle[j])).sum::<f64>()
-        / varied.len().max(1) as f64
-        * 180.0
-        / std::f64::consts::PI;
-    let yaw_deg = (pose.axis_angle[0].y - tp.pose.axis_angle[0].y).abs() * 180.0 / std::f64::consts::PI;
-    let dt = pose.root_translation - tp.pose.root_translation;
-    Ok([
-        vertex * 1e3,
-        (m.height_m - t.height_m).abs() * 1e3,
-        d(m.chest_circ_m, t.chest_circ_m),
-        d(m.waist_circ_m, t.waist_circ_m),
-        d(m.hip_circ_m, t.hip_circ_m),
-        (m.volume_l - t.volume_l).abs() / t.volume_l * 100.0,
-        (m.mass_kg - t.mass_kg).abs(),
-        pose_deg,
-        yaw_deg,
-        (dt.x * dt.x + dt.z * dt.z).sqrt() * 1e3,
-        seconds,
-        (m.volume_l - t.volume_l) / t.volume_l * 100.0,
-    ])
-}
-
-/// Rotation error (deg) of each `varied` joint of a [`targets`] vector against the
-/// true pose `[varied.len()]`, the joints' local axis-angle rotations compared.
-fn joint_errors_deg(model: &ScapeModel, truth: &SampleParams, prediction: &[f64], varied: &[usize]) -> Vec<f64> {
-    let (_, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
-    varied.iter().map(|&j| rotation_error(&pose.axis_angle[j], &truth.pose.axis_angle[j]).to_degrees()).collect()
-}
-
-/// β at Mahalanobis distance 2 from `truth` under the PCA prior, in a seeded
-/// random direction.
-fn two_sigma_off(model: &ScapeModel, truth: &[f64], seed: u64) -> Vec<f64> {
-    use rand::SeedableRng;
-    use rand_distr::Distribution;
-    let k = truth.len();
-    let mut rng = rand::rngs::StdRng::seed_from_u64(0x2515 ^ seed);
-    let z: Vec<f64> = (0..k).map(|_| rand_distr::StandardNormal.sample(&mut rng)).collect();
-    let norm = z.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
-    let cov = nalgebra::DMatrix::from_row_slice(k, k, &model.shape.prior_covariance);
-    let l = cov.cholesky().map(|c| c.l()).unwrap_or_else(|| nalgebra::DMatrix::identity(k, k));
-    let d = l * nalgebra::DVector::from_iterator(k, z.iter().map(|v| 2.0 * v / norm));
-    truth.iter().zip(d.iter()).map(|(a, b)| a + b).collect()
-}
-
-/// Names of the [`case_errors`] columns as the eval JSON has them.
-const COLUMNS: [&str; 10] = [
-    "vertex_mm",
-    "height_mm",
-    "chest_mm",
-    "waist_mm",
-    "hip_mm",
-    "volume_pct",
-    "mass_kg",
-    "pose_deg",
-    "yaw_deg",
-    "translation_mm",
-];
-
 pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.n == 0 {
         bail!("--n must be at least 1");
@@ -611,80 +420,21 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         bail!("--jpeg-quality stores the rendered photos as JPEG, so it needs --input photo");
     }
     let shape = if args.shape == "phenotype" { ShapeSource::Phenotype } else { ShapeSource::Pca };
-    if shape == ShapeSource::Phenotype && args.refine_perturbed {
-        bail!(
-            "--shape phenotype: the MakeHuman bodies have no true β to perturb, so --refine-perturbed needs --shape pca"
-        );
-    }
-    if let Some(bad) = args.cases.iter().flatten().find(|&&c| c >= args.n) {
-        bail!("--cases {bad}: the held-out samples are 0..{} (--n {})", args.n - 1, args.n);
-    }
-    if let Some(dir) = &args.dump_views {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("--dump-views {}: cannot create the folder", dir.display()))?;
-    }
-    let RegressorSet { entries: mut set, height: height_model } = load_set(args.model.as_deref())?;
-    if let Some(v) = &args.views {
-        let wanted: Vec<String> = parse_views(v)?.views.into_iter().map(|x| x.0).collect();
-        set.retain(|(setting, _)| setting.views == wanted);
-        if set.is_empty() {
-            bail!("--views {v}: the regressor file has no regressor for this view setting");
-        }
-    }
-    let model = bodyshape_estimate::models::load_scape(
-        args.scape.as_deref(),
-        bodyshape_estimate::models::load_body_model(body_model)?,
-    )?;
-    let (k, joints) = (model.components(), model.body.skeleton.len());
-    if let Some((_, r)) = set.iter().find(|(_, r)| r.outputs != k + 3 * joints + 3) {
-        bail!(
-            "the regressor predicts {} targets, this SCAPE model needs {} (β {k}, pose {}): retrain it with `bodyshape train`",
-            r.outputs,
-            k + 3 * joints + 3,
-            3 * joints + 3
-        );
-    }
-    let all = match &args.cameras {
-        None => Rig::default_rig(),
-        Some(p) => eval_rig(p, &set)?,
-    };
-    let config = SamplerConfig::default();
-    let standard = |p: &SampleParams| -> Result<(bodyshape_body::Body, bodyshape_measure::Measurements)> {
-        let b = sample::standard_body(&model, p);
-        let m = measure_body(&b.mesh, &model.body, DEFAULT_DENSITY_KG_PER_L)?;
-        Ok((b, m))
-    };
-    // Baselines, fitted on training seed 1: the mean body (prior mean β, mean pose)
-    // and a linear map from true (height, mass) to every target (Bartol et al. 2022).
-    let train_params: Vec<SampleParams> =
-        (0..(args.n * 4).clamp(50, 1000)).map(|i| sample::draw(&model, &config, 1, i)).collect();
-    let hm_x: Vec<Vec<f32>> = train_params
-        .par_iter()
-        .map(|p| standard(p).map(|(_, m)| vec![m.height_m as f32, m.mass_kg as f32]))
-        .collect::<Result<_>>()?;
-    let hm_y: Vec<Vec<f64>> = train_params.iter().map(|p| targets(p, k, &Vector3::zeros())).collect();
-    let hm = Regressor::least_squares(&hm_x, &hm_y)?;
-    let mut mean_targets: Vec<f64> =
-        (0..hm_y[0].len()).map(|c| hm_y.iter().map(|t| t[c]).sum::<f64>() / hm_y.len() as f64).collect();
-    mean_targets[..k].copy_from_slice(&model.shape.prior_mean);
-    let photo = args.input == "photo";
-    let noise = if photo { None } else { eval_mask_noise(&args) };
-    eprintln!(
-        "evaluating on {} held-out samples (seed {}, {})",
-        args.n,
-        args.seed,
-        match noise {
-            _ if photo => "photos, segmented automatically".to_string(),
-            None => "clean masks".to_string(),
-            Some(z) => format!("noisy masks: ±{} px outline noise, {:+} px bias", z.boundary_px, z.bias_px),
-        }
-    );
-    let pictures = if photo {
-        Pictures::Photos { random_lighting: args.random_lighting, jpeg_quality: args.jpeg_quality }
-    } else {
-        Pictures::Masks
-    };
-    let limbs = SampleFamily {
+    let refine = args.refine.then(|| RefineEval {
+        perturbed: args.refine_perturbed,
+        from_truth: args.refine_from_truth,
+        photo_terms: !args.no_photo_terms,
+        prior_weight: args.prior_weight,
+        wrist_sigma_deg: args.wrist_sigma_deg,
+        elbow_sigma_deg: args.elbow_sigma_deg,
+        pyramid_levels: args.pyramid_levels,
+        facing_phase: !args.no_facing_phase,
+        restart: !args.no_restart,
+        mask_offset: args.mask_offset,
+        dump_views: args.dump_views.clone(),
+        cases: args.cases.clone(),
+    });
+    let family = SampleFamily {
         shape,
         arm_abduction_deg: crate::synth_cmd::parse_arm_abduction(&args.arm_abduction)?,
         leg_abduction_deg: crate::synth_cmd::parse_leg_abduction(&args.leg_abduction)
@@ -692,491 +442,61 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         one_leg_out: args.one_leg_out,
         wrist_turn_deg: args.wrist_turn,
     };
-    let jitter = args.camera_jitter.then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
-    let test = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, pictures)?;
-    let segmentation_failures = args.n as usize - test.len();
-    if photo {
-        eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", args.n);
+    let pictures = if args.input == "photo" {
+        Pictures::Photos { random_lighting: args.random_lighting, jpeg_quality: args.jpeg_quality }
+    } else {
+        Pictures::Masks
+    };
+    let mut options = EvalOptions {
+        n: args.n,
+        seed: args.seed,
+        views: args
+            .views
+            .as_deref()
+            .map(|v| parse_views(v).map(|r| r.views.into_iter().map(|x| x.0).collect()))
+            .transpose()?,
+        rig: Rig::default_rig(),
+        camera_jitter: args.camera_jitter.then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?,
+        family,
+        pictures,
+        mask_noise: eval_mask_noise(&args),
+        refine,
+    };
+    options.check()?;
+    if let Some(dir) = &args.dump_views {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--dump-views {}: cannot create the folder", dir.display()))?;
     }
-    let truths: Vec<(SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements)> =
-        test.par_iter().map(|e| standard(&e.params).map(|(b, m)| (e.params.clone(), b, m))).collect::<Result<_>>()?;
-    let varied: Vec<usize> =
-        (1..joints).filter(|&j| truths.iter().any(|t| t.0.pose.axis_angle[j].norm() > 1e-9)).collect();
-    let (truths, height_model, model) = (&truths, height_model.as_ref(), &model);
-    let mut settings: Vec<Setting> = Vec::new();
-    for (setting, _) in &set {
-        if !settings.contains(setting) {
-            settings.push(setting.clone());
+    let set = load_set(args.model.as_deref())?;
+    let model = bodyshape_estimate::models::load_scape(
+        args.scape.as_deref(),
+        bodyshape_estimate::models::load_body_model(body_model)?,
+    )?;
+    if let Some(path) = &args.cameras {
+        let text = crate::cli::read_json_text(path)?;
+        let rig = Rig::from_json_str(&text).with_context(|| format!("{}", path.display()))?;
+        let (rig, mirrored) = bodyshape_estimate::eval::eval_rig(rig, &path.display().to_string(), &set.entries)?;
+        if mirrored {
+            eprintln!(
+                "{}: its side camera stands on the body's right (−x), where the regressors were trained with the left side in view: regressed from the mirror image (cameras mirrored, masks flipped, the answers mirrored back) and refined as photographed, as `estimate` does",
+                path.display()
+            );
         }
+        options.rig = rig;
     }
-    let mut table = Vec::new();
-    let (test, all) = (&test, &all);
-    for setting in &settings {
-        let views = &setting.views;
-        let mut methods: Vec<(&str, bool, Predictor<'_>)> = set
-            .iter()
-            .filter(|(s, _)| s == setting)
-            .map(|(_, reg)| -> (&str, bool, Predictor<'_>) {
-                (
-                    reg.method.name(),
-                    true,
-                    Box::new(move |i: usize| {
-                        let h = truths[i].2.height_m;
-                        let mut t = reg.predict(&setting.features(&test[i].features, all, h));
-                        add_ground(&mut t, k, joints, &test[i].ground);
-                        if test[i].mirrored {
-                            t = mirrored_targets(model, &t)?;
-                        }
-                        if let (true, Some(hm)) = (setting.known_height, height_model) {
-                            let b = hm.condition(model, &truths[i].0, &t[..k], h);
-                            t[..k].copy_from_slice(&b);
-                        }
-                        Ok(t)
-                    }),
-                )
-            })
-            .collect();
-        methods.push(("mean-body", false, Box::new(|_| Ok(mean_targets.clone()))));
-        methods.push((
-            "height-mass-linear",
-            false,
-            Box::new(|i: usize| Ok(hm.predict(&[truths[i].2.height_m as f32, truths[i].2.mass_kg as f32]))),
-        ));
-        let mut regression_rows: Vec<(&str, Vec<[f64; 12]>)> = Vec::new();
-        for (method, uses_images, predict) in &methods {
-            let (rows, by_joint): (Vec<[f64; 12]>, Vec<Vec<f64>>) = (0..test.len())
-                .into_par_iter()
-                .map(|i| {
-                    let started = std::time::Instant::now();
-                    let prediction = predict(i)?;
-                    let mut seconds = started.elapsed().as_secs_f64();
-                    if *uses_images {
-                        seconds += test[i].feature_seconds * views.len() as f64 / all.views.len() as f64;
-                    }
-                    let errors = case_errors(model, &truths[i], &prediction, &varied, seconds)
-                        .with_context(|| format!("{method} on {}", views.join(",")))?;
-                    Ok((errors, joint_errors_deg(model, &truths[i].0, &prediction, &varied)))
-                })
-                .collect::<Result<Vec<_>>>()?
-                .into_iter()
-                .unzip();
-            let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
-            let mut secs = col(10);
-            secs.sort_by(f64::total_cmp);
-            let inputs: Vec<&str> = if setting.known_height { vec!["height"] } else { vec![] };
-            let mut row = serde_json::json!({
-                "method": method, "views": views, "known_inputs": inputs, "refined": false, "input": args.input,
-                "mask_noise": noise.is_some(), "mask_noise_px": noise.map_or(0, |z| z.boundary_px),
-                "mask_bias_px": noise.map_or(0, |z| z.bias_px),
-            });
-            for (c, name) in COLUMNS.iter().enumerate() {
-                row[*name] = stats(col(c));
-            }
-            // Signed: a biased mask shows as a biased volume, which the MAE hides.
-            row["volume_signed_pct"] = stats(col(11));
-            row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
-            // Which joints the pose error is in: the mean per varied joint.
-            row["pose_deg_by_joint"] = varied
-                .iter()
-                .enumerate()
-                .map(|(c, &j)| {
-                    let mean = by_joint.iter().map(|e| e[c]).sum::<f64>() / by_joint.len().max(1) as f64;
-                    (model.body.skeleton.names[j].clone(), serde_json::json!((mean * 1e3).round() / 1e3))
-                })
-                .collect::<serde_json::Map<_, _>>()
-                .into();
-            table.push(row);
-            regression_rows.push((method, rows));
-        }
-        if args.refine && !setting.known_height {
-            // Refine the best regressor of the setting (moe when present).
-            if let Some(reg) = best_regressor(&set, setting) {
-                eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), test.len());
-                // The held-out cases refined (positions in `test`), all unless --cases.
-                let cases: Vec<usize> = (0..test.len())
-                    .filter(|&i| args.cases.as_ref().is_none_or(|c| c.contains(&test[i].params.index)))
-                    .collect();
-                if cases.is_empty() {
-                    bail!("--cases: none of the samples named is among the held-out cases of {}", setting.label());
-                }
-                let refined: Vec<RefinedCase> = cases
-                    .par_iter()
-                    .map(|&i| -> Result<RefinedCase> {
-                        let started = std::time::Instant::now();
-                        let mut starts = refinement_starts(
-                            reg,
-                            &setting.features(&test[i].features, all, truths[i].2.height_m),
-                            k,
-                            joints,
-                            &test[i].ground,
-                        );
-                        if test[i].mirrored {
-                            starts = starts.into_iter().map(|s| mirrored_start(model, s)).collect::<Result<_>>()?;
-                        }
-                        if args.refine_from_truth {
-                            // A MakeHuman body has no β: the closest body of the shape
-                            // space to its rest mesh stands in (vertex least squares).
-                            let params = &test[i].params;
-                            let beta = match (&params.beta, &params.phenotype) {
-                                (Some(b), _) => b.clone(),
-                                (None, Some(p)) => model.fit_rest_shape(&model.body.rest_vertices(p), None),
-                                (None, None) => {
-                                    bail!("--refine-from-truth: the held-out body has neither β nor a phenotype")
-                                }
-                            };
-                            starts = vec![(beta, params.pose.clone())];
-                        }
-                        let (beta0, pose0) = starts[0].clone();
-                        let params = &test[i].params;
-                        let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
-                            sample_photos(model, params, args.seed, args.random_lighting, args.jpeg_quality)
-                                .context("photo segmentation")?
-                                .into_iter()
-                                .map(|(mask, gray)| (mask, (!args.no_photo_terms).then_some(gray)))
-                                .collect()
-                        } else {
-                            sample_masks(model, params, args.seed, noise.as_ref())
-                                .into_iter()
-                                .map(|m| (m, None))
-                                .collect()
-                        };
-                        let views: Vec<View> = params
-                            .rig
-                            .views
-                            .iter()
-                            .zip(inputs)
-                            .filter(|((name, _), _)| setting.views.contains(name))
-                            .map(|((name, camera), (mask, photo))| View {
-                                name: name.clone(),
-                                camera: camera.clone(),
-                                mask,
-                                photo,
-                            })
-                            .collect();
-                        let images = Images::new(views)?;
-                        let base = args.mask_offset.refine_options(photo);
-                        let options = RefineOptions {
-                            pyramid_levels: args.pyramid_levels,
-                            facing_phase: !args.no_facing_phase,
-                            restart_points_off: if args.no_restart { 0 } else { base.restart_points_off },
-                            prior_weight: args.prior_weight.unwrap_or(base.prior_weight),
-                            wrist_sigma: args.wrist_sigma_deg.map_or(base.wrist_sigma, f64::to_radians),
-                            elbow_sigma: args.elbow_sigma_deg.map_or(base.elbow_sigma, f64::to_radians),
-                            ..base
-                        };
-                        let fit = refine_best(model, &images, &starts, &options)?;
-                        let refined_targets = |fit: &bodyshape_fit::Fit| {
-                            let p =
-                                SampleParams { beta: Some(fit.beta.clone()), pose: fit.pose.clone(), ..params.clone() };
-                            let mut t = targets(&p, k, &Vector3::zeros());
-                            t[k + 1] += fit.turn;
-                            t
-                        };
-                        let seconds = started.elapsed().as_secs_f64() + test[i].feature_seconds;
-                        let errors = case_errors(model, &truths[i], &refined_targets(&fit), &varied, seconds)
-                            .context("the refined body")?;
-                        let truth_mesh = sample::body(model, params).mesh;
-                        let truth_masks: Vec<Vec<u8>> = images
-                            .views
-                            .iter()
-                            .map(|v| bodyshape_synth::raster::rasterise_mask(&truth_mesh, &v.camera))
-                            .collect();
-                        let truth_iou = images
-                            .views
-                            .iter()
-                            .zip(&truth_masks)
-                            .map(|(v, t)| bodyshape_fit::refine::iou(t, &v.mask))
-                            .collect();
-                        // Against the true body's noise-free silhouettes.
-                        let clean_iou: Vec<f64> = images
-                            .views
-                            .iter()
-                            .zip(&truth_masks)
-                            .map(|(v, t)| {
-                                bodyshape_fit::refine::iou(
-                                    &bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera),
-                                    t,
-                                )
-                            })
-                            .collect();
-                        if let Some(dir) = &args.dump_views {
-                            for ((v, t), iou) in images.views.iter().zip(&truth_masks).zip(&clean_iou) {
-                                if *iou < 0.98 {
-                                    let fitted = bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera);
-                                    let path = dir.join(format!("{:06}_{}.png", params.index, v.name));
-                                    write_view_overlay(&path, v, t, &fitted)?;
-                                }
-                            }
-                        }
-                        let converged = if args.refine_perturbed {
-                            let start = two_sigma_off(model, params.beta.as_deref().unwrap_or(&beta0), i as u64);
-                            let f = refine(model, &images, &start, &pose0, &options)?;
-                            let e = case_errors(model, &truths[i], &refined_targets(&f), &varied, 0.0)
-                                .context("the body refined from 2σ off")?;
-                            Some(e[0] <= 5.0)
-                        } else {
-                            None
-                        };
-                        Ok(RefinedCase {
-                            errors,
-                            iou_vs_input: fit.iou.iter().map(|v| v.1).collect(),
-                            truth_iou_vs_input: truth_iou,
-                            converged_from_2_sigma: converged,
-                            iou_vs_true_silhouette: clean_iou,
-                            outline_offset_px: fit.outline_offset_px,
-                            outline_offset_seen_px: fit.outline_offset_seen_px,
-                            energy: fit.terms.start_free(),
-                            iterations: fit.iterations,
-                            outline_points_off: fit.outline_points_off,
-                            restarted: fit.restarted,
-                            joint_deg: varied
-                                .iter()
-                                .map(|&j| model.body.skeleton.names[j].clone())
-                                .zip(joint_errors_deg(model, &truths[i].0, &refined_targets(&fit), &varied))
-                                .collect(),
-                        })
-                    })
-                    .collect::<Result<_>>()?;
-                let before = regression_rows.iter().find(|r| r.0 == reg.method.name()).map(|r| &r.1);
-                let improved = before.map_or(f64::NAN, |b| {
-                    refined.iter().zip(&cases).filter(|(r, i)| r.errors[0] < b[**i][0]).count() as f64
-                        / refined.len().max(1) as f64
-                });
-                let col = |c: usize| refined.iter().map(|r| r.errors[c]).collect::<Vec<f64>>();
-                let ious: Vec<f64> = refined.iter().flat_map(|r| r.iou_vs_input.iter().copied()).collect();
-                let mut secs = col(10);
-                secs.sort_by(f64::total_cmp);
-                // The priors the fits used (the defaults unless given), so a row says what it measured.
-                let base = args.mask_offset.refine_options(photo);
-                let mut row = serde_json::json!({
-                    "method": reg.method.name(), "views": views, "known_inputs": Vec::<&str>::new(), "refined": true,
-                    "input": args.input, "mask_noise": noise.is_some(),
-                    "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
-                    "from_truth": args.refine_from_truth,
-                    "photo_terms": photo && !args.no_photo_terms, "facing_phase": !args.no_facing_phase, "restart": !args.no_restart, "mask_offset": format!("{:?}", args.mask_offset).to_lowercase(),
-                    "random_lighting": photo && args.random_lighting,
-                    "jpeg_quality": if photo { args.jpeg_quality } else { None },
-                    "prior_weight": args.prior_weight.unwrap_or(base.prior_weight),
-                    "wrist_sigma_deg": args.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
-                    "elbow_sigma_deg": args.elbow_sigma_deg.unwrap_or(base.elbow_sigma.to_degrees()),
-                });
-                for (c, name) in COLUMNS.iter().enumerate() {
-                    row[*name] = stats(col(c));
-                }
-                // Signed: a biased mask shows as a biased volume, which the MAE hides.
-                row["volume_signed_pct"] = stats(col(11));
-                // The outline offset the fits found (px; 0 when it is not fitted).
-                row["outline_offset_px"] = stats(refined.iter().map(|r| r.outline_offset_px).collect());
-                let seen: Vec<f64> = refined.iter().filter_map(|r| r.outline_offset_seen_px).collect();
-                if !seen.is_empty() {
-                    let mut row_seen = stats(seen.clone());
-                    row_seen["max_abs"] = serde_json::json!(seen.iter().fold(0.0f64, |m, d| m.max(d.abs())));
-                    // Per case, in sample order.
-                    row_seen["cases"] = serde_json::json!(seen);
-                    row_seen["kept_fraction"] = serde_json::json!(
-                        refined.iter().filter(|r| r.outline_offset_px != 0.0).count() as f64 / refined.len() as f64
-                    );
-                    row["outline_offset_seen_px"] = row_seen;
-                }
-                row["iou"] = serde_json::json!({
-                    "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
-                    "min": ious.iter().copied().fold(f64::INFINITY, f64::min),
-                    "fraction_at_least_0.98": ious.iter().filter(|&&x| x >= 0.98).count() as f64 / ious.len().max(1) as f64,
-                });
-                let summary = |v: &[f64]| {
-                    serde_json::json!({
-                        "mean": v.iter().sum::<f64>() / v.len().max(1) as f64,
-                        "min": v.iter().copied().fold(f64::INFINITY, f64::min),
-                        "fraction_at_least_0.98": v.iter().filter(|&&x| x >= 0.98).count() as f64 / v.len().max(1) as f64,
-                    })
-                };
-                let clean: Vec<f64> = refined.iter().flat_map(|r| r.iou_vs_true_silhouette.iter().copied()).collect();
-                row["iou_vs_true_silhouette"] = summary(&clean);
-                // In the rig's order, as the views were fitted.
-                let fitted_names: Vec<&String> = test
-                    .first()
-                    .map(|t| t.params.rig.views.iter().map(|v| &v.0).filter(|n| views.contains(n)).collect())
-                    .unwrap_or_default();
-                row["iou_vs_true_silhouette_by_view"] = fitted_names
-                    .iter()
-                    .enumerate()
-                    .map(|(v, name)| {
-                        let per: Vec<f64> =
-                            refined.iter().filter_map(|r| r.iou_vs_true_silhouette.get(v).copied()).collect();
-                        (name.to_string(), summary(&per))
-                    })
-                    .collect::<serde_json::Map<_, _>>()
-                    .into();
-                // The views that match their true silhouette worst, to look at: `sample`
-                // is the index `synth --seed S` (with the same pose and camera flags)
-                // writes that body under.
-                let mut worst: Vec<(usize, usize, f64)> = refined
-                    .iter()
-                    .enumerate()
-                    .flat_map(|(i, r)| r.iou_vs_true_silhouette.iter().enumerate().map(move |(v, &x)| (i, v, x)))
-                    .collect();
-                worst.sort_by(|a, b| a.2.total_cmp(&b.2));
-                row["worst_views"] = worst
-                    .iter()
-                    .take(5)
-                    .map(|&(i, v, x)| {
-                        serde_json::json!({
-                            "sample": test[cases[i]].params.index,
-                            "view": fitted_names.get(v).map_or(String::new(), |n| n.to_string()),
-                            "iou_vs_true_silhouette": x,
-                            // Against the input mask: the fit's and the true body's.
-                            "iou_vs_input": refined[i].iou_vs_input.get(v),
-                            "iou_of_truth_vs_input": refined[i].truth_iou_vs_input.get(v),
-                            "vertex_mm": refined[i].errors[0],
-                        })
-                    })
-                    .collect::<Vec<_>>()
-                    .into();
-                row["improved_fraction"] = serde_json::json!(improved);
-                // Fits whose answer is the restart's (`fit::RefineOptions::restart_points_off`).
-                row["restarted_cases"] = serde_json::json!(refined.iter().filter(|r| r.restarted).count());
-                // The cases refinement did not improve, worst first: the regressor's and
-                // the refined vertex error (mm).
-                if let Some(b) = before {
-                    let mut kept: Vec<(usize, f64, f64)> = refined
-                        .iter()
-                        .zip(&cases)
-                        .filter(|(r, i)| r.errors[0] >= b[**i][0])
-                        .map(|(r, &i)| (i, b[i][0], r.errors[0]))
-                        .collect();
-                    kept.sort_by(|a, b| (b.2 - b.1).total_cmp(&(a.2 - a.1)));
-                    row["not_improved"] = kept
-                        .iter()
-                        .map(|&(i, before, after)| {
-                            serde_json::json!({
-                                "sample": test[i].params.index, "regression_vertex_mm": before,
-                                "refined_vertex_mm": after,
-                            })
-                        })
-                        .collect::<Vec<_>>()
-                        .into();
-                }
-                let truth_ious: Vec<f64> = refined.iter().flat_map(|r| r.truth_iou_vs_input.iter().copied()).collect();
-                row["iou_of_truth"] = serde_json::json!({
-                    "mean": truth_ious.iter().sum::<f64>() / truth_ious.len().max(1) as f64,
-                    "min": truth_ious.iter().copied().fold(f64::INFINITY, f64::min),
-                });
-                if args.refine_perturbed {
-                    let c = refined.iter().filter(|r| r.converged_from_2_sigma == Some(true)).count();
-                    row["converged_from_2_sigma_fraction"] = serde_json::json!(c as f64 / refined.len().max(1) as f64);
-                }
-                row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
-                row["cases"] = refined
-                    .iter()
-                    .zip(&cases)
-                    .map(|(r, &i)| r.to_json(test[i].params.index, &fitted_names, before.map(|b| b[i][0])))
-                    .collect::<Vec<_>>()
-                    .into();
-                table.push(row);
-            }
-        }
-    }
-    let doc = serde_json::json!({
-        "n": args.n, "seed": args.seed, "shape": args.shape, "input": args.input, "camera_jitter": args.camera_jitter,
-        "segmentation_failures": segmentation_failures,
-        "regressed_mirrored": test.iter().filter(|e| e.mirrored).count(), "rows": table
-    });
+    let doc = bodyshape_estimate::eval::evaluate(&model, set, &options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
-        print_table(&table);
+        let rows = doc["rows"].as_array().cloned().unwrap_or_default();
+        print!("{}", bodyshape_estimate::eval::text_table(&rows));
     }
     Ok(())
-}
-
-/// `--dump-views`: one view's true silhouette `truth`, fitted silhouette `fitted`
-/// and input mask (each `width × height`, nonzero inside) as one RGB PNG at `path`:
-/// white where truth and fit agree inside, red the truth only, cyan the fit only,
-/// grey where only the input mask (its noise) covers.
-fn write_view_overlay(path: &Path, view: &View, truth: &[u8], fitted: &[u8]) -> Result<()> {
-    let rgb: Vec<u8> = truth
-        .iter()
-        .zip(fitted)
-        .zip(&view.mask)
-        .flat_map(|((&t, &f), &m)| match (t > 0, f > 0) {
-            (true, true) => [255, 255, 255],
-            (true, false) => [230, 40, 40],
-            (false, true) => [40, 220, 230],
-            (false, false) if m > 0 => [90, 90, 90],
-            (false, false) => [0, 0, 0],
-        })
-        .collect();
-    let bytes =
-        bodyshape_estimate::output::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
-    write_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// The eval table for people: mean absolute errors, one row per method and setting.
-fn print_table(table: &[serde_json::Value]) {
-    println!(
-        "{:<19} {:<17} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>6}",
-        "method (MAE)",
-        "views",
-        "vert mm",
-        "hgt mm",
-        "chst mm",
-        "wst mm",
-        "hip mm",
-        "vol %",
-        "mass kg",
-        "pose °",
-        "yaw °",
-        "ms"
-    );
-    for r in table {
-        let g = |k: &str| r[k]["mean"].as_f64().unwrap_or(f64::NAN);
-        let mut v: Vec<&str> =
-            r["views"].as_array().map(|a| a.iter().filter_map(|x| x.as_str()).collect()).unwrap_or_default();
-        v.extend(r["known_inputs"].as_array().into_iter().flatten().filter_map(|x| x.as_str()));
-        println!(
-            "{:<19} {:<17} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.2} {:>7.2} {:>7.2} {:>6.2} {:>6.2}",
-            r["method"].as_str().unwrap_or(""),
-            v.join("+"),
-            g("vertex_mm"),
-            g("height_mm"),
-            g("chest_mm"),
-            g("waist_mm"),
-            g("hip_mm"),
-            g("volume_pct"),
-            g("mass_kg"),
-            g("pose_deg"),
-            g("yaw_deg"),
-            r["seconds_per_case"]["median"].as_f64().unwrap_or(f64::NAN) * 1e3
-        );
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn settings_round_trip_and_select_their_features() {
-        let rig = Rig::default_rig();
-        for label in ["front,side", "front+height", "side#contour", "front,side+height#distance"] {
-            let s = Setting::parse(label).expect("parses");
-            assert_eq!(s.label(), label);
-            // Full-rig features: view k's block b filled with 10k + b.
-            let all: Vec<f32> = (0..2)
-                .flat_map(|k| {
-                    FEATURE_BLOCKS.iter().enumerate().flat_map(move |(b, (_, n))| vec![(10 * k + b) as f32; *n])
-                })
-                .collect();
-            let f = s.features(&all, &rig, 1.75);
-            assert_eq!(f.len(), s.len(), "{label}");
-            assert_eq!(f.last() == Some(&1.75), s.known_height, "{label}");
-            let side_contour = f.contains(&10.0);
-            assert_eq!(side_contour, s.views.contains(&"side".to_string()) && s.blocks.contains(&0), "{label}");
-        }
-        assert!(Setting::parse("front+weight").is_err());
-        assert!(Setting::parse("top").is_err());
-        assert!(Setting::parse("front#colour").is_err());
-    }
 
     #[test]
     fn a_prior_sigma_is_positive_finite_degrees() {
@@ -1186,19 +506,6 @@ mod tests {
             let e = parse_sigma_deg(bad).expect_err(bad);
             assert!(e.contains(&format!("'{bad}'")) && e.contains("degrees"), "{e}");
         }
-    }
-
-    #[test]
-    fn a_side_camera_at_minus_x_is_seen_mirrored() {
-        let d = |name: &str, x: f64, z: f64| (name.to_string(), Vector3::new(x, 0.0, z).normalize());
-        assert!(!seen_mirrored(&[d("front", 0.0, 1.0), d("side", 1.0, 0.0)]));
-        assert!(seen_mirrored(&[d("front", 0.0, 1.0), d("side", -1.0, 0.0)]));
-        // A slightly off side camera still reads as its nearer image.
-        assert!(seen_mirrored(&[d("front", 0.1, 1.0), d("side", -1.0, 0.3)]));
-        assert!(!seen_mirrored(&[d("front", -0.2, 1.0), d("side", 1.0, -0.3)]));
-        // The front view alone (and views the training rig does not name) decide nothing.
-        assert!(!seen_mirrored(&[d("front", 0.0, 1.0)]));
-        assert!(!seen_mirrored(&[d("back", 0.0, -1.0)]));
     }
 
     #[test]

@@ -320,3 +320,32 @@ pub fn person_box(camera: &Camera) -> (usize, usize, usize, usize) {
     );
     (i0, j0, i1.max(i0 + 1), j1.max(j0 + 1))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_camera_placed_on_two_rows_sees_them_there_at_any_tilt() {
+        let front = Rig::default_rig().views[0].1.clone();
+        let (crown, toe) = (Vector3::new(0.0, 1.72, 0.0), Vector3::new(0.0, 0.0, 0.1));
+        for degrees in [0.0, 7.0, -4.0] {
+            let tilted = front.tilted_down(f64::to_radians(degrees));
+            let (placed, (back, up)) = placed_on_rows(&tilted, (&crown, 150.0), (&toe, 820.0)).expect("placed");
+            assert!((placed.project(&crown).v - 150.0).abs() < 1e-9 && (placed.project(&toe).v - 820.0).abs() < 1e-9);
+            // Moved back along the horizontal and up only; the tilt kept.
+            let moved = placed.position - tilted.position;
+            assert!((moved - Vector3::new(0.0, up, back)).norm() < 1e-12, "{moved:?}");
+            assert!((placed.tilt_down() - f64::to_radians(degrees)).abs() < 1e-12);
+        }
+        // Level, it is the closed form the level placement used: d = (f H + (v_b − c_y) δ) / (v_b − v_t).
+        let mut mask = vec![0u8; (front.width * front.height) as usize];
+        for j in 150..820 {
+            mask[j * front.width as usize + 300] = 255;
+        }
+        let placed = camera_placed_by_mask(&front, &mask, 1.72, 0.0).expect("placed");
+        let d = (front.fy * 1.72 + (820.0 - front.cy) * NEARER_FOOT_M) / (820.0 - 150.0);
+        assert!((placed.position.z - d).abs() < 1e-9, "{} against {d}", placed.position.z);
+        assert!((placed.position.y - (d - NEARER_FOOT_M) * (820.0 - front.cy) / front.fy).abs() < 1e-9);
+    }
+}

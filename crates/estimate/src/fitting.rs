@@ -308,3 +308,32 @@ fn fit_views_as_given(
         energy: fit.terms.start_free(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_working_scale_brings_the_body_within_the_cap() {
+        let mut view = crate::views::view_round("front", 0.0);
+        let w = view.camera.width as usize;
+        assert_eq!(working_scale(std::slice::from_ref(&view), 10), 1, "an empty mask");
+        for (y, x) in (100..130).flat_map(|y| (50..60).map(move |x| (y, x))) {
+            view.mask[y * w + x] = 255;
+        }
+        assert_eq!(body_span_px(&view.mask, view.camera.width), 30);
+        let scale = |cap| working_scale(std::slice::from_ref(&view), cap);
+        assert_eq!([scale(0), scale(30), scale(29), scale(15), scale(10), scale(9)], [1, 1, 2, 2, 3, 4]);
+    }
+
+    #[test]
+    fn a_mask_offset_is_named_and_parsed_back() {
+        for (name, m) in MaskOffset::ALL {
+            assert_eq!(MaskOffset::parse(name), Ok(m));
+            assert_eq!(m.to_string(), name);
+        }
+        assert!(MaskOffset::parse("grow").is_err());
+        assert_eq!(mask_offset_warning(Some((0.1, None))), None);
+        assert_eq!(mask_offset_warning(Some((-0.4, Some(-0.4)))), Some(Warning::MaskOffset { offset_px: -0.4 }));
+    }
+}

@@ -33,6 +33,7 @@ pub mod cameras;
 pub mod dataset;
 pub mod demo;
 pub mod estimator;
+pub mod eval;
 pub mod fitting;
 pub mod models;
 pub mod output;

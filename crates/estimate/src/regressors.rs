@@ -269,3 +269,31 @@ pub fn standard_height(model: &ScapeModel, params: &SampleParams) -> f64 {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v[1] as f64), hi.max(v[1] as f64)));
     hi - lo
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_round_trip_and_select_their_features() {
+        let rig = Rig::default_rig();
+        for label in ["front,side", "front+height", "side#contour", "front,side+height#distance"] {
+            let s = Setting::parse(label).expect("parses");
+            assert_eq!(s.label(), label);
+            // Full-rig features: view k's block b filled with 10k + b.
+            let all: Vec<f32> = (0..2)
+                .flat_map(|k| {
+                    FEATURE_BLOCKS.iter().enumerate().flat_map(move |(b, (_, n))| vec![(10 * k + b) as f32; *n])
+                })
+                .collect();
+            let f = s.features(&all, &rig, 1.75);
+            assert_eq!(f.len(), s.len(), "{label}");
+            assert_eq!(f.last() == Some(&1.75), s.known_height, "{label}");
+            let side_contour = f.contains(&10.0);
+            assert_eq!(side_contour, s.views.contains(&"side".to_string()) && s.blocks.contains(&0), "{label}");
+        }
+        assert!(Setting::parse("front+weight").is_err());
+        assert!(Setting::parse("top").is_err());
+        assert!(Setting::parse("front#colour").is_err());
+    }
+}

@@ -194,3 +194,21 @@ pub fn split_targets(t: &[f64], components: usize, joints: usize) -> (Vec<f64>, 
     }
     (t[..components.min(t.len())].to_vec(), pose)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_side_camera_at_minus_x_is_seen_mirrored() {
+        let d = |name: &str, x: f64, z: f64| (name.to_string(), Vector3::new(x, 0.0, z).normalize());
+        assert!(!seen_mirrored(&[d("front", 0.0, 1.0), d("side", 1.0, 0.0)]));
+        assert!(seen_mirrored(&[d("front", 0.0, 1.0), d("side", -1.0, 0.0)]));
+        // A slightly off side camera still reads as its nearer image.
+        assert!(seen_mirrored(&[d("front", 0.1, 1.0), d("side", -1.0, 0.3)]));
+        assert!(!seen_mirrored(&[d("front", -0.2, 1.0), d("side", 1.0, -0.3)]));
+        // The front view alone (and views the training rig does not name) decide nothing.
+        assert!(!seen_mirrored(&[d("front", 0.0, 1.0)]));
+        assert!(!seen_mirrored(&[d("back", 0.0, -1.0)]));
+    }
+}

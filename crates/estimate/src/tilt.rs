@@ -272,3 +272,46 @@ impl TiltSearch<'_> {
 /// 12° from the one shared by every view.
 const TILT_VIEW_STEP: f64 = 3.0 * std::f64::consts::PI / 180.0;
 const TILT_VIEW_MAX: f64 = 12.0 * std::f64::consts::PI / 180.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tilt_search_finds_a_smooth_or_cornered_best() {
+        for truth in [7.0f64, 0.0, -3.0, 13.5] {
+            let t0 = truth.to_radians();
+            for (shape, within) in [("smooth", 0.05), ("cornered", 0.6)] {
+                let score = |t: f64| if shape == "smooth" { -(t - t0).powi(2) } else { -(t - t0).abs() };
+                let (found, tried) = searched_tilt(score);
+                assert!((found - t0).abs().to_degrees() < within, "{shape} {truth}°: {:.2}°", found.to_degrees());
+                assert!(tried.len() <= 8, "{} tries", tried.len());
+            }
+        }
+        // A rough fit that failed at one tilt (10°) hides a better one past it (15°,
+        // an eye-level phone pair's energies): the search steps on past the best and
+        // finds it.
+        let energy = |t: f64| match t.to_degrees().round() as i64 {
+            0 => 3640.0,
+            5 => 1800.0,
+            10 => 1928.0,
+            d => 142.0 + 60.0 * (t.to_degrees() - 15.0).powi(2) + if d > 20 { 1e4 } else { 0.0 },
+        };
+        let (found, _) = searched_tilt(|t| -energy(t));
+        assert!((found.to_degrees() - 15.0).abs() < 0.5, "{:.2}°", found.to_degrees());
+        // A steep picture no camera can see level or at 5° or 10° (−∞ there): the
+        // search steps down until one can, then finds the best past it.
+        let steep = |t: f64| if t < 12f64.to_radians() { f64::NEG_INFINITY } else { -(t - 22f64.to_radians()).powi(2) };
+        let (found, _) = searched_tilt(steep);
+        assert!((found.to_degrees() - 22.0).abs() < 0.05, "{:.2}°", found.to_degrees());
+        // A tilt no camera can take scores −∞: never chosen.
+        let (found, _) = searched_tilt(|t| if t < 0.0 { f64::NEG_INFINITY } else { -t });
+        assert_eq!(found, 0.0);
+        // A view's own tilt, searched about the shared one: within its bound, or at it.
+        let (step, max) = (TILT_VIEW_STEP, TILT_VIEW_MAX);
+        let (found, _) = searched_angle(step, max, 1, |d| -(d + 5f64.to_radians()).powi(2));
+        assert!((found.to_degrees() + 5.0).abs() < 0.05, "{:.2}°", found.to_degrees());
+        let (found, _) = searched_angle(step, max, 1, |d| -(d - 20f64.to_radians()).powi(2));
+        assert!((found - max).abs() < 1e-9, "{:.2}°", found.to_degrees());
+    }
+}

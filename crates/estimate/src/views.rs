@@ -194,3 +194,72 @@ pub(crate) fn side_reading_after_search(before: Option<bool>, after: Option<bool
     warnings.retain(|w| !matches!(w, Warning::SideShowsRight { .. }));
     warnings.push(Warning::SideReadAfterTiltSearch { at_plus_x: now });
 }
+
+/// A view named `name` whose camera stands `degrees` round the vertical from the
+/// default front camera (toward +x), level, looking at the origin; its mask empty,
+/// so its direction comes from the optical axis.
+#[cfg(test)]
+pub(crate) fn view_round(name: &str, degrees: f64) -> View {
+    use bodyshape_synth::{Camera, Rig};
+    let front = Rig::default_rig().views[0].1.clone();
+    let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), degrees.to_radians());
+    let camera =
+        Camera { position: turn * front.position, rotation: front.rotation * turn.inverse().into_inner(), ..front };
+    let mask = vec![0; (camera.width * camera.height) as usize];
+    View { name: name.into(), camera, mask, photo: None }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(views: &[View]) -> Vec<String> {
+        regression_views(views).0.iter().map(|v| v.name.clone()).collect()
+    }
+
+    #[test]
+    fn a_side_reading_the_tilt_search_undid_is_reported_as_it_ended() {
+        let estimated = Warning::DefaultRigAssumed;
+        let level = Warning::SideShowsRight { assumed_iou: 0.5, opposite_iou: 0.9 };
+        let mut warnings = vec![estimated.clone(), level.clone()];
+        side_reading_after_search(Some(false), Some(false), &mut warnings);
+        assert_eq!(warnings.len(), 2, "kept where the search kept the side");
+        side_reading_after_search(Some(false), Some(true), &mut warnings);
+        assert_eq!(warnings, [estimated, Warning::SideReadAfterTiltSearch { at_plus_x: true }]);
+        let text = warnings[1].to_string();
+        assert!(text.contains("left side at the searched tilt") && text.ends_with("+x"), "{text}");
+        let mut warnings = Vec::new();
+        side_reading_after_search(Some(true), Some(false), &mut warnings);
+        let text = warnings[0].to_string();
+        assert!(text.contains("right side") && text.ends_with("−x"), "{text}");
+        side_reading_after_search(None, Some(true), &mut warnings);
+        assert_eq!(warnings.len(), 1);
+    }
+
+    #[test]
+    fn views_are_read_by_where_their_cameras_stand() {
+        assert!((angle_from_trained(&view_round("x", 90.0), "side")).abs() < 1e-6);
+        assert!((angle_from_trained(&view_round("x", -90.0), "side")).abs() < 1e-6, "the side from either side");
+        assert!((angle_from_trained(&view_round("x", 20.0), "front") - 20.0).abs() < 1e-6);
+        // Named views where they were trained; another name read by where it stands.
+        assert_eq!(read(&[view_round("front", 0.0), view_round("side", 90.0)]), ["front", "side"]);
+        let (reading, notes) = regression_views(&[view_round("left", 88.0), view_round("front", 0.0)]);
+        assert_eq!(reading.iter().map(|v| v.name.as_str()).collect::<Vec<_>>(), ["front", "side"]);
+        assert_eq!(notes[0], Warning::RegressedAs { view: "left".into(), role: "side".into() });
+        // A "side" camera 45° round, a back camera: the refinement's only.
+        let (reading, notes) =
+            regression_views(&[view_round("front", 0.0), view_round("side", 45.0), view_round("back", 180.0)]);
+        assert_eq!(reading.len(), 1);
+        assert!(
+            notes.iter().any(|n| matches!(n, Warning::TrainedViewRefinedOnly { view, degrees }
+                if view == "side" && (degrees - 45.0).abs() < 1e-6)),
+            "{notes:?}"
+        );
+        assert!(notes.contains(&Warning::OtherViewRefinedOnly { view: "back".into() }), "{notes:?}");
+        assert!(notes.iter().any(|n| n.to_string().contains("45° round")), "{notes:?}");
+        // Nothing close: both within 30° read; nothing within 30°: the named views.
+        assert_eq!(read(&[view_round("front", 12.0), view_round("side", 100.0)]), ["front", "side"]);
+        assert_eq!(read(&[view_round("front", 40.0)]), ["front"]);
+        assert!(read(&[view_round("back", 180.0)]).is_empty());
+    }
+}
