@@ -209,7 +209,7 @@ pub fn run(
         // Automatic segmentation of that photo (no plate), as `estimate` does: as it
         // is, and stored as JPEG (quality 90) and decoded, as `estimate` segments a
         // JPEG file (through a 3 × 3 median as well).
-        use bodyshape_features::segment::{Compression, segment_person};
+        use bodyshape_segment::{Compression, segment_person};
         let person_box = bodyshape_estimate::cameras::person_box(&front);
         let jpeg = bodyshape_estimate::dataset::jpeg_round_trip(&photo, front.width, front.height, 90);
         let pictures = [

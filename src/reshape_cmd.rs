@@ -192,7 +192,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         }
         None => {
             let (w, h) = (camera.width, camera.height);
-            let raw = bodyshape_features::segment::segment_person(
+            let raw = bodyshape_segment::segment_person(
                 &photo,
                 w,
                 h,

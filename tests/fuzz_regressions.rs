@@ -30,7 +30,7 @@ fn past_fuzz_crashes_are_refused_cleanly() {
     }
     for data in inputs("image_mask") {
         seen += 1;
-        let _ = bodyshape_features::image_input::mask_from_bytes(&data, 64, 96);
+        let _ = bodyshape_segment::image_input::mask_from_bytes(&data, 64, 96);
     }
     // model_files: the first byte picks the reader, the rest is the decompressed file.
     for data in inputs("model_files") {

@@ -5,7 +5,7 @@ use bodyshape_fuzz as _;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    if let Ok(mask) = bodyshape_features::image_input::mask_from_bytes(data, 64, 96) {
+    if let Ok(mask) = bodyshape_segment::image_input::mask_from_bytes(data, 64, 96) {
         assert_eq!(mask.len(), 64 * 96);
         assert!(mask.iter().all(|&p| p == 0 || p == 255));
     }

@@ -183,12 +183,12 @@ fn segmented_photos(
             let (w, h) = (camera.width, camera.height);
             let rendered: Vec<u8> = img.photo?.concat();
             let (rgb, compression) = match jpeg_quality {
-                Some(q) => (jpeg_round_trip(&rendered, w, h, q)?, bodyshape_features::segment::Compression::Lossy),
-                None => (rendered, bodyshape_features::segment::Compression::Lossless),
+                Some(q) => (jpeg_round_trip(&rendered, w, h, q)?, bodyshape_segment::Compression::Lossy),
+                None => (rendered, bodyshape_segment::Compression::Lossless),
             };
             let photo: Vec<[u8; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             let person_box = Some(crate::cameras::person_box(camera));
-            let raw = bodyshape_features::segment::segment_person(&rgb, w, h, person_box, compression).ok()?;
+            let raw = bodyshape_segment::segment_person(&rgb, w, h, person_box, compression).ok()?;
             let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
             Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })

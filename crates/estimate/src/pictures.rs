@@ -6,8 +6,8 @@
 use crate::warning::Warning;
 use anyhow::{Context, Result, bail};
 use bodyshape_features::contour::{KeptBody, MaskError, kept_body};
-use bodyshape_features::image_input::{self, ImageInputError, MAX_FILE_BYTES, MaskReading};
-use bodyshape_features::segment::{self, Compression};
+use bodyshape_segment::image_input::{self, ImageInputError, MAX_FILE_BYTES, MaskReading};
+use bodyshape_segment::{self as segment, Compression};
 use bodyshape_synth::Camera;
 use std::path::Path;
 
@@ -54,7 +54,7 @@ impl Picture {
 
     /// The focal length (px) its EXIF tags give for its stored size, if any.
     pub fn exif_focal_px(&self) -> Option<f64> {
-        let tags = bodyshape_synth::exif::focal_tags(&self.bytes)?;
+        let tags = bodyshape_segment::exif::focal_tags(&self.bytes)?;
         let (w, h) = image::ImageReader::new(std::io::Cursor::new(&self.bytes))
             .with_guessed_format()
             .ok()?

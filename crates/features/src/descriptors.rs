@@ -5,7 +5,7 @@
 //! descriptors do not normalise scale or position away.
 
 use crate::contour::resample;
-use bodyshape_synth::Camera;
+use bodyshape_camera::Camera;
 
 /// Contour points resampled by [`contour_descriptor`].
 pub const CONTOUR_POINTS: usize = 64;
@@ -88,7 +88,7 @@ mod tests {
     use crate::contour::outer_contour;
 
     fn cam() -> Camera {
-        bodyshape_synth::Rig::default_rig().views[0].1.clone()
+        bodyshape_camera::Rig::default_rig().views[0].1.clone()
     }
 
     fn rect(i0: u32, i1: u32, j0: u32, j1: u32) -> Vec<u8> {

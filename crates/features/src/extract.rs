@@ -3,7 +3,7 @@
 use crate::contour::{MaskError, outer_contour};
 use crate::descriptors::{contour_descriptor, distance_descriptor};
 use crate::rectify::{Ground, canonical_camera, ground_point, rectify};
-use bodyshape_synth::Camera;
+use bodyshape_camera::Camera;
 
 /// The features of a set of views and where the body stands in each.
 #[derive(Clone, Debug)]

@@ -16,7 +16,5 @@
 pub mod contour;
 pub mod descriptors;
 pub mod extract;
-pub mod image_input;
 pub mod rectify;
-pub mod segment;
 pub mod shape_context;

@@ -10,7 +10,7 @@
 //! For the default rig this is nearly the identity.
 
 use crate::contour::MaskError;
-use bodyshape_synth::Camera;
+use bodyshape_camera::Camera;
 use nalgebra::{Matrix3, Vector3};
 
 /// Canonical camera: horizontal distance from the ground point (m), height (m).
@@ -101,7 +101,7 @@ pub fn rectify(contour: &[(f64, f64)], camera: &Camera, ground: &Ground) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bodyshape_synth::Rig;
+    use bodyshape_camera::Rig;
 
     /// The outline of a flat 0.5 m × 1.7 m board standing at `at`, facing +z, in `camera`.
     fn board(camera: &Camera, at: Vector3<f64>) -> Vec<(f64, f64)> {

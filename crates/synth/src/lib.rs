@@ -5,12 +5,12 @@
 //! [`raster::rasterise`] (mesh + camera → z-buffer) → [`render`] (mask, depth,
 //! normals, shading, photo, edges).
 
-pub mod camera;
-pub mod exif;
 pub mod noise;
 pub mod raster;
 
-pub use camera::{Camera, Rig};
+/// Cameras live in `bodyshape-camera`; re-exported here for the renderer's users.
+pub use bodyshape_camera as camera;
+pub use bodyshape_camera::{Camera, Rig};
 pub mod render;
 pub mod sample;
 pub mod scan;

@@ -107,7 +107,7 @@ impl MaskReading {
 }
 
 /// Fraction of `levels` in 32..224, neither clearly dark nor clearly light (the
-/// measure of [`crate::contour::body_mask`]'s photo check).
+/// measure of [`bodyshape_features::contour::body_mask`]'s photo check).
 fn grey_fraction<'a>(levels: impl Iterator<Item = &'a u8>) -> f64 {
     let (mut grey, mut all) = (0usize, 0usize);
     for &g in levels {
@@ -126,10 +126,10 @@ fn transparent_mask_grey(la: &image::GrayAlphaImage) -> (Vec<u8>, MaskReading) {
     let composite: Vec<u8> = la.pixels().map(|p| ((p.0[0] as u32 * p.0[1] as u32 + 127) / 255) as u8).collect();
     let alpha: Vec<u8> = la.pixels().map(|p| p.0[1]).collect();
     let opaque_lum: Vec<u8> = la.pixels().filter(|p| p.0[1] > 127).map(|p| p.0[0]).collect();
-    let colours_are_a_mask =
-        grey_fraction(opaque_lum.iter()) <= crate::contour::GREY_FRACTION_MAX && composite.iter().any(|&g| g > 127);
-    let alpha_is_a_mask = grey_fraction(alpha.iter()) <= crate::contour::GREY_FRACTION_MAX
-        && (opaque_lum.len() as f64) < crate::contour::BODY_FRACTION_MAX * alpha.len() as f64;
+    let colours_are_a_mask = grey_fraction(opaque_lum.iter()) <= bodyshape_features::contour::GREY_FRACTION_MAX
+        && composite.iter().any(|&g| g > 127);
+    let alpha_is_a_mask = grey_fraction(alpha.iter()) <= bodyshape_features::contour::GREY_FRACTION_MAX
+        && (opaque_lum.len() as f64) < bodyshape_features::contour::BODY_FRACTION_MAX * alpha.len() as f64;
     if colours_are_a_mask || !alpha_is_a_mask {
         (composite, MaskReading::Alpha)
     } else {
@@ -160,11 +160,11 @@ pub fn mask_grey(img: &image::DynamicImage) -> (Vec<u8>, MaskReading) {
 }
 
 /// The user's mask in `bytes` (> 127 is body, read by [`mask_grey`]) after the mask
-/// checks of [`crate::contour::body_mask`].
+/// checks of [`bodyshape_features::contour::body_mask`].
 pub fn mask_from_bytes(bytes: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
     let img = decode_checked(bytes, width, height).map_err(|e| e.to_string())?;
     let (grey, _) = mask_grey(&img);
-    crate::contour::body_mask(&grey, width, height).map_err(|e| e.to_string())
+    bodyshape_features::contour::body_mask(&grey, width, height).map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -289,7 +289,7 @@ mod tests {
         });
         let (grey, reading) = mask_grey(&image::DynamicImage::ImageRgba8(photo));
         assert_eq!(reading, MaskReading::Alpha);
-        assert!(grey_fraction(grey.iter()) > crate::contour::GREY_FRACTION_MAX);
+        assert!(grey_fraction(grey.iter()) > bodyshape_features::contour::GREY_FRACTION_MAX);
         let empty = image::GrayImage::new(4, 4);
         assert_eq!(mask_grey(&image::DynamicImage::ImageLuma8(empty)).1, MaskReading::Luminance);
     }

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 #[test]
 fn stream_is_deterministic_and_renders_every_view() {
     let body = bodyshape_body::BodyModel::load(&bodyshape_body::source_tree_model_path()).expect("body");
-    let scape_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/scape.bsm.gz");
+    let scape_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scape.bsm.gz");
     let model = bodyshape_scape::ScapeModel::load(&scape_path, body).expect("scape");
     let config = SamplerConfig::default();
     let layers = [Layer::Mask, Layer::Edges];
