@@ -1,8 +1,9 @@
 //! Subcommands and their arguments.
 
-use anyhow::{Context, Result, bail};
+use crate::files::{mesh_format_checked, read_mesh, write_mesh};
+use anyhow::{Context, Result};
 use bodyshape_body::{BodyModel, Phenotype, Pose, Skinning};
-use bodyshape_geometry::{atomic::write_atomic, obj};
+use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, Measurements, measure_body};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -199,35 +200,6 @@ fn make_body(model: &BodyModel, phenotype: &str, pose: &str, skinning: &str) -> 
     Ok(model.placed(posed, posed_joints))
 }
 
-/// Mesh file formats the CLI writes.
-enum MeshFormat {
-    Obj,
-    Ply,
-}
-
-/// Checks that an output mesh path ends in a supported extension.
-pub fn mesh_format_checked(path: &Path) -> Result<()> {
-    mesh_format(path).map(|_| ())
-}
-
-/// The format of an output mesh path, from its extension.
-fn mesh_format(path: &Path) -> Result<MeshFormat> {
-    match path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase().as_str() {
-        "obj" => Ok(MeshFormat::Obj),
-        "ply" => Ok(MeshFormat::Ply),
-        _ => bail!("{}: output mesh must end in .obj or .ply", path.display()),
-    }
-}
-
-/// Writes a mesh as OBJ or PLY (by extension), atomically.
-pub fn write_mesh(path: &Path, mesh: &bodyshape_geometry::Mesh) -> Result<()> {
-    let bytes = match mesh_format(path)? {
-        MeshFormat::Obj => obj::to_string(mesh).into_bytes(),
-        MeshFormat::Ply => bodyshape_geometry::ply::to_bytes(mesh),
-    };
-    write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
-}
-
 fn cmd_body(
     model: &BodyModel,
     phenotype: &str,
@@ -237,7 +209,7 @@ fn cmd_body(
     joints_out: Option<&Path>,
 ) -> Result<()> {
     let body = make_body(model, phenotype, pose, skinning)?;
-    mesh_format(out)?;
+    mesh_format_checked(out)?;
     if let Some(path) = joints_out {
         let point = |p: nalgebra::Vector3<f64>| [p.x, p.y, p.z];
         let joints: serde_json::Map<String, serde_json::Value> = model
@@ -268,33 +240,6 @@ fn cmd_body(
         body.mesh.triangles.len()
     );
     Ok(())
-}
-
-/// Reads an OBJ mesh with errors that name the file.
-/// Largest mesh or scan file read (bytes); documented in the README's "Bad input".
-pub const MAX_MESH_FILE_BYTES: u64 = 1 << 30;
-/// Largest JSON file read (cameras, markers, example lists, results).
-pub const MAX_JSON_FILE_BYTES: u64 = 64 << 20;
-
-/// The bytes of `path`, refused (naming the file) when it is larger than `max`,
-/// before anything is read.
-pub fn read_bounded(path: &Path, max: u64) -> Result<Vec<u8>> {
-    let size = std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?.len();
-    if size > max {
-        bail!("{}: {size} bytes, over the limit of {max} for this kind of file", path.display());
-    }
-    std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))
-}
-
-/// The text of a JSON file at `path` (at most [`MAX_JSON_FILE_BYTES`]).
-pub fn read_json_text(path: &Path) -> Result<String> {
-    let bytes = read_bounded(path, MAX_JSON_FILE_BYTES)?;
-    String::from_utf8(bytes).map_err(|_| anyhow::anyhow!("{}: not UTF-8 text", path.display()))
-}
-
-pub fn read_mesh(path: &Path) -> Result<bodyshape_geometry::Mesh> {
-    let bytes = read_bounded(path, MAX_MESH_FILE_BYTES)?;
-    obj::parse_bytes(&bytes).with_context(|| format!("{} is not a usable triangle mesh", path.display()))
 }
 
 fn cmd_measure(model: &BodyModel, path: &Path, density: f64, json: bool) -> Result<()> {

@@ -1,6 +1,7 @@
 //! `bodyshape estimate`: the pictures and camera file read, one call of
 //! [`bodyshape_estimate::Estimator::estimate`], the folder written atomically.
 
+use crate::files::{check_out, write_folder};
 use anyhow::{Context, Result, bail};
 use bodyshape_estimate::fitting::MAX_BODY_SPAN_PX;
 use bodyshape_estimate::{
@@ -117,58 +118,6 @@ impl ModelFiles {
     }
 }
 
-/// The output folder: a previous estimate (holds `result.json`) is replaced; any
-/// other existing path needs `--overwrite`.
-fn check_out(out: &Path, overwrite: bool) -> Result<()> {
-    if out.exists() {
-        if !out.is_dir() {
-            bail!("--out {}: exists and is not a folder", out.display());
-        }
-        let previous = out.join("result.json").is_file();
-        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
-        if !previous && !empty && !overwrite {
-            bail!(
-                "--out {}: the folder exists and is not from a previous estimate; pass --overwrite to replace it",
-                out.display()
-            );
-        }
-    }
-    Ok(())
-}
-
-/// Writes `files` (name, bytes) as folder `out`: into a temporary sibling, then
-/// renamed into place, so `out` is either the old folder or the complete new one.
-fn write_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    let stem = out.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "estimate".into());
-    let tmp = parent.join(format!(".{stem}.tmp-{}", std::process::id()));
-    let old = parent.join(format!(".{stem}.old-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let _pending = bodyshape_geometry::atomic::pending_remove(&tmp);
-    std::fs::create_dir(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let result = (|| -> Result<()> {
-        for (name, bytes) in files {
-            std::fs::write(tmp.join(name), bytes).with_context(|| format!("writing {name}"))?;
-        }
-        let _restore = bodyshape_geometry::atomic::pending_restore(&old, out);
-        if out.exists() {
-            std::fs::rename(out, &old).with_context(|| format!("moving the old {} aside", out.display()))?;
-        }
-        std::fs::rename(&tmp, out).with_context(|| format!("renaming into {}", out.display()))?;
-        bodyshape_geometry::atomic::note_committed(out);
-        let _ = std::fs::remove_dir_all(&old);
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-        if old.exists() && !out.exists() {
-            let _ = std::fs::rename(&old, out);
-        }
-    }
-    result
-}
-
 /// The pictures to fit, as (view name, picture, background plate): --front, --side and
 /// each --view NAME=PATH with its --view-bg NAME=PLATE, checked.
 fn view_inputs(args: &EstimateArgs) -> Result<Vec<(String, PathBuf, Option<PathBuf>)>> {
@@ -227,7 +176,7 @@ pub fn camera_source(cameras: Option<&Path>, focal_px: Option<f64>) -> Result<Ca
     Ok(match (cameras, focal_px) {
         (Some(_), Some(_)) => bail!("give --cameras or --focal-px, not both"),
         (Some(p), None) => {
-            let text = crate::cli::read_json_text(p)?;
+            let text = crate::files::read_json_text(p)?;
             let rig = bodyshape_synth::Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?;
             CameraSource::Calibrated { rig, name: p.display().to_string() }
         }

@@ -473,7 +473,7 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         bodyshape_estimate::models::load_body_model(body_model)?,
     )?;
     if let Some(path) = &args.cameras {
-        let text = crate::cli::read_json_text(path)?;
+        let text = crate::files::read_json_text(path)?;
         let rig = Rig::from_json_str(&text).with_context(|| format!("{}", path.display()))?;
         let (rig, mirrored) = bodyshape_estimate::eval::eval_rig(rig, &path.display().to_string(), &set.entries)?;
         if mirrored {

@@ -4,6 +4,7 @@
 mod bench;
 mod cli;
 mod estimate_cmd;
+mod files;
 mod learn_cmd;
 mod model_cmd;
 mod register_cmd;

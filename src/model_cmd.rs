@@ -1,6 +1,6 @@
 //! `bodyshape model build | eval | sample`: the SCAPE model's command line.
 
-use crate::cli::{read_mesh, write_mesh};
+use crate::files::{read_mesh, write_mesh};
 use anyhow::{Context, Result, bail};
 use bodyshape_body::{BodyModel, Pose};
 use bodyshape_estimate::models::{load_body_model as load_model, load_scape};
@@ -131,7 +131,7 @@ pub fn run(command: ModelCommand, body_model: Option<&Path>) -> Result<()> {
                     .with_context(|| format!("--gender: '{gender}' is not male, female or a number in [0, 1]"))?,
             };
             let model = load_scape(model.as_deref(), body)?;
-            crate::cli::mesh_format_checked(&out)?;
+            crate::files::mesh_format_checked(&out)?;
             let (b, achieved) = sample(&model, height, mass, g, &pose)?;
             write_mesh(&out, &b.mesh)?;
             eprintln!(
@@ -263,7 +263,7 @@ fn build(
 /// parallel, with a progress bar).
 fn read_scans(dir: &Path, list_name: &str, body: &BodyModel) -> Result<(Vec<Example>, Vec<Example>, Vec<f64>)> {
     let list = dir.join(list_name);
-    let text = crate::cli::read_json_text(&list)?;
+    let text = crate::files::read_json_text(&list)?;
     let json: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", list.display()))?;
     let load = |name: &str| -> Result<Example> {

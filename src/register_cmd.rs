@@ -79,7 +79,7 @@ pub fn scan_shape_source(name: &str) -> Result<ShapeSource> {
 
 /// Reads a scan file by its extension (.ply or .obj).
 pub fn read_scan(path: &Path) -> Result<Scan> {
-    let bytes = crate::cli::read_bounded(path, crate::cli::MAX_MESH_FILE_BYTES)?;
+    let bytes = crate::files::read_bounded(path, crate::files::MAX_MESH_FILE_BYTES)?;
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let cloud = match ext.as_deref() {
         Some("ply") => bodyshape_geometry::ply::parse_bytes(&bytes).map_err(anyhow::Error::from),
@@ -92,7 +92,7 @@ pub fn read_scan(path: &Path) -> Result<Scan> {
 
 /// Reads a marker file against the body model's landmarks.
 pub fn read_markers(path: &Path, body: &BodyModel) -> Result<Vec<Marker>> {
-    let text = crate::cli::read_json_text(path)?;
+    let text = crate::files::read_json_text(path)?;
     markers::parse(&text, body).with_context(|| format!("markers {}", path.display()))
 }
 
@@ -121,10 +121,10 @@ pub fn register_logged(
 pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
     let options = registration_options(&args.start)?;
     let body = bodyshape_estimate::models::load_body_model(body_model)?;
-    crate::cli::mesh_format_checked(&args.out)?;
+    crate::files::mesh_format_checked(&args.out)?;
     let truth = match &args.truth {
         Some(p) => {
-            let m = crate::cli::read_mesh(p)?;
+            let m = crate::files::read_mesh(p)?;
             if m.vertices.len() != body.vertex_count() {
                 bail!(
                     "--truth {}: {} vertices; the template has {}",
@@ -152,7 +152,7 @@ pub fn run(args: RegisterArgs, body_model: Option<&Path>) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let mut mesh = body.template.clone();
     mesh.set_vertices_f64(&reg.vertices);
-    crate::cli::write_mesh(&args.out, &mesh)?;
+    crate::files::write_mesh(&args.out, &mesh)?;
     let mut summary = serde_json::json!({
         "out": args.out,
         "points": scan.points.len(),
@@ -235,7 +235,7 @@ pub fn write_synthetic_scan(dir: &Path, s: &SyntheticScan) -> Result<()> {
         .with_context(|| format!("writing {}/scan.ply", dir.display()))?;
     write_atomic(&dir.join("markers.json"), serde_json::to_string_pretty(&markers::to_json(&s.markers))?.as_bytes())
         .with_context(|| format!("writing {}/markers.json", dir.display()))?;
-    crate::cli::write_mesh(&dir.join("mesh.obj"), &s.truth)
+    crate::files::write_mesh(&dir.join("mesh.obj"), &s.truth)
 }
 
 pub fn run_eval(args: RegisterEvalArgs, body_model: Option<&Path>) -> Result<()> {

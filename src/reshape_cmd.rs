@@ -90,7 +90,7 @@ pub struct ReshapeArgs {
 
 /// PNG bytes of an RGB image.
 fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
-    bodyshape_estimate::output::png(data, w, h, image::ExtendedColorType::Rgb8)
+    bodyshape_estimate::pictures::png(data, w, h, image::ExtendedColorType::Rgb8)
 }
 
 /// Two RGB images of one size side by side.
@@ -533,7 +533,7 @@ pub fn run_eval(args: ReshapeEvalArgs, body_model: Option<&Path>) -> Result<()> 
         None => Rig::default_rig(),
         Some(p) => {
             let rig =
-                Rig::from_json_str(&crate::cli::read_json_text(p)?).with_context(|| format!("{}", p.display()))?;
+                Rig::from_json_str(&crate::files::read_json_text(p)?).with_context(|| format!("{}", p.display()))?;
             if !rig.views.iter().any(|v| v.0 == "front") {
                 bail!("{}: no view named 'front', which reshape-eval photographs the bodies with", p.display());
             }

@@ -1,6 +1,6 @@
 //! `bodyshape synth`: rendered datasets on disk, one folder per sample.
 
-use crate::cli::write_mesh;
+use crate::files::write_mesh;
 use anyhow::{Context, Result, bail};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, measure_body};
@@ -168,7 +168,7 @@ pub fn run(args: SynthArgs, body_model: Option<&Path>) -> Result<()> {
         .context("--render")?;
     let mut rig = match &args.cameras {
         Some(p) => {
-            let text = crate::cli::read_json_text(p)?;
+            let text = crate::files::read_json_text(p)?;
             Rig::from_json_str(&text).with_context(|| format!("{}", p.display()))?
         }
         None => Rig::default_rig(),

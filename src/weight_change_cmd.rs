@@ -44,7 +44,7 @@ fn read_estimate(dir: &Path) -> Result<EstimateSummary> {
     if !path.is_file() {
         bail!("cannot read {name} (is {} a folder written by `bodyshape estimate`?)", dir.display());
     }
-    let text = crate::cli::read_json_text(&path)?;
+    let text = crate::files::read_json_text(&path)?;
     bodyshape_measure::result::parse_result(&text).with_context(|| format!("{name}"))
 }
 
@@ -104,7 +104,7 @@ pub fn run(args: WeightChangeArgs) -> Result<()> {
             bail!("--render {}: must end in .png", path.display());
         }
         let (b, a) = (args.before.join("mesh_standard.obj"), args.after.join("mesh_standard.obj"));
-        let (mb, ma) = (crate::cli::read_mesh(&b)?, crate::cli::read_mesh(&a)?);
+        let (mb, ma) = (crate::files::read_mesh(&b)?, crate::files::read_mesh(&a)?);
         if mb.triangles != ma.triangles {
             bail!("{} and {} are not in the same topology: no displacement to show", b.display(), a.display());
         }

@@ -115,7 +115,7 @@ pub fn pictures_rig(
 /// view of the same name looks, tilted down by `tilt` (rad; 0: level), placed by
 /// [`camera_placed_by_mask`] from each picture's silhouette. `searched`: the tilt is
 /// to be searched (`--camera-tilt auto`), and a picture that cannot be placed at
-/// `tilt` is placed at the first step of [`crate::tilt::TILT_STEP`] further down
+/// `tilt` is placed at the first step of [`TILT_STEP`] further down
 /// that it can be.
 fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, inputs: &[ViewInput]) -> Result<Rig> {
     let mut views = Vec::new();
@@ -136,7 +136,7 @@ fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, inputs
             // A steep picture (a phone held high and near, tilted 20° or more) cannot
             // be placed level: the feet lie too high for a camera above the floor.
             // The search places every candidate again; it needs a start.
-            let (step, max) = (crate::tilt::TILT_STEP, crate::tilt::TILT_MAX);
+            let (step, max) = (TILT_STEP, TILT_MAX);
             let mut next = tilt;
             while placed.is_err() && next + step <= max + 1e-9 {
                 next += step;
@@ -148,6 +148,11 @@ fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, inputs
     }
     Ok(Rig { views })
 }
+
+/// The tilt search's first step and its bound (rad): estimated cameras look at most
+/// this far down or up ([`crate::tilt::searched_tilts`]).
+pub const TILT_STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
+pub const TILT_MAX: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
 /// How much nearer the camera the lowest point of a standing person's silhouette (the
 /// toes seen from the front, the nearer foot from the side) is than the crown (m).
@@ -226,8 +231,6 @@ pub fn camera_placed_by_mask(level: &Camera, mask: &[u8], height_m: f64, tilt: f
     placed.validate().map_err(|e| format!("estimated camera: {e}"))?;
     Ok(placed)
 }
-
-/// [`searched_tilt`]'s first step, its bound and the resolution its fits run at
 
 /// How far (m) [`cameras_placed_by_body`] must move a camera before the body is
 /// fitted again, and at most how many times.

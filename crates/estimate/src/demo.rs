@@ -4,8 +4,8 @@
 //! the truth to compare it with.
 
 use crate::cameras::{CameraSource, ViewInput};
-use crate::output::png;
 use crate::pictures::Picture;
+use crate::pictures::png;
 use anyhow::Result;
 use bodyshape_geometry::Mesh;
 use bodyshape_measure::{DEFAULT_DENSITY_KG_PER_L, Measurements, measure_body};

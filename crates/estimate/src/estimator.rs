@@ -255,7 +255,7 @@ impl Estimator {
         rig: &Rig,
         options: &EstimateOptions,
         warnings: &mut Vec<Warning>,
-    ) -> Result<(Vec<View>, Vec<(String, String)>)> {
+    ) -> Result<(Vec<View>, SegmentedViews)> {
         let cameras_name = options.cameras.name();
         let mut views = Vec::new();
         let mut segmented = Vec::new();
@@ -307,6 +307,9 @@ impl Estimator {
         Ok((views, segmented))
     }
 }
+
+/// (view, picture name) of each photo segmented automatically (no plate).
+type SegmentedViews = Vec<(String, String)>;
 
 /// What one estimate's fits share.
 struct FitRun<'a> {
@@ -360,7 +363,7 @@ struct Answer {
     views: Vec<View>,
     rig: Rig,
     estimated: bool,
-    segmented: Vec<(String, String)>,
+    segmented: SegmentedViews,
     warnings: Vec<Warning>,
 }
 

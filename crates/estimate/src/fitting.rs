@@ -1,11 +1,11 @@
 //! A body fitted to calibrated views: the regressor's starts, then the refinement,
 //! at a working resolution that keeps the body within a pixel span.
 
-use crate::regressors::{RegressorSet, Setting, best_regressor};
+use crate::regressors::{RegressorSet, pick_regressor};
 use crate::starts::regression_starts;
 use crate::views::readable_views;
 use crate::warning::Warning;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use bodyshape_body::Pose;
 use bodyshape_fit::{Images, RefineOptions, View, refine_best};
 use bodyshape_scape::ScapeModel;
@@ -46,41 +46,6 @@ pub struct Fitted {
     /// without refinement): what fits of the same pictures through other cameras are
     /// compared by.
     pub energy: f64,
-}
-
-/// The best regressor of `set` for these views (and a known height, if given; else
-/// the same views without it), and its setting.
-pub(crate) fn pick_regressor<'a>(
-    set: &'a RegressorSet,
-    views: &[View],
-    height_m: Option<f64>,
-) -> Result<(&'a bodyshape_learn::Regressor, Setting)> {
-    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
-    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
-    let pick = |s: &Setting| best_regressor(&set.entries, s);
-    let without_height = Setting { known_height: false, ..wanted.clone() };
-    let reg = pick(&wanted).or_else(|| pick(&without_height)).with_context(|| {
-        let mut trained: Vec<String> = Vec::new();
-        for (s, _) in &set.entries {
-            let views = s.views.join("+");
-            if !trained.contains(&views) {
-                trained.push(views);
-            }
-        }
-        let hint = if names.iter().any(|n| n == "front") {
-            ""
-        } else {
-            "; a front view is needed (estimate --front; reshape --view front)"
-        };
-        format!(
-            "the regressor file has no regressor for the {} view{} (it reads {}){hint}",
-            names.join("+"),
-            if names.len() > 1 { "s" } else { "" },
-            trained.join(", ")
-        )
-    })?;
-    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
-    Ok((reg, setting))
 }
 
 /// Fitted silhouette IoU under which `estimate` refuses to write a result: the fit has

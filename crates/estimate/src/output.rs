@@ -3,16 +3,10 @@
 //! to write atomically or serve.
 
 use crate::estimator::Estimate;
+use crate::pictures::png;
 use crate::report::{ReportView, renders, report_html};
 use anyhow::Result;
 use serde_json::json;
-
-/// PNG bytes of a `w × h` image of `color` pixels.
-pub fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut bytes), data, w, h, color)?;
-    Ok(bytes)
-}
 
 /// The input mask `[H·W]` in grey with the fitted silhouette's `fitted [H·W]`
 /// outline in red (RGB `[H·W·3]`).

@@ -82,6 +82,13 @@ impl Picture {
     }
 }
 
+/// PNG bytes of a `w × h` image of `color` pixels.
+pub fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut bytes), data, w, h, color)?;
+    Ok(bytes)
+}
+
 /// Where [`read_mask_or_segment`]'s mask came from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum MaskSource {

@@ -86,7 +86,7 @@ impl Setting {
     }
 
     /// Features this setting reads.
-    pub fn len(&self) -> usize {
+    pub fn feature_count(&self) -> usize {
         self.views.len() * self.blocks.iter().map(|&b| FEATURE_BLOCKS[b].1).sum::<usize>()
             + usize::from(self.known_height)
     }
@@ -95,7 +95,7 @@ impl Setting {
     /// (if needed) its height.
     pub fn features(&self, all_views: &[f32], rig: &Rig, height_m: f64) -> Vec<f32> {
         let per_view: usize = FEATURE_BLOCKS.iter().map(|b| b.1).sum();
-        let mut f = Vec::with_capacity(self.len());
+        let mut f = Vec::with_capacity(self.feature_count());
         for name in &self.views {
             if let Some(k) = rig.views.iter().position(|v| &v.0 == name) {
                 let view = &all_views[k * per_view..((k + 1) * per_view).min(all_views.len())];
@@ -203,7 +203,7 @@ pub fn read_set(bytes: &[u8]) -> Result<RegressorSet> {
             bail!("regressor file: a regressor block is shorter than its length");
         }
         let reg = Regressor::from_bytes(&bytes[..len])?;
-        let expected = setting.len();
+        let expected = setting.feature_count();
         if reg.inputs() != expected {
             bail!(
                 "regressor file: a {} regressor reads {} features, its setting {} needs {expected}",
@@ -270,6 +270,41 @@ pub fn standard_height(model: &ScapeModel, params: &SampleParams) -> f64 {
     hi - lo
 }
 
+/// The best regressor of `set` for these views (and a known height, if given; else
+/// the same views without it), and its setting.
+pub fn pick_regressor<'a>(
+    set: &'a RegressorSet,
+    views: &[bodyshape_fit::View],
+    height_m: Option<f64>,
+) -> Result<(&'a bodyshape_learn::Regressor, Setting)> {
+    let names: Vec<String> = views.iter().map(|v| v.name.clone()).collect();
+    let wanted = Setting { views: names.clone(), blocks: vec![0, 1], known_height: height_m.is_some() };
+    let pick = |s: &Setting| best_regressor(&set.entries, s);
+    let without_height = Setting { known_height: false, ..wanted.clone() };
+    let reg = pick(&wanted).or_else(|| pick(&without_height)).with_context(|| {
+        let mut trained: Vec<String> = Vec::new();
+        for (s, _) in &set.entries {
+            let views = s.views.join("+");
+            if !trained.contains(&views) {
+                trained.push(views);
+            }
+        }
+        let hint = if names.iter().any(|n| n == "front") {
+            ""
+        } else {
+            "; a front view is needed (estimate --front; reshape --view front)"
+        };
+        format!(
+            "the regressor file has no regressor for the {} view{} (it reads {}){hint}",
+            names.join("+"),
+            if names.len() > 1 { "s" } else { "" },
+            trained.join(", ")
+        )
+    })?;
+    let setting = set.entries.iter().find(|(_, r)| std::ptr::eq(r, reg)).map(|(s, _)| s.clone()).unwrap_or(wanted);
+    Ok((reg, setting))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -287,7 +322,7 @@ mod tests {
                 })
                 .collect();
             let f = s.features(&all, &rig, 1.75);
-            assert_eq!(f.len(), s.len(), "{label}");
+            assert_eq!(f.len(), s.feature_count(), "{label}");
             assert_eq!(f.last() == Some(&1.75), s.known_height, "{label}");
             let side_contour = f.contains(&10.0);
             assert_eq!(side_contour, s.views.contains(&"side".to_string()) && s.blocks.contains(&0), "{label}");

@@ -75,7 +75,7 @@ pub fn renders(mesh: &Mesh) -> Result<Vec<(String, Vec<u8>)>> {
         let shading = images.shading.unwrap_or_default();
         let grey: Vec<u8> =
             images.mask.iter().zip(&shading).map(|(&m, &s)| if m > 127 { s.max(20) } else { 255 }).collect();
-        let png = crate::output::png(&grey, camera.width, camera.height, image::ExtendedColorType::L8)?;
+        let png = crate::pictures::png(&grey, camera.width, camera.height, image::ExtendedColorType::L8)?;
         out.push((label.to_string(), png));
     }
     Ok(out)
@@ -122,7 +122,7 @@ pub fn displacement_render(before: &Mesh, after: &Mesh, scale_m: f64) -> Result<
             }
         }
     }
-    let png = crate::output::png(&rgb, 2 * w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
+    let png = crate::pictures::png(&rgb, 2 * w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
     Ok((png, largest))
 }
 

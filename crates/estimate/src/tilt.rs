@@ -1,7 +1,7 @@
 //! The tilt of uncalibrated cameras (`--camera-tilt auto`): rough fits at tilts
 //! searched one for every view, then each view's own, the lowest energy kept.
 
-use crate::cameras::{camera_placed_by_mask, cameras_placed_by_body, standing_height_m};
+use crate::cameras::{TILT_MAX, TILT_STEP, camera_placed_by_mask, cameras_placed_by_body, standing_height_m};
 use crate::fitting::fit_views;
 use crate::regressors::RegressorSet;
 use crate::views::SIDE_RECHECK_IOU;
@@ -9,9 +9,7 @@ use crate::warning::Warning;
 use bodyshape_fit::{RefineOptions, View};
 use bodyshape_scape::ScapeModel;
 
-/// ([`fit_views`]'s `max_body_px`).
-pub const TILT_STEP: f64 = 5.0 * std::f64::consts::PI / 180.0;
-pub const TILT_MAX: f64 = 30.0 * std::f64::consts::PI / 180.0;
+/// The resolution the search's fits run at ([`fit_views`]'s `max_body_px`).
 const TILT_SEARCH_BODY_PX: u32 = 400;
 /// How many steps past the best tilt, away from level, [`searched_tilt`] tries
 /// before it keeps it. A rough fit can fail at one tilt (an arm held forward, seen

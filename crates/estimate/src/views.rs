@@ -1,8 +1,7 @@
 //! Which views the regressors read, and as which trained view: the direction each
 //! camera sees the body from, and which side of the body a side picture shows.
 
-use crate::fitting::pick_regressor;
-use crate::regressors::RegressorSet;
+use crate::regressors::{RegressorSet, pick_regressor};
 use crate::starts::{regression_starts, trained_direction};
 use crate::warning::Warning;
 use anyhow::{Context, Result, bail};
@@ -51,10 +50,6 @@ fn angle_from_trained(view: &View, name: &str) -> f64 {
     };
     d.dot(&t).max(d.dot(&Vector3::new(-t.x, t.y, t.z))).clamp(-1.0, 1.0).acos().to_degrees()
 }
-
-/// Fitted silhouette IoU under which `estimate` refuses to write a result: the fit has
-/// failed. Held-out fits score 0.95 and more on noisy masks (0.92 on photos); bodies in
-/// poses far from a measurement pose (`synth --wide-poses`: kneeling, lunging) score
 
 /// The views the regressors read, each named as the trained view it stands for
 /// ([`TRAINED_VIEWS`], in that order): for each trained view the view of `views` whose

@@ -2,9 +2,8 @@
 //! regressor's starts (or the truth, or 2σ off it), its errors and IoUs against the
 //! input masks and the true silhouettes.
 
-use super::HeldOut;
 use super::errors::{COLUMNS, case_errors, joint_errors_deg, stats, two_sigma_off};
-use crate::MaskOffset;
+use super::held_out::{HeldOut, RefineEval};
 use crate::dataset::{Pictures, sample_masks, sample_photos};
 use crate::regressors::Setting;
 use crate::starts::{mirrored_start, refinement_starts, targets};
@@ -15,53 +14,7 @@ use bodyshape_learn::Regressor;
 use bodyshape_synth::sample::{self, SampleParams};
 use nalgebra::Vector3;
 use rayon::prelude::*;
-use std::path::{Path, PathBuf};
-
-/// How the refined rows are made (`eval --refine` and its validation knobs).
-#[derive(Clone, Debug, PartialEq)]
-pub struct RefineEval {
-    /// Also start from a β 2σ (Mahalanobis) off the truth; report how often that ends
-    /// within 5 mm.
-    pub perturbed: bool,
-    /// Start from the truth (a MakeHuman body: the shape space's closest body).
-    pub from_truth: bool,
-    /// Photos fitted by their edges and shading too.
-    pub photo_terms: bool,
-    /// β's PCA prior weight and the wrists' and elbows' joint-prior σ (°); None:
-    /// the refinement's defaults.
-    pub prior_weight: Option<f64>,
-    pub wrist_sigma_deg: Option<f64>,
-    pub elbow_sigma_deg: Option<f64>,
-    /// Levels of the image pyramid (1: full resolution only).
-    pub pyramid_levels: usize,
-    /// The last phase (outlines matched by the way they face), and the restart.
-    pub facing_phase: bool,
-    pub restart: bool,
-    pub mask_offset: MaskOffset,
-    /// Write views under IoU 0.98 against the true silhouette here.
-    pub dump_views: Option<PathBuf>,
-    /// Only these samples.
-    pub cases: Option<Vec<u64>>,
-}
-
-impl Default for RefineEval {
-    fn default() -> Self {
-        Self {
-            perturbed: false,
-            from_truth: false,
-            photo_terms: true,
-            prior_weight: None,
-            wrist_sigma_deg: None,
-            elbow_sigma_deg: None,
-            pyramid_levels: 1,
-            facing_phase: true,
-            restart: true,
-            mask_offset: MaskOffset::Auto,
-            dump_views: None,
-            cases: None,
-        }
-    }
-}
+use std::path::Path;
 
 /// One held-out case as `eval --refine` refined it.
 struct RefinedCase {
@@ -170,7 +123,7 @@ impl HeldOut<'_> {
             sample_photos(model, params, o.seed, random_lighting, jpeg_quality)
                 .context("photo segmentation")?
                 .into_iter()
-                .map(|(mask, gray)| (mask, (!!r.photo_terms).then_some(gray)))
+                .map(|(mask, gray)| (mask, r.photo_terms.then_some(gray)))
                 .collect()
         } else {
             sample_masks(model, params, o.seed, self.noise().as_ref()).into_iter().map(|m| (m, None)).collect()
@@ -257,7 +210,7 @@ impl HeldOut<'_> {
 
     /// The refined row of `setting`: its best regressor `reg`'s answers refined;
     /// `before` the regressor's own per-case errors.
-    pub(super) fn refined_row(
+    pub(crate) fn refined_row(
         &self,
         setting: &Setting,
         reg: &Regressor,
@@ -437,6 +390,6 @@ fn write_view_overlay(path: &Path, view: &View, truth: &[u8], fitted: &[u8]) -> 
             (false, false) => [0, 0, 0],
         })
         .collect();
-    let bytes = crate::output::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
+    let bytes = crate::pictures::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
     write_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
 }
