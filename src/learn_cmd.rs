@@ -187,11 +187,11 @@ pub struct EvalArgs {
     #[arg(long, requires = "refine", value_parser = parse_positive_weight)]
     pub prior_weight: Option<f64>,
     /// With --refine: σ of the wrists' joint prior (°; `fit::RefineOptions::wrist_sigma`,
-    /// default 10°, `fit::refine::WRIST_SIGMA_DEG`), to validate it, e.g. with --wrist-turn.
+    /// default 10°, `fit::options::WRIST_SIGMA_DEG`), to validate it, e.g. with --wrist-turn.
     #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
     pub wrist_sigma_deg: Option<f64>,
     /// With --refine: σ of the elbows' joint prior (°; `fit::RefineOptions::elbow_sigma`,
-    /// default 3°, `fit::refine::ELBOW_SIGMA_DEG`), to validate it.
+    /// default 3°, `fit::options::ELBOW_SIGMA_DEG`), to validate it.
     #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
     pub elbow_sigma_deg: Option<f64>,
     /// With --refine: levels of the image pyramid (1: full resolution only).

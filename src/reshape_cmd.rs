@@ -508,9 +508,9 @@ pub fn evaluate_photo(
         out.push(CaseResult {
             index,
             change: label.to_string(),
-            iou: bodyshape_fit::refine::iou(&r.mask, &direct),
-            iou_unwarped: bodyshape_fit::refine::iou(&mask, &direct),
-            iou_person: bodyshape_fit::refine::iou(&r.field.apply_mask(&images.mask)?, &direct),
+            iou: bodyshape_fit::iou(&r.mask, &direct),
+            iou_unwarped: bodyshape_fit::iou(&mask, &direct),
+            iou_person: bodyshape_fit::iou(&r.field.apply_mask(&images.mask)?, &direct),
             mass_before_error_kg: r.edit.before.mass_kg - edit_true.before.mass_kg,
             camera_error_m: (fit_camera.position - camera.position).norm(),
             mask_offset_px: fitted.outline_offset_px.map(|o| o.0),

@@ -373,8 +373,7 @@ fn a_fit_that_leaves_part_of_the_masks_off_is_restarted_and_the_lower_energy_kep
     let bagged = bodyshape_fit::Images::new(bagged).expect("masks");
     let first = refine(model, &bagged, &beta, &pose, &once).expect("refines");
     assert!(first.outline_points_off >= RefineOptions::default().restart_points_off, "{}", first.outline_points_off);
-    let reflected =
-        bodyshape_fit::refine::reflected_start(&beta, &first.beta, RefineOptions::default().restart_reflection);
+    let reflected = bodyshape_fit::reflected_start(&beta, &first.beta, RefineOptions::default().restart_reflection);
     let second = refine(model, &bagged, &reflected, &pose, &once).expect("refines");
     let fit = refine(model, &bagged, &beta, &pose, &RefineOptions::default()).expect("refines");
     let (e1, e2) = (first.terms.start_free(), second.terms.start_free());
@@ -477,7 +476,7 @@ fn a_perturbed_truth_is_recovered_from_photos() {
 #[test]
 fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
     use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
-    use bodyshape_fit::refine::{LIMBS, limb_set_back};
+    use bodyshape_fit::proposals::{LIMBS, limb_set_back};
     let model = common::scape();
     let (params, _, body, mut theta, world) = setup(1);
     let o = body.components() + PLACEMENT;
@@ -639,7 +638,7 @@ fn rebuild_gap(body: &LinearBody, theta: &[f64]) -> f64 {
 #[test]
 fn a_wrist_turned_within_its_rebuild_threshold_moves_the_body_as_a_rebuild_would() {
     use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
-    use bodyshape_fit::refine::relinearise_threshold;
+    use bodyshape_fit::options::relinearise_threshold;
     let (_, _, body, theta, _) = setup(0);
     let options = RefineOptions::default();
     let o = body.components() + PLACEMENT;

@@ -117,7 +117,7 @@ pub fn pictures_rig(
 /// to be searched (`--camera-tilt auto`), and a picture that cannot be placed at
 /// `tilt` is placed at the first step of [`TILT_STEP`] further down
 /// that it can be.
-fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, inputs: &[ViewInput]) -> Result<Rig> {
+pub fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, inputs: &[ViewInput]) -> Result<Rig> {
     let mut views = Vec::new();
     for input in inputs {
         let (name, picture) = (input.view.as_str(), &input.picture);
@@ -156,7 +156,7 @@ pub const TILT_MAX: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
 /// How much nearer the camera the lowest point of a standing person's silhouette (the
 /// toes seen from the front, the nearer foot from the side) is than the crown (m).
-const NEARER_FOOT_M: f64 = 0.1;
+pub const NEARER_FOOT_M: f64 = 0.1;
 
 /// A level camera for an uncalibrated picture `width` × `height` px: focal length
 /// `focal_px`, principal point at the image centre, looking as the default rig's
@@ -189,7 +189,7 @@ fn body_rows(mask: &[u8], width: u32) -> Option<(usize, usize)> {
 /// which is linear in p and so in (a, b): `g(p) − a g(R b̂) − b g(R ŷ) = 0` for
 /// each point, b̂ the backward horizontal direction — two equations. `None` where
 /// they are singular or a point ends up behind the camera.
-fn placed_on_rows(
+pub fn placed_on_rows(
     camera: &Camera,
     (top, v_t): (&Vector3<f64>, f64),
     (bottom, v_b): (&Vector3<f64>, f64),

@@ -23,14 +23,14 @@ pub struct Example {
     /// Features of every view of the rig, view by view.
     pub features: Vec<f32>,
     /// The first view's ground point, horizontal (m, y = 0): the root translation is
-    /// regressed relative to it ([`targets`]).
+    /// regressed relative to it ([`crate::starts::targets`]).
     pub ground: Vector3<f64>,
     /// Seconds spent extracting the features.
     pub feature_seconds: f64,
     /// True when the rig sees the mirror image of the training rig ([`seen_mirrored`]):
     /// the features (and `ground`) are then of the mirrored views — cameras
     /// [`bodyshape_synth::Camera::mirrored`], masks flipped — as `estimate` reads them,
-    /// and a regression from them is mirrored back ([`mirrored_targets`]).
+    /// and a regression from them is mirrored back ([`crate::starts::mirrored_targets`]).
     pub mirrored: bool,
 }
 

@@ -42,7 +42,7 @@ pub struct Fitted {
     /// What the user should know about the start (cameras far from the training rig).
     pub warnings: Vec<Warning>,
     /// The refinement's energy at the answer, less the terms centred on its start
-    /// ([`bodyshape_fit::refine::Terms::start_free`]; at the working resolution; NaN
+    /// ([`bodyshape_fit::Terms::start_free`]; at the working resolution; NaN
     /// without refinement): what fits of the same pictures through other cameras are
     /// compared by.
     pub energy: f64,
@@ -197,8 +197,8 @@ pub fn fit_views(
         .map(|v| {
             let (w, h) = (v.camera.width, v.camera.height);
             let seen = bodyshape_synth::raster::rasterise_mask(&fitted.mesh, &v.camera);
-            let seen = bodyshape_fit::refine::outline_moved(seen, w, h, kept_px);
-            (v.name.clone(), bodyshape_fit::refine::iou(&seen, &v.mask))
+            let seen = bodyshape_fit::outline_moved(seen, w, h, kept_px);
+            (v.name.clone(), bodyshape_fit::iou(&seen, &v.mask))
         })
         .collect();
     Ok(Fitted { iou, outline_offset_px, working_scale, ..fitted })
@@ -231,7 +231,7 @@ fn fit_views_as_given(
             .iter()
             .map(|v| {
                 let fitted = bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera);
-                (v.name.clone(), bodyshape_fit::refine::iou(&fitted, &v.mask))
+                (v.name.clone(), bodyshape_fit::iou(&fitted, &v.mask))
             })
             .collect();
         let refine_s = t1.elapsed().as_secs_f64();

@@ -100,7 +100,7 @@ fn searched_angle(step: f64, max: f64, beyond: usize, mut score: impl FnMut(f64)
     (tried[best(&tried)].0, tried)
 }
 
-/// Searches the tilt of estimated cameras ([`TiltSearch::run`]) and tilts `views`'
+/// Searches the tilt of estimated cameras (a rough fit per tilt tried, one tilt for every view and then each view's own) and tilts `views`'
 /// cameras so; returns the warning that says what was found (none where no tilt
 /// could be fitted: the views are then left as they were).
 pub fn searched_tilts(

@@ -16,15 +16,15 @@ use nalgebra::Vector3;
 /// regressed as the side view gave 1.84 mm posed vertex error (2.32 left to the
 /// refinement), 5° round 2.49 (2.47), 10° round 2.26 mm (1.82), 20° round 2.74
 /// (1.80); 45° round, left to the refinement, 1.98 (docs/commands.md, "More views").
-const READABLE_VIEW_DEG: f64 = 5.0;
+pub const READABLE_VIEW_DEG: f64 = 5.0;
 
 /// Beyond [`READABLE_VIEW_DEG`], the angle within which a front view is still read
 /// rather than none (with the side view in the same range): the regressors then read
 /// views they were not trained on, and say so (more than 30° round is warned of).
-const LOOSE_READABLE_VIEW_DEG: f64 = 30.0;
+pub const LOOSE_READABLE_VIEW_DEG: f64 = 30.0;
 
 /// The regressors' names of the views they were trained on, in their settings' order.
-const TRAINED_VIEWS: [&str; 2] = ["front", "side"];
+pub const TRAINED_VIEWS: [&str; 2] = ["front", "side"];
 
 /// Horizontal unit direction (world) from the body toward the camera of `view`: from
 /// the ground point below its silhouette ([`bodyshape_features::rectify::ground_point`]),
@@ -124,7 +124,7 @@ fn start_iou(model: &ScapeModel, set: &RegressorSet, views: &[View], height_m: O
     let mesh = model.body(beta, pose).mesh;
     let sum: f64 = views
         .iter()
-        .map(|v| bodyshape_fit::refine::iou(&bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera), &v.mask))
+        .map(|v| bodyshape_fit::iou(&bodyshape_synth::raster::rasterise_mask(&mesh, &v.camera), &v.mask))
         .sum();
     Ok(sum / views.len().max(1) as f64)
 }

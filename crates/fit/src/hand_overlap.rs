@@ -16,7 +16,7 @@ use bodyshape_geometry::Mesh;
 use bodyshape_synth::raster::rasterise_mask;
 use nalgebra::Vector3;
 
-use crate::refine::View;
+use crate::view::View;
 
 /// Pixel rectangle `[i0, i1) × [j0, j1)` (columns, rows) of a view.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -9,11 +9,24 @@
 //! shading energy with the priors; Gauss–Newton / Levenberg–Marquardt alternating
 //! with correspondences, phases coarse to fine).
 
+mod correspondences;
+mod descent;
+pub mod energy;
 pub mod hand_overlap;
 pub mod image_terms;
+mod jacobians;
 pub mod linear_body;
+pub mod options;
 pub mod photo_terms;
+pub mod proposals;
 pub mod refine;
+pub mod schedule;
+#[cfg(test)]
+mod tests_refine;
+pub mod view;
 
+pub use energy::{Fit, Problem, Terms, iou, outline_moved, reflected_start};
 pub use linear_body::LinearBody;
-pub use refine::{Fit, FitError, Images, Problem, RefineOptions, Terms, View, refine, refine_best};
+pub use options::RefineOptions;
+pub use refine::{refine, refine_best};
+pub use view::{FitError, Images, View};

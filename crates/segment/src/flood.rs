@@ -86,7 +86,7 @@ impl Compression {
 /// (`LEAK_AREA_RATIO`), the first leaked in across a blurred outline (JPEG's chroma
 /// blur) and the second's person is taken. For plain or moderately cluttered backgrounds;
 /// a cluttered room with sharp-edged objects near the person needs a background
-/// plate ([`subtract_background`]). A JPEG ([`Compression::Lossy`]) is flooded
+/// plate ([`crate::subtract_background`]). A JPEG ([`Compression::Lossy`]) is flooded
 /// through at least one 3 × 3 median (see [`Compression`]).
 pub fn segment_person(
     photo: &[u8],

@@ -160,14 +160,13 @@ impl HeldOut<'_> {
         let truth_mesh = sample::body(model, params).mesh;
         let truth_masks: Vec<Vec<u8>> =
             images.views.iter().map(|v| bodyshape_synth::raster::rasterise_mask(&truth_mesh, &v.camera)).collect();
-        let truth_iou =
-            images.views.iter().zip(&truth_masks).map(|(v, t)| bodyshape_fit::refine::iou(t, &v.mask)).collect();
+        let truth_iou = images.views.iter().zip(&truth_masks).map(|(v, t)| bodyshape_fit::iou(t, &v.mask)).collect();
         // Against the true body's noise-free silhouettes.
         let clean_iou: Vec<f64> = images
             .views
             .iter()
             .zip(&truth_masks)
-            .map(|(v, t)| bodyshape_fit::refine::iou(&bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera), t))
+            .map(|(v, t)| bodyshape_fit::iou(&bodyshape_synth::raster::rasterise_mask(&fit.mesh, &v.camera), t))
             .collect();
         if let Some(dir) = &r.dump_views {
             for ((v, t), iou) in images.views.iter().zip(&truth_masks).zip(&clean_iou) {
