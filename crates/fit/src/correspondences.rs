@@ -18,7 +18,6 @@ impl Problem<'_> {
     /// normal within ~17° of perpendicular to the viewing ray and project within one
     /// pixel of the rendered outline; each image outline point pairs with the nearest
     /// rim projection within the truncation distance.
-
     pub fn correspondences(&self, theta: &[f64]) -> Vec<Correspondences> {
         let mesh = self.mesh(theta);
         let normals = mesh.vertex_normals();
