@@ -36,6 +36,17 @@ fn time(n: usize, mut f: impl FnMut()) -> Vec<f64> {
         .collect()
 }
 
+/// What every timing reads: the repetitions, the models and the default rig's
+/// sample 0 of training seed 1 with its two masks, and its front photo.
+struct Bench<'a> {
+    n: usize,
+    scape: &'a bodyshape_scape::ScapeModel,
+    config: bodyshape_synth::sample::SamplerConfig,
+    front: bodyshape_synth::Camera,
+    masks: Vec<(bodyshape_synth::Camera, Vec<u8>)>,
+    mesh0: bodyshape_geometry::Mesh,
+}
+
 pub fn run(
     body_model: Option<&std::path::Path>,
     scape_model: Option<&std::path::Path>,
@@ -44,6 +55,44 @@ pub fn run(
     json: bool,
 ) -> Result<()> {
     faer::set_global_parallelism(faer::Par::Seq);
+    let mut sink = 0.0;
+    let (model, scape, mut out) = model_timings(body_model, scape_model, n, &mut sink)?;
+    use bodyshape_synth::sample::{self, SamplerConfig};
+    let config = SamplerConfig::default();
+    let front = config.rig.views[0].1.clone();
+    let params0 = sample::draw(&scape, &config, 1, 0);
+    let mesh0 = sample::body(&scape, &params0).mesh;
+    let masks: Vec<(bodyshape_synth::Camera, Vec<u8>)> = params0
+        .rig
+        .views
+        .iter()
+        .map(|(_, c)| (c.clone(), bodyshape_synth::raster::rasterise_mask(&mesh0, c)))
+        .collect();
+    let bench = Bench { n, scape: &scape, config, front, masks, mesh0 };
+    out.extend(bench.features_and_render(&mut sink));
+    if let Ok(set) = bodyshape_estimate::models::load_regressors(regressor) {
+        out.extend(bench.regression(&set, &mut sink));
+        out.extend(bench.estimates(&set, &mut sink));
+        out.extend(bench.segmentation(&mut sink));
+        out.extend(bench.reshape(&set, &mut sink));
+    }
+    out.extend(bench.synthesis(&mut sink));
+    out.insert("register_scan".into(), bench.register_scan(&mut sink)?);
+    out.extend(bench.throughput());
+    std::hint::black_box(sink);
+    out.insert("vertices".into(), model.vertex_count().into());
+    out.insert("threads".into(), 1.into());
+    report(&serde_json::Value::Object(out), json)
+}
+
+/// The loads of the body and SCAPE models, the phenotype's rest mesh, DQS skinning
+/// and a SCAPE mesh from parameters; also the models.
+fn model_timings(
+    body_model: Option<&std::path::Path>,
+    scape_model: Option<&std::path::Path>,
+    n: usize,
+    sink: &mut f64,
+) -> Result<(BodyModel, bodyshape_scape::ScapeModel, serde_json::Map<String, serde_json::Value>)> {
     let body_load = time(n.min(10), || {
         let _ = bodyshape_estimate::models::load_body_model(body_model);
     });
@@ -61,36 +110,39 @@ pub fn run(
     let joints = model.joints(&rest);
     let pose = Pose::named("walk", &model.skeleton, &joints).map_err(anyhow::Error::msg)?;
     let transforms = model.skeleton.skinning_transforms(&joints, &pose.rotations(), pose.root_translation);
-    let mut sink = 0.0;
     let phenotype_to_mesh = time(n, || {
         let v = model.rest_vertices(&p);
-        sink += v[0].x;
+        *sink += v[0].x;
     });
     let dqs = time(n, || {
         let v = skin_dqs(&rest, &model.skin, &transforms);
-        sink += v[0].x;
+        *sink += v[0].x;
     });
     let body_dqs = time(n, || {
         let b = model.body(&p, &pose, bodyshape_body::Skinning::Dqs);
-        sink += b.mesh.vertices[0][0] as f64;
+        *sink += b.mesh.vertices[0][0] as f64;
     });
     let beta = scape.shape.prior_mean.clone();
     let scape_mesh = time(n, || {
         let b = scape.body(&beta, &pose);
-        sink += b.mesh.vertices[0][0] as f64;
+        *sink += b.mesh.vertices[0][0] as f64;
     });
-    // Synthesis: one sample = SCAPE mesh + the rig's two masks (or + edges, shading).
-    use bodyshape_synth::render::{Background, Layer, Lighting, render};
-    use bodyshape_synth::sample::{self, SamplerConfig};
-    let config = SamplerConfig::default();
-    let front = config.rig.views[0].1.clone();
-    let params0 = sample::draw(&scape, &config, 1, 0);
-    let mesh0 = sample::body(&scape, &params0).mesh;
-    let render_mask = time(n, || {
-        sink += bodyshape_synth::raster::rasterise_mask(&mesh0, &front).len() as f64;
-    });
-    let one_sample = |i: u64, layers: &[Layer]| -> f64 {
-        let (params, body) = sample::draw_with_body(&scape, &config, 1, i);
+    let mut out = serde_json::Map::new();
+    out.insert("mesh_from_params".into(), summary(scape_mesh));
+    out.insert("dqs_skinning".into(), summary(dqs));
+    out.insert("phenotype_to_mesh".into(), summary(phenotype_to_mesh));
+    out.insert("phenotype_pose_dqs_mesh".into(), summary(body_dqs));
+    out.insert("body_model_load".into(), summary(body_load));
+    out.insert("scape_model_load".into(), summary(scape_load));
+    Ok((model, scape, out))
+}
+
+impl Bench<'_> {
+    /// One synthetic sample `i` of training seed 1: its SCAPE mesh and the rig's
+    /// `layers` (the masks' pixel count summed, for the sink).
+    fn one_sample(&self, i: u64, layers: &[bodyshape_synth::render::Layer]) -> f64 {
+        use bodyshape_synth::render::{Background, Lighting, render};
+        let (params, body) = bodyshape_synth::sample::draw_with_body(self.scape, &self.config, 1, i);
         let mesh = body.mesh;
         params
             .rig
@@ -98,28 +150,52 @@ pub fn run(
             .iter()
             .map(|(_, c)| render(&mesh, c, layers, &Lighting::default(), Background::Flat([0, 0, 0])).mask.len() as f64)
             .sum()
-    };
-    // Regression: features of the two masks, then every regressor of the default set.
-    let masks: Vec<(bodyshape_synth::Camera, Vec<u8>)> = params0
-        .rig
-        .views
-        .iter()
-        .map(|(_, c)| (c.clone(), bodyshape_synth::raster::rasterise_mask(&mesh0, c)))
-        .collect();
-    let views: Vec<(&bodyshape_synth::Camera, &[u8])> = masks.iter().map(|(c, m)| (c, m.as_slice())).collect();
-    let features_two_views = time(n, || {
-        sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f.values[0] as f64);
-    });
-    let mut regression = serde_json::Map::new();
-    if let Ok(set) = bodyshape_estimate::models::load_regressors(regressor) {
+    }
+
+    /// The front mask's rasterisation and the two masks' features.
+    fn features_and_render(&self, sink: &mut f64) -> serde_json::Map<String, serde_json::Value> {
+        let render_mask = time(self.n, || {
+            *sink += bodyshape_synth::raster::rasterise_mask(&self.mesh0, &self.front).len() as f64;
+        });
+        let views: Vec<(&bodyshape_synth::Camera, &[u8])> = self.masks.iter().map(|(c, m)| (c, m.as_slice())).collect();
+        let features_two_views = time(self.n, || {
+            *sink += bodyshape_features::extract::mask_features(&views).map_or(0.0, |f| f.values[0] as f64);
+        });
+        let mut out = serde_json::Map::new();
+        out.insert("render_mask_front".into(), summary(render_mask));
+        out.insert("features_two_views".into(), summary(features_two_views));
+        out
+    }
+
+    /// Features then each two-view regressor of the set.
+    fn regression(
+        &self,
+        set: &bodyshape_estimate::RegressorSet,
+        sink: &mut f64,
+    ) -> serde_json::Map<String, serde_json::Value> {
+        let views: Vec<(&bodyshape_synth::Camera, &[u8])> = self.masks.iter().map(|(c, m)| (c, m.as_slice())).collect();
+        let mut out = serde_json::Map::new();
         for (_, reg) in set.entries.iter().filter(|(s, _)| s.views.len() == 2 && !s.known_height) {
-            let t = time(n, || {
+            let t = time(self.n, || {
                 if let Ok(f) = bodyshape_features::extract::mask_features(&views) {
-                    sink += reg.predict(&f.values[..reg.inputs().min(f.values.len())])[0];
+                    *sink += reg.predict(&f.values[..reg.inputs().min(f.values.len())])[0];
                 }
             });
-            regression.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
+            out.insert(format!("regress_two_views_{}", reg.method.name()), summary(t));
         }
+        out
+    }
+
+    /// `estimate_two_views` (and with the photo terms): held-out bodies estimated as
+    /// `estimate` does.
+    fn estimates(
+        &self,
+        set: &bodyshape_estimate::RegressorSet,
+        sink: &mut f64,
+    ) -> serde_json::Map<String, serde_json::Value> {
+        use bodyshape_synth::render::{Background, Layer, Lighting, render};
+        use bodyshape_synth::sample;
+        let (n, scape, config) = (self.n, self.scape, &self.config);
         // Regression + refinement on every core, as `estimate` runs them (`fit_views`),
         // of distinct held-out bodies drawn as `eval` draws them (seed 999, the default
         // rig, ±1 px outline noise and small holes): each case estimated once, after one
@@ -131,8 +207,8 @@ pub fn run(
         let noise = bodyshape_synth::noise::MaskNoise::default();
         let (mask_cases, photo_cases): (Vec<Vec<bodyshape_fit::View>>, Vec<Vec<bodyshape_fit::View>>) = (0..=cases)
             .map(|i| {
-                let (params, body) = sample::draw_with_body(&scape, &config, HELD_OUT_SEED, i);
-                let masks = bodyshape_estimate::dataset::sample_masks(&scape, &params, HELD_OUT_SEED, Some(&noise));
+                let (params, body) = sample::draw_with_body(scape, config, HELD_OUT_SEED, i);
+                let masks = bodyshape_estimate::dataset::sample_masks(scape, &params, HELD_OUT_SEED, Some(&noise));
                 let masked: Vec<bodyshape_fit::View> = params
                     .rig
                     .views
@@ -165,21 +241,21 @@ pub fn run(
         // The wall time of one estimate per case (the last case a warm-up) and the
         // cases whose estimate failed; β[0] to the sink. As `estimate`: mask files are
         // checked for an outline offset, photos not.
-        let mut per_case = |all: &[Vec<bodyshape_fit::View>]| -> serde_json::Value {
+        let per_case = |all: &[Vec<bodyshape_fit::View>], sink: &mut f64| -> serde_json::Value {
             let mut estimate = |views: &[bodyshape_fit::View]| {
                 let from_photos = views.iter().any(|v| v.photo.is_some());
                 let options = bodyshape_estimate::MaskOffset::Auto.refine_options(from_photos);
                 let started = Instant::now();
                 let fitted = bodyshape_estimate::fitting::fit_views(
-                    &scape,
-                    &set,
+                    scape,
+                    set,
                     views,
                     None,
                     Some(&options),
                     bodyshape_estimate::fitting::MAX_BODY_SPAN_PX,
                 )
                 .ok()?;
-                sink += fitted.beta[0];
+                *sink += fitted.beta[0];
                 Some(started.elapsed().as_secs_f64())
             };
             let (timed, warm_up) = all.split_at(all.len() - 1);
@@ -194,23 +270,28 @@ pub fn run(
             v["held_out_seed"] = HELD_OUT_SEED.into();
             v
         };
-        regression.insert("estimate_two_views".into(), per_case(&mask_cases));
-        regression.insert("estimate_two_views_photo_terms".into(), per_case(&photo_cases));
-        // Reshape one 600×1000 photo by +10 kg: fit (front regressor + refinement),
-        // semantic edit, warp and resampling; and the warp alone given the fit.
-        let front_view = vec![bodyshape_fit::View {
-            name: "front".into(),
-            camera: front.clone(),
-            mask: masks[0].1.clone(),
-            photo: None,
-        }];
-        let photo_img = render(&mesh0, &front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
-        let photo: Vec<u8> = photo_img.photo.unwrap_or_default().into_iter().flatten().collect();
+        let mut out = serde_json::Map::new();
+        out.insert("estimate_two_views".into(), per_case(&mask_cases, sink));
+        out.insert("estimate_two_views_photo_terms".into(), per_case(&photo_cases, sink));
+        out
+    }
+
+    /// The front photo of sample 0 (textured background).
+    fn front_photo(&self) -> Vec<u8> {
+        use bodyshape_synth::render::{Background, Layer, Lighting, render};
+        let photo_img = render(&self.mesh0, &self.front, &[Layer::Photo], &Lighting::default(), Background::Texture(3));
+        photo_img.photo.unwrap_or_default().into_iter().flatten().collect()
+    }
+
+    /// `segment_photo_front` (and `_jpeg`): the front photo segmented without a plate.
+    fn segmentation(&self, sink: &mut f64) -> serde_json::Map<String, serde_json::Value> {
+        let (n, front, photo) = (self.n, &self.front, self.front_photo());
+        let mut regression = serde_json::Map::new();
         // Automatic segmentation of that photo (no plate), as `estimate` does: as it
         // is, and stored as JPEG (quality 90) and decoded, as `estimate` segments a
         // JPEG file (through a 3 × 3 median as well).
         use bodyshape_segment::{Compression, segment_person};
-        let person_box = bodyshape_estimate::cameras::person_box(&front);
+        let person_box = bodyshape_estimate::cameras::person_box(front);
         let jpeg = bodyshape_estimate::dataset::jpeg_round_trip(&photo, front.width, front.height, 90);
         let pictures = [
             ("segment_photo_front", Some(photo.clone()), Compression::Lossless),
@@ -220,19 +301,37 @@ pub fn run(
             let Some(picture) = picture else { continue };
             let t = time(n.min(20), || {
                 if let Ok(m) = segment_person(&picture, front.width, front.height, Some(person_box), compression) {
-                    sink += m[0] as f64;
+                    *sink += m[0] as f64;
                 }
             });
             regression.insert(key.into(), summary(t));
         }
+        regression
+    }
+
+    /// `reshape_photo_front` (fit, edit and warp) and `reshape_warp_front` (the warp
+    /// given the fit) for +10 kg.
+    fn reshape(
+        &self,
+        set: &bodyshape_estimate::RegressorSet,
+        sink: &mut f64,
+    ) -> serde_json::Map<String, serde_json::Value> {
+        let (n, scape, front, masks, photo) = (self.n, self.scape, &self.front, &self.masks, self.front_photo());
+        let front_view = vec![bodyshape_fit::View {
+            name: "front".into(),
+            camera: front.clone(),
+            mask: masks[0].1.clone(),
+            photo: None,
+        }];
+        let mut regression = serde_json::Map::new();
         let change = bodyshape_reshape::Change { mass_kg: Some(10.0), ..Default::default() };
         let density = bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
         // As `reshape --mask` fits (the mask's outline offset checked for).
         let options = bodyshape_estimate::MaskOffset::Auto.refine_options(false);
         let fit_front = || {
             bodyshape_estimate::fitting::fit_views(
-                &scape,
-                &set,
+                scape,
+                set,
                 &front_view,
                 None,
                 Some(&options),
@@ -242,18 +341,18 @@ pub fn run(
         let t = time(n.min(5), || {
             if let Ok(fitted) = fit_front()
                 && let Ok(r) =
-                    crate::reshape_cmd::reshape_fitted(&scape, &fitted, &front, &photo, &masks[0].1, change, density)
+                    crate::reshape_cmd::reshape_fitted(scape, &fitted, front, &photo, &masks[0].1, change, density)
             {
-                sink += r.photo[0] as f64;
+                *sink += r.photo[0] as f64;
             }
         });
         regression.insert("reshape_photo_front".into(), summary(t));
         if let Ok(fitted) = fit_front()
-            && let Ok(edit) = bodyshape_reshape::edit_shape(&scape, &fitted.beta, change, density)
+            && let Ok(edit) = bodyshape_reshape::edit_shape(scape, &fitted.beta, change, density)
         {
             let t = time(n.min(20), || {
                 let edited = bodyshape_reshape::body_in_photo(
-                    &scape,
+                    scape,
                     &fitted.mesh,
                     &fitted.beta,
                     &edit.beta,
@@ -261,122 +360,135 @@ pub fn run(
                     fitted.turn,
                 );
                 let options = bodyshape_reshape::WarpOptions::default();
-                if let Ok(field) = bodyshape_reshape::displacement_field(&fitted.mesh, &edited, &front, &options)
+                if let Ok(field) = bodyshape_reshape::displacement_field(&fitted.mesh, &edited, front, &options)
                     && let Ok(out) = field.apply(&photo, 3)
                 {
-                    sink += out[0] as f64;
+                    *sink += out[0] as f64;
                 }
             });
             regression.insert("reshape_warp_front".into(), summary(t));
         }
+        regression
     }
-    let mut noise_rng = sample::sample_rng(5, 5);
-    let mask_noise = time(n, || {
-        let m = bodyshape_synth::noise::perturb_mask(
-            &masks[0].1,
-            front.width,
-            front.height,
-            &bodyshape_synth::noise::MaskNoise::default(),
-            &mut noise_rng,
-        );
-        sink += m[0] as f64;
-    });
-    let mut i = 0u64;
-    let sample_two_masks = time(n, || {
-        i += 1;
-        sink += one_sample(i, &[Layer::Mask]);
-    });
-    // Throughput on every core (rayon), as `bodyshape synth` runs.
-    let threads = rayon::current_num_threads();
-    // Median of five runs of `count` samples each.
-    let throughput = |layers: &[Layer], count: u64| -> f64 {
-        use rayon::prelude::*;
-        faer::set_global_parallelism(faer::Par::Seq);
-        let mut rates: Vec<f64> = (0..5u64)
-            .map(|run| {
-                let start = Instant::now();
-                let s: f64 = (0..count).into_par_iter().map(|i| one_sample(1000 + run * count + i, layers)).sum();
-                std::hint::black_box(s);
-                count as f64 / start.elapsed().as_secs_f64()
-            })
-            .collect();
-        rates.sort_by(f64::total_cmp);
-        rates[2]
-    };
-    // Registration of one synthetic scan (seed 9090, index 0; about 90k points) on every
-    // core, three runs.
-    let register_scan = {
-        faer::set_global_parallelism(faer::Par::rayon(0));
-        let s = crate::register_cmd::synthetic_scan(
-            &scape,
-            9090,
-            0,
-            false,
-            bodyshape_synth::sample::ShapeSource::Phenotype,
-        );
-        let scan = bodyshape_register::Scan::new(&s.cloud)?;
-        let mut points = 0;
-        let times = time(2, || {
-            if let Ok(r) =
-                crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, &Default::default(), true)
-            {
-                sink += r.vertices[0].x;
-            }
-            points = scan.points.len();
+
+    /// The mask noise, one synthetic sample with two masks.
+    fn synthesis(&self, sink: &mut f64) -> serde_json::Map<String, serde_json::Value> {
+        use bodyshape_synth::render::Layer;
+        let mut noise_rng = bodyshape_synth::sample::sample_rng(5, 5);
+        let mask_noise = time(self.n, || {
+            let m = bodyshape_synth::noise::perturb_mask(
+                &self.masks[0].1,
+                self.front.width,
+                self.front.height,
+                &bodyshape_synth::noise::MaskNoise::default(),
+                &mut noise_rng,
+            );
+            *sink += m[0] as f64;
         });
-        faer::set_global_parallelism(faer::Par::Seq);
-        let mut v = summary(times);
-        v["points"] = points.into();
-        v
-    };
-    let two_masks_per_s = throughput(&[Layer::Mask], 200);
-    let rich_per_s = throughput(&[Layer::Mask, Layer::Edges, Layer::Shading], 200);
-    let peak_mb = std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|k| k.parse::<f64>().ok())
+        let mut i = 0u64;
+        let sample_two_masks = time(self.n, || {
+            i += 1;
+            *sink += self.one_sample(i, &[Layer::Mask]);
+        });
+        let mut out = serde_json::Map::new();
+        out.insert("mask_noise_front".into(), summary(mask_noise));
+        out.insert("synth_sample_two_masks".into(), summary(sample_two_masks));
+        out
+    }
+
+    /// Registration of one synthetic scan (seed 9090, index 0; about 90k points) on
+    /// every core, two runs.
+    fn register_scan(&self, sink: &mut f64) -> Result<serde_json::Value> {
+        let scape = self.scape;
+        Ok({
+            faer::set_global_parallelism(faer::Par::rayon(0));
+            let s = crate::register_cmd::synthetic_scan(
+                scape,
+                9090,
+                0,
+                false,
+                bodyshape_synth::sample::ShapeSource::Phenotype,
+            );
+            let scan = bodyshape_register::Scan::new(&s.cloud)?;
+            let mut points = 0;
+            let times = time(2, || {
+                if let Ok(r) =
+                    crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, &Default::default(), true)
+                {
+                    *sink += r.vertices[0].x;
+                }
+                points = scan.points.len();
+            });
+            faer::set_global_parallelism(faer::Par::Seq);
+            let mut v = summary(times);
+            v["points"] = points.into();
+            v
         })
-        .map(|kb| kb / 1024.0);
-    std::hint::black_box(sink);
-    let mut out = serde_json::json!({
-        "render_mask_front": summary(render_mask),
-        "features_two_views": summary(features_two_views),
-        "mask_noise_front": summary(mask_noise),
-        "synth_sample_two_masks": summary(sample_two_masks),
-        "synth_throughput": {
-            "two_masks_samples_per_s": two_masks_per_s,
-            "masks_edges_shading_samples_per_s": rich_per_s,
-            "threads": threads,
-            "peak_memory_mb": peak_mb,
-        },
-        "register_scan": register_scan,
-        "mesh_from_params": summary(scape_mesh),
-        "dqs_skinning": summary(dqs),
-        "phenotype_to_mesh": summary(phenotype_to_mesh),
-        "phenotype_pose_dqs_mesh": summary(body_dqs),
-        "body_model_load": summary(body_load),
-        "scape_model_load": summary(scape_load),
-        "vertices": model.vertex_count(),
-        "threads": 1,
-    });
-    if let Some(o) = out.as_object_mut() {
-        o.extend(regression);
     }
-    if json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
-    } else {
-        for (k, v) in out.as_object().into_iter().flatten() {
-            if let Some(m) = v.get("median_s") {
-                println!("{k:<26} median {:>8.3} ms", m.as_f64().unwrap_or(0.0) * 1e3);
-            }
-        }
-        println!(
-            "synth throughput ({threads} threads): {two_masks_per_s:.0} samples/s with two masks, {rich_per_s:.0} with masks, edges and shading; peak memory {:.0} MB",
-            peak_mb.unwrap_or(f64::NAN)
+
+    /// Synthesis throughput on every core (rayon), as `bodyshape synth` runs: the
+    /// median of five runs of 200 samples, with two masks and with edges and shading.
+    fn throughput(&self) -> serde_json::Map<String, serde_json::Value> {
+        use bodyshape_synth::render::Layer;
+        let threads = rayon::current_num_threads();
+        let throughput = |layers: &[Layer], count: u64| -> f64 {
+            use rayon::prelude::*;
+            faer::set_global_parallelism(faer::Par::Seq);
+            let mut rates: Vec<f64> = (0..5u64)
+                .map(|run| {
+                    let start = Instant::now();
+                    let s: f64 =
+                        (0..count).into_par_iter().map(|i| self.one_sample(1000 + run * count + i, layers)).sum();
+                    std::hint::black_box(s);
+                    count as f64 / start.elapsed().as_secs_f64()
+                })
+                .collect();
+            rates.sort_by(f64::total_cmp);
+            rates[2]
+        };
+        let two_masks_per_s = throughput(&[Layer::Mask], 200);
+        let rich_per_s = throughput(&[Layer::Mask, Layer::Edges, Layer::Shading], 200);
+        let peak_mb = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("VmHWM:"))
+                    .and_then(|l| l.split_whitespace().nth(1))
+                    .and_then(|k| k.parse::<f64>().ok())
+            })
+            .map(|kb| kb / 1024.0);
+        let mut out = serde_json::Map::new();
+        out.insert(
+            "synth_throughput".into(),
+            serde_json::json!({
+                "two_masks_samples_per_s": two_masks_per_s,
+                "masks_edges_shading_samples_per_s": rich_per_s,
+                "threads": threads,
+                "peak_memory_mb": peak_mb,
+            }),
         );
+        out
     }
+}
+
+/// Prints the timings: JSON, or one line of median per timing and the throughput.
+fn report(out: &serde_json::Value, json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(out)?);
+        return Ok(());
+    }
+    for (k, v) in out.as_object().into_iter().flatten() {
+        if let Some(m) = v.get("median_s") {
+            println!("{k:<26} median {:>8.3} ms", m.as_f64().unwrap_or(0.0) * 1e3);
+        }
+    }
+    let t = &out["synth_throughput"];
+    println!(
+        "synth throughput ({} threads): {:.0} samples/s with two masks, {:.0} with masks, edges and shading; peak memory {:.0} MB",
+        t["threads"],
+        t["two_masks_samples_per_s"].as_f64().unwrap_or(f64::NAN),
+        t["masks_edges_shading_samples_per_s"].as_f64().unwrap_or(f64::NAN),
+        t["peak_memory_mb"].as_f64().unwrap_or(f64::NAN)
+    );
     Ok(())
 }

@@ -238,6 +238,48 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         write_atomic(p, &bytes).with_context(|| format!("cannot write {}", p.display()))?;
     }
     let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
+    let summary = reshape_summary(&args, &fitted, &r, &camera, estimated_camera, &warnings, started);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        let (b, a) = (r.edit.before, r.edit.after);
+        println!(
+            "{}: height {:.3} → {:.3} m, mass {:.1} → {:.1} kg, waist {:.3} → {:.3} m; fit IoU {iou:.3}; warp min det(J) {:.2}",
+            args.out.display(),
+            b.height_m,
+            a.height_m,
+            b.mass_kg,
+            a.mass_kg,
+            b.waist_m,
+            a.waist_m,
+            r.field.min_jacobian
+        );
+    }
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    if iou < 0.95 {
+        let camera_note =
+            camera.faces_person().err().map_or(String::new(), |e| format!("; the camera may be wrong: {e}"));
+        eprintln!(
+            "warning: the fitted silhouette matches the mask poorly (IoU {iou:.3}); the reshape follows that fit{camera_note}"
+        );
+    }
+    Ok(())
+}
+
+/// `reshape --json`'s document: the body before and after, the fit, the warp, the
+/// timing and the warnings.
+fn reshape_summary(
+    args: &ReshapeArgs,
+    fitted: &Fitted,
+    r: &Reshaped,
+    camera: &Camera,
+    estimated_camera: bool,
+    warnings: &[bodyshape_estimate::Warning],
+    started: std::time::Instant,
+) -> serde_json::Value {
+    let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
     let mut summary = serde_json::json!({
         "out": args.out.display().to_string(),
         "before": r.edit.before,
@@ -266,33 +308,7 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             summary["fit"]["mask_offset_seen_px"] = serde_json::json!(seen);
         }
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        let (b, a) = (r.edit.before, r.edit.after);
-        println!(
-            "{}: height {:.3} → {:.3} m, mass {:.1} → {:.1} kg, waist {:.3} → {:.3} m; fit IoU {iou:.3}; warp min det(J) {:.2}",
-            args.out.display(),
-            b.height_m,
-            a.height_m,
-            b.mass_kg,
-            a.mass_kg,
-            b.waist_m,
-            a.waist_m,
-            r.field.min_jacobian
-        );
-    }
-    for w in &warnings {
-        eprintln!("warning: {w}");
-    }
-    if iou < 0.95 {
-        let camera_note =
-            camera.faces_person().err().map_or(String::new(), |e| format!("; the camera may be wrong: {e}"));
-        eprintln!(
-            "warning: the fitted silhouette matches the mask poorly (IoU {iou:.3}); the reshape follows that fit{camera_note}"
-        );
-    }
-    Ok(())
+    summary
 }
 
 #[derive(clap::Args, Debug)]

@@ -23,63 +23,7 @@ fn ellipse(i: u32, j: u32, cx: f64, cy: f64, rx: f64, ry: f64) -> bool {
 fn bad_input_table_matches_the_readme() {
     let dir = scratch("badtable");
     let p = |name: &str| dir.join(name).to_str().expect("utf8").to_string();
-    mask(&dir.join("person.png"), |i, j| if ellipse(i, j, 300.0, 500.0, 80.0, 400.0) { 255 } else { 0 });
-    mask(&dir.join("empty.png"), |_, _| 0);
-    mask(&dir.join("two.png"), |i, j| {
-        if ellipse(i, j, 170.0, 500.0, 70.0, 380.0) || ellipse(i, j, 430.0, 500.0, 70.0, 380.0) { 255 } else { 0 }
-    });
-    mask(&dir.join("cut.png"), |i, j| if ellipse(i, j, 300.0, 700.0, 80.0, 400.0) { 255 } else { 0 });
-    // A photo (no plate) of a person whose arm runs out of the picture on the left,
-    // standing where the default rig's person box says a person can (rows 53–861;
-    // a taller one reaches into the box's seeds, which then flood the body too).
-    image::RgbImage::from_fn(600, 1000, |i, j| {
-        let (x, y) = (f64::from(i), f64::from(j));
-        let arm = (480..500).contains(&j) && i < 300;
-        let c = if ellipse(i, j, 300.0, 480.0, 80.0, 350.0) || arm {
-            [200.0 - 0.1 * (y - 100.0) + 0.05 * x, 180.0, 120.0]
-        } else {
-            [60.0 + 0.1 * y, 140.0, 90.0 + 0.05 * y]
-        };
-        image::Rgb(c.map(|v| v as u8))
-    })
-    .save(dir.join("cut_photo.png"))
-    .expect("png");
-    image::GrayImage::new(300, 500).save(dir.join("small.png")).expect("png");
-    std::fs::write(dir.join("junk.png"), b"not an image").expect("write");
-    std::fs::write(dir.join("zero.png"), b"").expect("write");
-    std::fs::write(dir.join("cams.json"), "{\"views\": {").expect("write");
-    std::fs::write(
-        dir.join("neg.json"),
-        r#"{"views": {"front": {"width": 600, "height": 1000, "fx": -5, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#,
-    )
-    .expect("write");
-    std::fs::write(dir.join("open.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\n")
-        .expect("write");
-    std::fs::write(dir.join("nan.obj"), "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").expect("write");
-    std::fs::create_dir_all(dir.join("before")).expect("dir");
-    std::fs::write(dir.join("before/result.json"), "{\"height_m\": 1.7,").expect("write");
-    std::fs::write(
-        dir.join("noscan.ply"),
-        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
-    )
-    .expect("write");
-    let mut cloud = String::from(
-        "ply\nformat ascii 1.0\nelement vertex 2000\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
-    );
-    for k in 0..2000 {
-        let t = k as f64 * 0.01;
-        cloud.push_str(&format!("{} {} {}\n", 300.0 * t.cos(), 900.0 * (t * 0.37).sin() + 900.0, 200.0 * t.sin()));
-    }
-    std::fs::write(dir.join("mm.ply"), cloud).expect("write");
-    std::fs::write(dir.join("markers.json"), r#"{"markers": [{"landmark": "left_ear_lobe", "point": [0, 1, 0]}]}"#)
-        .expect("write");
-    std::fs::write(dir.join("model.bsm.gz"), b"not a model").expect("write");
-
-    std::fs::write(
-        dir.join("z_up.obj"),
-        "v 0 0 0\nv 0.4 0 0\nv 0 0.3 0\nv 0 0 1.7\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
-    )
-    .expect("write");
+    write_fixtures(&dir);
     // A person kneeling and turning (far from a measurement pose): the fit fails.
     let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", &p("wide")]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -199,4 +143,65 @@ fn bad_input_table_matches_the_readme() {
             "README.md's bad-input table is out of date: run BODYSHAPE_BLESS=1 cargo test --release --test bad_input_table"
         );
     }
+}
+
+/// The bad inputs the table's cases read, written into `dir`.
+fn write_fixtures(dir: &Path) {
+    mask(&dir.join("person.png"), |i, j| if ellipse(i, j, 300.0, 500.0, 80.0, 400.0) { 255 } else { 0 });
+    mask(&dir.join("empty.png"), |_, _| 0);
+    mask(&dir.join("two.png"), |i, j| {
+        if ellipse(i, j, 170.0, 500.0, 70.0, 380.0) || ellipse(i, j, 430.0, 500.0, 70.0, 380.0) { 255 } else { 0 }
+    });
+    mask(&dir.join("cut.png"), |i, j| if ellipse(i, j, 300.0, 700.0, 80.0, 400.0) { 255 } else { 0 });
+    // A photo (no plate) of a person whose arm runs out of the picture on the left,
+    // standing where the default rig's person box says a person can (rows 53–861;
+    // a taller one reaches into the box's seeds, which then flood the body too).
+    image::RgbImage::from_fn(600, 1000, |i, j| {
+        let (x, y) = (f64::from(i), f64::from(j));
+        let arm = (480..500).contains(&j) && i < 300;
+        let c = if ellipse(i, j, 300.0, 480.0, 80.0, 350.0) || arm {
+            [200.0 - 0.1 * (y - 100.0) + 0.05 * x, 180.0, 120.0]
+        } else {
+            [60.0 + 0.1 * y, 140.0, 90.0 + 0.05 * y]
+        };
+        image::Rgb(c.map(|v| v as u8))
+    })
+    .save(dir.join("cut_photo.png"))
+    .expect("png");
+    image::GrayImage::new(300, 500).save(dir.join("small.png")).expect("png");
+    std::fs::write(dir.join("junk.png"), b"not an image").expect("write");
+    std::fs::write(dir.join("zero.png"), b"").expect("write");
+    std::fs::write(dir.join("cams.json"), "{\"views\": {").expect("write");
+    std::fs::write(
+        dir.join("neg.json"),
+        r#"{"views": {"front": {"width": 600, "height": 1000, "fx": -5, "fy": 1100, "cx": 300, "cy": 500, "position": [0, 1, 4], "rotation": [[1,0,0],[0,-1,0],[0,0,-1]]}}}"#,
+    )
+    .expect("write");
+    std::fs::write(dir.join("open.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\n")
+        .expect("write");
+    std::fs::write(dir.join("nan.obj"), "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").expect("write");
+    std::fs::create_dir_all(dir.join("before")).expect("dir");
+    std::fs::write(dir.join("before/result.json"), "{\"height_m\": 1.7,").expect("write");
+    std::fs::write(
+        dir.join("noscan.ply"),
+        "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+    )
+    .expect("write");
+    let mut cloud = String::from(
+        "ply\nformat ascii 1.0\nelement vertex 2000\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+    );
+    for k in 0..2000 {
+        let t = k as f64 * 0.01;
+        cloud.push_str(&format!("{} {} {}\n", 300.0 * t.cos(), 900.0 * (t * 0.37).sin() + 900.0, 200.0 * t.sin()));
+    }
+    std::fs::write(dir.join("mm.ply"), cloud).expect("write");
+    std::fs::write(dir.join("markers.json"), r#"{"markers": [{"landmark": "left_ear_lobe", "point": [0, 1, 0]}]}"#)
+        .expect("write");
+    std::fs::write(dir.join("model.bsm.gz"), b"not a model").expect("write");
+
+    std::fs::write(
+        dir.join("z_up.obj"),
+        "v 0 0 0\nv 0.4 0 0\nv 0 0.3 0\nv 0 0 1.7\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .expect("write");
 }

@@ -112,7 +112,7 @@ fn the_phenotype_start_finds_a_makehuman_body_on_exact_data() {
     let body = common::model();
     let truth = rest_body("gender=0.2,weight=0.75,height=0.6,age=0.6,muscle=0.3");
     let v = truth.vertices_f64();
-    let normals = bodyshape_register::nicp::vertex_normals(&v, &truth.triangles);
+    let normals = bodyshape_register::scan::vertex_normals(&v, &truth.triangles);
     let scan = scan_of(&v, &normals);
     let markers: Vec<Marker> = bodyshape_body::landmarks::marker_vertices(body, 40)
         .into_iter()

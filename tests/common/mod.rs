@@ -113,3 +113,19 @@ pub fn synth_on_rig(dir: &Path, rig: &str, seed: &str, views: &[&str]) -> (PathB
     let truth = read_json(&d.join("truth.json"));
     (d, truth)
 }
+
+/// A path as the `&str` the binary's arguments take.
+pub fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8 path")
+}
+
+/// [`assert_bad_input`] where nothing may be written at `out`.
+pub fn assert_bad_input_at(o: &Output, needles: &[&str], out: &Path) {
+    assert_bad_input(o, needles, Some(out));
+}
+
+/// A `w × h` grey PNG at `path` from a pixel function.
+pub fn write_mask(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) {
+    let img = image::GrayImage::from_fn(w, h, |i, j| image::Luma([f(i, j)]));
+    img.save(path).expect("png");
+}

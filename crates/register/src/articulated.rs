@@ -407,7 +407,7 @@ impl Problem<'_> {
         triangles: &[[u32; 3]],
     ) -> Vec<(u32, Vector3<f64>, Vector3<f64>)> {
         let all = self.posed(&self.unpack(p), 0..self.rest.len());
-        let normals = crate::nicp::vertex_normals(&all, triangles);
+        let normals = crate::scan::vertex_normals(&all, triangles);
         (0..self.rest.len())
             .step_by(DATA_STRIDE)
             .filter_map(|i| {

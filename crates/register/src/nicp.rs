@@ -18,7 +18,7 @@
 //! the template's surface.
 
 use crate::markers::Marker;
-use crate::scan::Scan;
+use crate::scan::{Scan, vertex_normals};
 use bodyshape_body::BodyModel;
 use bodyshape_geometry::Mesh;
 use faer::linalg::solvers::Solve;
@@ -176,14 +176,6 @@ pub fn similarity(from: &[Vector3<f64>], to: &[Vector3<f64>]) -> Option<(f64, Ma
         return None;
     }
     Some((s, r, cb - s * r * ca))
-}
-
-/// Unit vertex normals `[V]` of positions on the template's triangles (area weighted).
-pub fn vertex_normals(v: &[Vector3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
-    bodyshape_geometry::mesh::normal_sums(v, triangles)
-        .into_iter()
-        .map(|x| x.try_normalize(1e-30).unwrap_or(Vector3::y()))
-        .collect()
 }
 
 /// The template's undirected edges `(i, j)`, `i < j`, sorted.

@@ -209,6 +209,14 @@ fn mesh_boundary(count: usize, triangles: &[[u32; 3]]) -> Vec<bool> {
     boundary
 }
 
+/// Unit vertex normals `[V]` of positions on the template's triangles (area weighted).
+pub fn vertex_normals(v: &[Vector3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
+    bodyshape_geometry::mesh::normal_sums(v, triangles)
+        .into_iter()
+        .map(|x| x.try_normalize(1e-30).unwrap_or(Vector3::y()))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
