@@ -71,7 +71,7 @@ pub struct EstimateArgs {
     /// Refine photos with the edge (Canny) and shading terms too, not through their
     /// masks alone. Off by default: the shading term assumes one skin albedo under
     /// one directional light, which clothes and real lighting break; it is measured
-    /// on synthetic photos only (README).
+    /// on synthetic photos only (docs/log/06-refinement.md).
     #[arg(long, conflicts_with = "no_refine")]
     pub photo_terms: bool,
     /// Write the result even when the fitted body matches a mask with IoU under 0.8
@@ -215,6 +215,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     check_out(&args.out, args.overwrite)?;
     let named = view_inputs(&args)?;
     let options = options(&args)?;
+    options.check_views(named.iter().map(|(view, _, _)| view.as_str()))?;
     let mut inputs = Vec::new();
     for (view, picture, plate) in &named {
         let plate = plate.as_deref().map(Picture::read).transpose()?;

@@ -34,7 +34,7 @@ pub fn write_mesh(path: &Path, mesh: &bodyshape_geometry::Mesh) -> Result<()> {
     write_atomic(path, &bytes).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Largest mesh or scan file read (bytes); documented in the README's "Bad input".
+/// Largest mesh or scan file read (bytes); documented in the README's "What it refuses".
 pub const MAX_MESH_FILE_BYTES: u64 = 1 << 30;
 /// Largest JSON file read (cameras, markers, example lists, results).
 pub const MAX_JSON_FILE_BYTES: u64 = 64 << 20;

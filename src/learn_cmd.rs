@@ -75,7 +75,7 @@ pub struct TrainArgs {
     /// Turn each training body's wrists by up to this much (°, at most 45) about each
     /// of their axes, uniform per sample, so that the regressor reads hands not held
     /// in line with the forearms. The default 15 is the committed regressor's (chosen
-    /// on validation seed 5, session 46); 0 trains on the measurement-pose family's
+    /// on validation seed 5); 0 trains on the measurement-pose family's
     /// hands alone. `eval --wrist-turn` measures either.
     #[arg(long, default_value_t = 15.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
     pub wrist_turn: f64,
@@ -160,7 +160,12 @@ pub struct EvalArgs {
     /// floor); the rows are marked `"from_truth": true`. A MakeHuman body
     /// (`--shape phenotype`) starts from the closest body of the shape space to its
     /// rest mesh (β by vertex least squares) in its true pose.
-    #[arg(long, requires = "refine", conflicts_with = "refine_perturbed")]
+    #[arg(
+        help_heading = "Validation (research) options",
+        long,
+        requires = "refine",
+        conflicts_with = "refine_perturbed"
+    )]
     pub refine_from_truth: bool,
     /// With --input photo and --refine: fit the photos through their masks only,
     /// without the edge and shading terms.
@@ -184,26 +189,26 @@ pub struct EvalArgs {
     pub shape: String,
     /// With --refine: the weight of β's PCA prior (`fit::RefineOptions::prior_weight`;
     /// default the refinement's own), to validate it on other bodies.
-    #[arg(long, requires = "refine", value_parser = parse_positive_weight)]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine", value_parser = parse_positive_weight)]
     pub prior_weight: Option<f64>,
     /// With --refine: σ of the wrists' joint prior (°; `fit::RefineOptions::wrist_sigma`,
     /// default 10°, `fit::options::WRIST_SIGMA_DEG`), to validate it, e.g. with --wrist-turn.
-    #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine", value_parser = parse_sigma_deg)]
     pub wrist_sigma_deg: Option<f64>,
     /// With --refine: σ of the elbows' joint prior (°; `fit::RefineOptions::elbow_sigma`,
     /// default 3°, `fit::options::ELBOW_SIGMA_DEG`), to validate it.
-    #[arg(long, requires = "refine", value_parser = parse_sigma_deg)]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine", value_parser = parse_sigma_deg)]
     pub elbow_sigma_deg: Option<f64>,
     /// With --refine: levels of the image pyramid (1: full resolution only).
-    #[arg(long, default_value_t = 1, requires = "refine")]
+    #[arg(help_heading = "Validation (research) options", long, default_value_t = 1, requires = "refine")]
     pub pyramid_levels: usize,
     /// With --refine: leave out the last phase, in which outlines facing opposite
     /// ways do not match (`fit::RefineOptions::facing_phase`), to measure what it does.
-    #[arg(long, requires = "refine")]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine")]
     pub no_facing_phase: bool,
     /// With --refine: no restart where a fit leaves part of the masks off
     /// (`fit::RefineOptions::restart_points_off`), to measure what it does.
-    #[arg(long, requires = "refine")]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine")]
     pub no_restart: bool,
     /// With --refine: how the masks' outline offset is treated, as `estimate
     /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
@@ -215,12 +220,18 @@ pub struct EvalArgs {
     /// body's under IoU 0.98 to DIR/SAMPLE_VIEW.png (white: both; red: the true
     /// silhouette only; cyan: the fit only; grey: the input mask only), to see
     /// where a fit goes wrong. SAMPLE is the index `synth --seed S` writes the body under.
-    #[arg(long, requires = "refine", value_name = "DIR")]
+    #[arg(help_heading = "Validation (research) options", long, requires = "refine", value_name = "DIR")]
     pub dump_views: Option<PathBuf>,
     /// With --refine: refine only these held-out samples (comma-separated indices, as
     /// `worst_views` and `not_improved` name them), to look at a few cases again; the
     /// regression rows still cover all `--n`.
-    #[arg(long, requires = "refine", value_delimiter = ',', value_name = "SAMPLES")]
+    #[arg(
+        help_heading = "Validation (research) options",
+        long,
+        requires = "refine",
+        value_delimiter = ',',
+        value_name = "SAMPLES"
+    )]
     pub cases: Option<Vec<u64>>,
     #[arg(long)]
     pub json: bool,

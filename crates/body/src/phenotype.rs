@@ -19,7 +19,7 @@ pub struct ParameterInfo {
     pub meaning: &'static str,
 }
 
-/// The phenotype parameters, their ranges and meanings (documented in the README too).
+/// The phenotype parameters, their ranges and meanings.
 pub const PARAMETERS: [ParameterInfo; 10] = [
     ParameterInfo {
         name: "gender",

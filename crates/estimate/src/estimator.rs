@@ -14,7 +14,7 @@ use crate::uncertainty::{volume_per_mask_pixel_l, volume_sd};
 use crate::views::side_reading_after_search;
 use crate::views::{OTHER_SIDE_MARGIN, SIDE_RECHECK_IOU, choose_side_reading, side_camera_at_plus_x};
 use crate::warning::{CameraTilt, Warning};
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use bodyshape_body::Pose;
 use bodyshape_fit::View;
 use bodyshape_geometry::Mesh;
@@ -69,6 +69,22 @@ impl EstimateOptions {
     pub fn check(&self) -> Result<(), EstimateError> {
         check_density_and_height(self.density_kg_per_l, self.height_m).map_err(EstimateError::Failed)
     }
+
+    /// With a camera file, each of `views` must be one of its views (checked before
+    /// any picture is read).
+    pub fn check_views<'a>(&self, views: impl IntoIterator<Item = &'a str>) -> Result<(), EstimateError> {
+        if let CameraSource::Calibrated { rig, name } = &self.cameras
+            && let Some(missing) = views.into_iter().find(|v| !rig.views.iter().any(|(n, _)| n == v))
+        {
+            return Err(no_such_view(name, missing).into());
+        }
+        Ok(())
+    }
+}
+
+/// The error for a view the cameras `cameras` do not have.
+fn no_such_view(cameras: &str, view: &str) -> anyhow::Error {
+    anyhow!("{cameras} has no view named '{view}'")
 }
 
 /// `density` (kg/L) must be positive, `height_m` (if given) within 0.8–2.5 m.
@@ -266,7 +282,7 @@ impl Estimator {
                 .iter()
                 .find(|v| v.0 == name)
                 .map(|v| v.1.clone())
-                .with_context(|| format!("{cameras_name} has no view named '{name}'"))?;
+                .ok_or_else(|| no_such_view(&cameras_name, name))?;
             let (mask, is_photo) = match &input.plate {
                 Some(plate) => {
                     let (mask, note) = mask_from_photo(&input.picture, plate, name, &camera)?;

@@ -143,7 +143,7 @@ pub fn mask_offset_warning(outline_offset_px: Option<(f64, Option<f64>)>) -> Opt
 /// The most pixels the body spans in the pictures a fit works on, by default
 /// (`estimate --max-body-px`): [`working_scale`]. The held-out accuracy was measured
 /// with the body ~480 px tall (the default rig). Six bodies in 12-megapixel pictures
-/// (~2000 px tall, noise-free masks; docs/commands.md, "Large pictures") took a
+/// (~2000 px tall, noise-free masks; docs/log/13-commands-measured.md, "Large pictures") took a
 /// median 20.5 s (up to 47 s) at full resolution and 3.6 s at a third (volume 0.08%
 /// against 0.27% mean absolute error); 1080 × 1920 pictures stay at full resolution.
 pub const MAX_BODY_SPAN_PX: u32 = 1000;

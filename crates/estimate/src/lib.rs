@@ -45,6 +45,7 @@ pub mod tilt;
 pub mod uncertainty;
 pub mod views;
 pub mod warning;
+pub mod weight_change;
 
 pub use cameras::{CameraSource, ViewInput};
 pub use estimator::{Estimate, EstimateError, EstimateOptions, Estimator, FitSummary, FittedView};

@@ -7,7 +7,7 @@ use bodyshape_synth::sample::{self, SampleParams};
 /// How much the volume (L) moves per pixel of systematic mask error (a segmentation
 /// grown or shrunk by one pixel all round): the skin area of `standard` (m²) times the
 /// size of a pixel on the body (m, at the posed body's centroid, mean over the views).
-/// The pictures cannot tell such a bias from the body's shape (README, "Mask quality").
+/// The pictures cannot tell such a bias from the body's shape (docs/log/06-refinement.md, "Mask quality").
 pub fn volume_per_mask_pixel_l(
     standard: &bodyshape_geometry::Mesh,
     posed: &bodyshape_geometry::Mesh,

@@ -15,7 +15,7 @@ use nalgebra::Vector3;
 /// height and tilt, not round the body); on 12 clean bodies a side camera 2° round
 /// regressed as the side view gave 1.84 mm posed vertex error (2.32 left to the
 /// refinement), 5° round 2.49 (2.47), 10° round 2.26 mm (1.82), 20° round 2.74
-/// (1.80); 45° round, left to the refinement, 1.98 (docs/commands.md, "More views").
+/// (1.80); 45° round, left to the refinement, 1.98 (docs/log/13-commands-measured.md, "More views").
 pub const READABLE_VIEW_DEG: f64 = 5.0;
 
 /// Beyond [`READABLE_VIEW_DEG`], the angle within which a front view is still read

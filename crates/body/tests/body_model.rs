@@ -1,7 +1,5 @@
 //! The imported MakeHuman body: closed template, phenotype behaviour, model file.
 
-mod common;
-
 use bodyshape_body::{BodyModel, Phenotype, Pose, Skinning};
 use bodyshape_geometry::topology::check_closed;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
@@ -9,7 +7,7 @@ use bodyshape_measure::measurements::measure_any;
 
 #[test]
 fn template_is_watertight_and_outward() {
-    let m = common::model();
+    let m = bodyshape_testkit::model();
     check_closed(&m.template).expect("every edge shared by exactly two oppositely oriented triangles");
     assert!(bodyshape_geometry::mesh::signed_volume(&m.template) > 0.02);
     assert_eq!(m.skeleton.len(), 19);
@@ -28,7 +26,7 @@ fn body_height_and_mass(model: &BodyModel, p: &Phenotype) -> (f64, f64) {
 
 #[test]
 fn height_increases_monotonically_with_the_height_parameter() {
-    let model = common::model();
+    let model = bodyshape_testkit::model();
     for gender in [0.0, 0.5, 1.0] {
         let mut last = 0.0;
         let mut last_skeleton = 0.0;
@@ -53,7 +51,7 @@ fn height_increases_monotonically_with_the_height_parameter() {
 #[test]
 fn adult_phenotype_sweep_has_plausible_heights_and_masses() {
     use bodyshape_body::phenotype::ADULT_RANGES;
-    let model = common::model();
+    let model = bodyshape_testkit::model();
     let (mut hmin, mut hmax, mut mmin, mut mmax) = (f64::MAX, 0.0f64, f64::MAX, 0.0f64);
     let mut count = 0;
     for gender in [0.0, 0.5, 1.0] {
@@ -79,7 +77,7 @@ fn adult_phenotype_sweep_has_plausible_heights_and_masses() {
 
 #[test]
 fn model_file_round_trips_and_rejects_damage() {
-    let model = common::model();
+    let model = bodyshape_testkit::model();
     let bytes = model.to_bytes();
     let back = BodyModel::from_bytes(&bytes).expect("round trip");
     assert_eq!(back.template, model.template);

@@ -1,7 +1,5 @@
 //! Skinning on the real body: rest-pose identity, convex weights, candy wrapper.
 
-mod common;
-
 use bodyshape_body::pose::twist;
 use bodyshape_body::{Phenotype, Pose, Skinning};
 use bodyshape_measure::{Plane, convex_hull, hull_area, section_points};
@@ -9,7 +7,7 @@ use nalgebra::Vector3;
 
 #[test]
 fn rest_pose_reproduces_the_template_under_every_skinning() {
-    let model = common::model();
+    let model = bodyshape_testkit::model();
     for p in
         [Phenotype::default(), Phenotype::average_male(), Phenotype { weight: 0.9, height: 0.2, ..Default::default() }]
     {
@@ -25,12 +23,12 @@ fn rest_pose_reproduces_the_template_under_every_skinning() {
 
 #[test]
 fn skinning_weights_are_convex() {
-    let w = &common::model().skin;
-    assert_eq!(w.vertex_count(), common::model().vertex_count());
+    let w = &bodyshape_testkit::model().skin;
+    assert_eq!(w.vertex_count(), bodyshape_testkit::model().vertex_count());
     for i in 0..w.vertex_count() {
         let sum: f64 = w.of(i).map(|(_, x)| x).sum();
         assert!((sum - 1.0).abs() < 1e-5, "vertex {i}: sum {sum}");
-        assert!(w.of(i).all(|(j, x)| x >= 0.0 && j < common::model().skeleton.len()));
+        assert!(w.of(i).all(|(j, x)| x >= 0.0 && j < bodyshape_testkit::model().skeleton.len()));
     }
 }
 
@@ -47,7 +45,7 @@ fn section_area(mesh: &[Vector3<f64>], tris: &[[u32; 3]], point: Vector3<f64>, a
 
 #[test]
 fn candy_wrapper_lbs_collapses_dqs_does_not() {
-    let model = common::model();
+    let model = bodyshape_testkit::model();
     let rest = model.rest_vertices(&Phenotype::default());
     let joints = model.joints(&rest);
     let elbow = model.skeleton.index("elbow_l").expect("elbow_l");

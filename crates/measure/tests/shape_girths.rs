@@ -1,8 +1,6 @@
 //! Chest, waist and hip girths of meshes in other topologies, from their shape alone
 //! (`measure::shape_girths`), against the landmark girths of the same bodies.
 
-mod common;
-
 use bodyshape_geometry::Mesh;
 use bodyshape_measure::measure_body;
 use bodyshape_measure::shape_girths::{shape_girths, waist_fraction};
@@ -32,7 +30,7 @@ fn split_at_centroids(mesh: &Mesh) -> Mesh {
 /// hip → bust, the bodies' own fractions spread over 0.65–0.77).
 #[test]
 fn girths_of_another_topology_follow_the_landmark_girths() {
-    let scape = common::scape();
+    let scape = bodyshape_testkit::scape();
     let config = bodyshape_synth::sample::SamplerConfig::default();
     let model = &scape.body;
     let joints = model.joints(&model.template.vertices_f64());
@@ -77,7 +75,7 @@ fn girths_of_another_topology_follow_the_landmark_girths() {
 /// waist within 5 mm, hip within 1 mm standing (the walk's stride moves it 22 mm).
 #[test]
 fn arms_raised_or_down_stay_out_of_the_chest() {
-    let model = &common::scape().body;
+    let model = &bodyshape_testkit::scape().body;
     let joints = model.joints(&model.template.vertices_f64());
     for pose in ["a-pose", "rest", "t-pose", "walk"] {
         let p = bodyshape_body::Pose::named(pose, &model.skeleton, &joints).expect("pose");

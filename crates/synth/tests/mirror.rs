@@ -1,8 +1,6 @@
 //! The body's left-right symmetry, on which reading a right-side view as the mirror
 //! image of a left-side one rests (`learn_cmd::regression_starts`).
 
-mod common;
-
 use nalgebra::Vector3;
 
 /// Mirror partner of every template vertex `[V]`: the nearest vertex to its mirror
@@ -37,7 +35,7 @@ fn mirror_gap(a: &[Vector3<f64>], b: &[Vector3<f64>], partners: &[usize], plane_
 /// miss the mirror image by 0.2–0.4 mm (the pose deformations' asymmetry).
 #[test]
 fn the_shape_space_and_the_mirrored_pose_are_left_right_symmetric() {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let rest = model.rest_vertices(&vec![0.0; model.components()]);
     let plane_x = rest.iter().map(|p| p.x).sum::<f64>() / rest.len() as f64;
     let (partners, template_gap) = vertex_partners(&rest, plane_x);

@@ -1,8 +1,6 @@
 //! Refinement: the silhouette energy at and near the truth, its gradient, and
 //! recovery of a perturbed truth (noise-free renders of the default rig).
 
-mod common;
-
 use bodyshape_fit::photo_terms::intensity_of_rgb;
 use bodyshape_fit::{Images, LinearBody, Problem, RefineOptions, View, refine, refine_best};
 use bodyshape_synth::raster::rasterise_mask;
@@ -14,7 +12,7 @@ use rand::SeedableRng;
 /// Sample `index` of seed 77: its params, the noise-free masks of its body, the
 /// linearised body of its pose and θ that reproduces the rendered body.
 fn setup(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec<Vector3<f64>>) {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let params = sample::draw(model, &SamplerConfig::default(), 77, index);
     let mesh = sample::body(model, &params).mesh;
     let images = silhouettes(&mesh, &params.rig);
@@ -48,7 +46,7 @@ fn truth_start(index: u64) -> (Images, Vec<f64>, bodyshape_body::Pose, Vec<Vecto
 }
 
 fn problem<'a>(body: &'a LinearBody, images: &'a Images) -> Problem<'a> {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     Problem::new(body, images, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], RefineOptions::default())
         .expect("problem")
 }
@@ -99,7 +97,7 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
 #[test]
 fn the_joint_prior_counts_a_wrist_and_an_elbow_by_their_own_sigmas() {
     use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (_, views, body, truth, _) = setup(0);
     let options =
         RefineOptions { wrist_sigma: 5f64.to_radians(), elbow_sigma: 2f64.to_radians(), ..RefineOptions::default() };
@@ -135,7 +133,7 @@ fn the_joint_prior_counts_a_wrist_and_an_elbow_by_their_own_sigmas() {
 fn the_outline_offset_is_fitted_and_its_gradient_is_right() {
     // The masks grown by one pixel all round (a renderer that fills every pixel a
     // triangle touches moves the outline ~½ px out); the start is a perturbed truth.
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (params, clean, body, truth, world) = setup(1);
     let grow = bodyshape_synth::noise::MaskNoise { boundary_px: 0, max_holes: 0, bias_px: 1, ..Default::default() };
     let views: Vec<View> = clean
@@ -224,7 +222,7 @@ fn assert_gradient_matches_differences(p: &Problem, theta: &[f64], which: &[usiz
 /// A start off the truth of `params`: β one prior standard deviation off along the
 /// first components; the arms 6° and an elbow 8° off; 2 cm off in place.
 fn perturbed(params: &sample::SampleParams) -> (Vec<f64>, bodyshape_body::Pose) {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let sk = &model.body.skeleton;
     let k = model.components();
     let mut beta = params.beta.clone().expect("PCA sample");
@@ -242,7 +240,7 @@ fn perturbed(params: &sample::SampleParams) -> (Vec<f64>, bodyshape_body::Pose) 
 
 #[test]
 fn a_perturbed_truth_is_recovered() {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     for index in [1, 2] {
         let (params, images, _, _, world) = setup(index);
         let (beta, pose) = perturbed(&params);
@@ -266,7 +264,7 @@ fn a_start_placed_far_off_is_brought_over_the_images() {
     // A regressor extrapolating (one leg out, say) can place the body a hand's width
     // off: here 12 cm in depth (~33 px in the side view, beyond the silhouette
     // terms' 25 px truncation) and 4 cm sideways, shape and pose right.
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (images, beta, mut pose, world) = truth_start(5);
     pose.root_translation += Vector3::new(0.04, 0.0, 0.12);
     let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
@@ -299,7 +297,7 @@ fn a_start_placed_far_off_is_brought_over_the_images() {
 fn a_leaning_body_is_recovered_from_an_upright_start() {
     // The truth leans 4° forward and 3° sideways at the pelvis (the sampler's bodies
     // stand upright); the start is the truth's β and pose with the pelvis upright.
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let mut params = sample::draw(model, &SamplerConfig::default(), 77, 4);
     let upright = params.pose.clone();
     let lean = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(4f64, 0.0, 3.0) * 1f64.to_radians());
@@ -324,7 +322,7 @@ fn a_leaning_body_is_recovered_from_an_upright_start() {
 
 #[test]
 fn restarts_keep_the_fit_that_explains_the_images_best() {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (params, images, _, _, world) = setup(3);
     let good = perturbed(&params);
     // A start in the wrong regime: the body facing away (turned 180° about the
@@ -345,7 +343,7 @@ fn restarts_keep_the_fit_that_explains_the_images_best() {
 
 #[test]
 fn a_fit_that_leaves_part_of_the_masks_off_is_restarted_and_the_lower_energy_kept() {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (params, images, _, _, _) = setup(2);
     let (beta, pose) = perturbed(&params);
     let once = RefineOptions { restart_points_off: 0, ..RefineOptions::default() };
@@ -390,7 +388,7 @@ fn a_fit_that_leaves_part_of_the_masks_off_is_restarted_and_the_lower_energy_kep
 /// Sample `index` of seed 77 as photos: shaded RGB under a light from the upper left
 /// over a textured background, with the rendered masks.
 fn setup_photo(index: u64) -> (sample::SampleParams, Images, LinearBody, Vec<f64>, Vec<Vector3<f64>>, Lighting) {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let params = sample::draw(model, &SamplerConfig::default(), 77, index);
     let mesh = sample::body(model, &params).mesh;
     let lighting =
@@ -462,7 +460,7 @@ fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
 
 #[test]
 fn a_perturbed_truth_is_recovered_from_photos() {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (params, images, _, _, world, _) = setup_photo(1);
     let (beta, pose) = perturbed(&params);
     let before = mean_vertex_error(&model.body(&beta, &pose).mesh.vertices_f64(), &world);
@@ -477,7 +475,7 @@ fn a_perturbed_truth_is_recovered_from_photos() {
 fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
     use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
     use bodyshape_fit::proposals::{LIMBS, limb_set_back};
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (params, _, body, mut theta, world) = setup(1);
     let o = body.components() + PLACEMENT;
     let row = |name: &str| REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint");
@@ -541,7 +539,7 @@ fn assert_way_out_found(
     (stuck, found): (&RefineOptions, &RefineOptions),
     (energy_ratio, error_ratio): (f64, f64),
 ) {
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let (images, beta, mut pose, world) = truth_start(index);
     pose.rotate(model.body.skeleton.index(joint).expect("joint"), nalgebra::UnitQuaternion::from_scaled_axis(turn));
     let stuck = refine(model, &images, &beta, &pose, stuck).expect("refines");
@@ -624,7 +622,7 @@ fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
 /// pose (a true SCAPE rebuild, placed alike), after the mean shift of all vertices.
 fn rebuild_gap(body: &LinearBody, theta: &[f64]) -> f64 {
     use bodyshape_fit::linear_body::PLACEMENT;
-    let model = common::scape();
+    let model = bodyshape_testkit::scape();
     let k = body.components();
     let linear = body.world(theta);
     let rebuilt_body = LinearBody::new(model, &theta[..k], &body.pose_after(theta));
