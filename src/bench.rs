@@ -341,7 +341,7 @@ impl Bench<'_> {
         let t = time(n.min(5), || {
             if let Ok(fitted) = fit_front()
                 && let Ok(r) =
-                    crate::reshape_cmd::reshape_fitted(scape, &fitted, front, &photo, &masks[0].1, change, density)
+                    bodyshape_reshape::reshape_fitted(scape, &fitted, front, &photo, &masks[0].1, change, density)
             {
                 *sink += r.photo[0] as f64;
             }

@@ -6,12 +6,13 @@
 use crate::estimate_cmd::ModelFiles;
 use anyhow::{Context, Result, bail};
 use bodyshape_estimate::fitting::fit_views;
-use bodyshape_estimate::pictures::read_mask;
-use bodyshape_estimate::{CameraTilt, Fitted, Picture, RegressorSet, ViewInput};
+use bodyshape_estimate::{CameraTilt, Fitted, Picture, RegressorSet};
 use bodyshape_fit::View;
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
-use bodyshape_reshape::{Change, EditError, WarpOptions, body_in_photo, displacement_field, edit_shape};
+use bodyshape_reshape::{
+    Change, EditError, PhotoReshape, ReshapeOptions, Reshaped, body_in_photo, edit_shape, reshape_fitted, reshape_photo,
+};
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::{Camera, Rig};
 use std::path::{Path, PathBuf};
@@ -109,35 +110,6 @@ fn check_png_path(path: &Path, flag: &str) -> Result<()> {
     Ok(())
 }
 
-/// What one reshape did.
-#[derive(Debug)]
-pub struct Reshaped {
-    pub photo: Vec<u8>,
-    pub mask: Vec<u8>,
-    pub edit: bodyshape_reshape::Edit,
-    pub field: bodyshape_reshape::Field,
-    pub warp_s: f64,
-}
-
-/// Edits a fitted body and warps the photo (RGB) and its mask to follow it.
-pub fn reshape_fitted(
-    model: &ScapeModel,
-    fitted: &Fitted,
-    camera: &Camera,
-    photo: &[u8],
-    mask: &[u8],
-    change: Change,
-    density: f64,
-) -> Result<Reshaped> {
-    let edit = edit_shape(model, &fitted.beta, change, density)?;
-    let t = std::time::Instant::now();
-    let edited_mesh = body_in_photo(model, &fitted.mesh, &fitted.beta, &edit.beta, &fitted.pose, fitted.turn);
-    let field = displacement_field(&fitted.mesh, &edited_mesh, camera, &WarpOptions::default())?;
-    let warped = field.apply(photo, 3)?;
-    let warped_mask = field.apply_mask(mask)?;
-    Ok(Reshaped { photo: warped, mask: warped_mask, edit, field, warp_s: t.elapsed().as_secs_f64() })
-}
-
 pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     let started = std::time::Instant::now();
     bodyshape_estimate::estimator::check_density_and_height(args.density, args.height_m)?;
@@ -149,14 +121,6 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     if let Some(p) = &args.side_by_side {
         check_png_path(p, "--side-by-side")?;
     }
-    let mut warnings = Vec::new();
-    // An estimated camera is placed from the mask where one is given, else from the
-    // person segmented from the photo; its focal length may come from the photo's EXIF.
-    let photo_picture = Picture::read(&args.photo)?;
-    let placed_from = match &args.mask {
-        Some(m) => Picture::read(m)?,
-        None => photo_picture.clone(),
-    };
     if let (Some(p), CameraTilt::Down(t)) = (&args.cameras, args.camera_tilt) {
         bail!(
             "--camera-tilt {:.1}: the tilt is for estimated cameras; the camera file {} gives its cameras' own rotation",
@@ -164,69 +128,23 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
             p.display()
         );
     }
-    let source = crate::estimate_cmd::camera_source(args.cameras.as_deref(), args.focal_px)?;
-    let input = ViewInput { view: args.view.clone(), picture: placed_from, plate: None };
-    let (rig, estimated_camera) = bodyshape_estimate::cameras::pictures_rig(
-        &source,
-        args.height_m,
-        args.camera_tilt,
-        &photo_picture,
-        std::slice::from_ref(&input),
-        &mut warnings,
-    )?;
-    let cameras_name = args.cameras.as_ref().map_or("the default rig".to_string(), |p| p.display().to_string());
-    let mut camera = rig
-        .views
-        .iter()
-        .find(|v| v.0 == args.view)
-        .map(|v| v.1.clone())
-        .with_context(|| format!("{cameras_name} has no view named '{}'", args.view))?;
-    let photo = photo_picture.decode(&args.view, &camera)?.to_rgb8().into_raw();
-    let mask = match &args.mask {
-        Some(_) => {
-            let (mask, note) = read_mask(&input.picture, &args.view, &camera)?;
-            if let Some(note) = note {
-                eprintln!("note: {note}");
-            }
-            mask
-        }
-        None => {
-            let (w, h) = (camera.width, camera.height);
-            let raw = bodyshape_segment::segment_person(
-                &photo,
-                w,
-                h,
-                Some(bodyshape_estimate::cameras::person_box(&camera)),
-                photo_picture.compression(),
-            )
-            .with_context(|| format!("{}: automatic segmentation", args.photo.display()))?;
-            let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
-                format!("{} (segmented automatically; give the person's mask with --mask)", args.photo.display())
-            })?;
-            eprintln!("note: no --mask: the person was segmented from the photo automatically");
-            mask
-        }
+    let photo_picture = Picture::read(&args.photo)?;
+    let mask_picture = args.mask.as_deref().map(Picture::read).transpose()?;
+    let options = ReshapeOptions {
+        cameras: crate::estimate_cmd::camera_source(args.cameras.as_deref(), args.focal_px)?,
+        camera_tilt: args.camera_tilt,
+        height_m: args.height_m,
+        density_kg_per_l: args.density,
+        refine: !args.no_refine,
+        mask_offset: args.mask_offset,
+        max_body_px: args.max_body_px,
     };
     let models = args.models.load(body_model)?;
-    let (model, set) = (&models.scape, &models.regressors);
-    let mut views = vec![View { name: args.view.clone(), camera: camera.clone(), mask: mask.clone(), photo: None }];
-    let options = args.mask_offset.refine_options(args.mask.is_none());
-    if let (CameraTilt::Auto, true, Some(h)) = (args.camera_tilt, estimated_camera && !args.no_refine, args.height_m) {
-        warnings.extend(bodyshape_estimate::tilt::searched_tilts(
-            model,
-            set,
-            h,
-            &options,
-            args.max_body_px,
-            &mut views,
-        ));
-        camera = views[0].camera.clone();
+    let done = reshape_photo(&models, &args.view, &photo_picture, mask_picture.as_ref(), change, &options)?;
+    for note in &done.notes {
+        eprintln!("note: {note}");
     }
-    let mut fitted =
-        fit_views(model, set, &views, args.height_m, (!args.no_refine).then_some(&options), args.max_body_px)?;
-    fitted.warnings.extend(bodyshape_estimate::fitting::mask_offset_warning(fitted.outline_offset_px));
-    warnings.append(&mut fitted.warnings);
-    let r = reshape_fitted(model, &fitted, &camera, &photo, &mask, change, args.density)?;
+    let PhotoReshape { photo, camera, camera_estimated: estimated_camera, fitted, reshaped: r, warnings, .. } = done;
     let (w, h) = (camera.width, camera.height);
     let out_png = png_bytes(&r.photo, w, h)?;
     let pair_png = match &args.side_by_side {

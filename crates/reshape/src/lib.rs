@@ -1,5 +1,5 @@
-//! Reshaping a person in a photo (Zhou et al. 2010): fit the body (the `fit` crate,
-//! wired by the CLI), change its semantic attributes, and warp the photo so the
+//! Reshaping a person in a photo (Zhou et al. 2010): fit the body (as `estimate`
+//! fits one view; [`photo::reshape_photo`] is the whole call), change its semantic attributes, and warp the photo so the
 //! person's outline follows the changed body while the background stays put.
 //!
 //! Data flows: [`edit`] (fitted β → edited β through the semantic map, solved so the
@@ -9,9 +9,11 @@
 //! fold-free; bilinear resampling).
 
 pub mod edit;
+pub mod photo;
 pub mod placement;
 pub mod warp;
 
 pub use edit::{Change, Edit, EditError, Measured, edit_shape};
+pub use photo::{PhotoReshape, ReshapeOptions, Reshaped, reshape_fitted, reshape_photo};
 pub use placement::body_in_photo;
 pub use warp::{Field, WarpError, WarpOptions, displacement_field};
