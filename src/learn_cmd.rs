@@ -2,20 +2,16 @@
 //! ridge, mixture of experts) and its held-out evaluation table.
 
 use anyhow::{Context, Result, bail};
-use bodyshape_estimate::dataset::{Pictures, SampleFamily, dataset};
+use bodyshape_estimate::dataset::{Pictures, SampleFamily};
 use bodyshape_estimate::eval::{EvalOptions, RefineEval};
 use bodyshape_estimate::models::load_regressors as load_set;
-use bodyshape_estimate::regressors::standard_height;
-use bodyshape_estimate::regressors::{
-    FEATURE_BLOCKS, HeightModel, Setting, parse_feature_blocks, parse_views, write_set,
-};
-use bodyshape_estimate::starts::targets;
+use bodyshape_estimate::regressors::{Setting, parse_feature_blocks, parse_views, write_set};
+use bodyshape_estimate::train::TrainOptions;
 use bodyshape_geometry::atomic::write_atomic;
-use bodyshape_learn::{FitOptions, Method, Regressor};
+use bodyshape_learn::Method;
 use bodyshape_synth::Rig;
 use bodyshape_synth::noise::MaskNoise;
 use bodyshape_synth::sample::{self, ShapeSource};
-use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
@@ -275,20 +271,6 @@ fn parse_camera_jitter(text: &str) -> Result<sample::CameraJitter> {
     }
     Ok(sample::CameraJitter { distance_m: d, height_m: h, tilt_deg: t })
 }
-/// The fitting options for `n` examples of `outputs` targets of which the first
-/// `components` are β: β counts fully in validation, each pose target a quarter.
-fn fit_options(args: &TrainArgs, outputs: usize, components: usize) -> FitOptions {
-    let weights = (0..outputs).map(|c| if c < components { 1.0 } else { 0.25 }).collect();
-    FitOptions {
-        fourier: args.fourier,
-        principal: args.principal,
-        components: args.components.max(1),
-        output_weights: Some(weights),
-        seed: args.seed,
-        ..FitOptions::default()
-    }
-}
-
 /// How `train`'s bodies are drawn: SCAPE's shape prior, the arms, legs and wrists
 /// as its arguments ask.
 fn training_family(args: &TrainArgs) -> Result<SampleFamily> {
@@ -335,82 +317,19 @@ pub fn train(args: TrainArgs, body_model: Option<&Path>) -> Result<()> {
         args.scape.as_deref(),
         bodyshape_estimate::models::load_body_model(body_model)?,
     )?;
+    let options = TrainOptions {
+        n: args.n,
+        seed: args.seed,
+        settings,
+        clean: args.clean,
+        camera_jitter: (!args.fixed_cameras).then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?,
+        family: training_family(&args)?,
+        fourier: args.fourier,
+        principal: args.principal,
+        components: args.components,
+    };
     let started = std::time::Instant::now();
-    let all = Rig::default_rig();
-    let noise = (!args.clean).then(MaskNoise::default);
-    eprintln!(
-        "rendering {} training samples (seed {}, {} masks) and extracting features",
-        args.n,
-        args.seed,
-        if args.clean { "clean" } else { "noisy" }
-    );
-    let limbs = training_family(&args)?;
-    let jitter = (!args.fixed_cameras).then(|| parse_camera_jitter(&args.camera_jitter_range)).transpose()?;
-    let data = dataset(&model, &all, args.seed, args.n, noise, jitter, limbs, Pictures::Masks)?;
-    let k = model.components();
-    let y: Vec<Vec<f64>> = data.iter().map(|d| targets(&d.params, k, &d.ground)).collect();
-    // Heights (m) of the standard-pose bodies, where a setting takes the known height.
-    let heights: Vec<f64> = if settings.iter().any(|(s, _)| s.known_height) {
-        eprintln!("[{:.1}s] measuring heights for the known-height settings", started.elapsed().as_secs_f64());
-        data.par_iter().map(|d| standard_height(&model, &d.params)).collect()
-    } else {
-        vec![0.0; data.len()]
-    };
-    let height_model = if settings.iter().any(|(s, _)| s.known_height) {
-        let betas: Vec<Vec<f64>> = data.iter().map(|d| d.params.beta.clone().unwrap_or_default()).collect();
-        Some(HeightModel::fit(&betas, &heights, &model.shape.prior_covariance)?)
-    } else {
-        None
-    };
-    let mut set = Vec::new();
-    for (setting, methods) in &settings {
-        let names = setting.label();
-        // Features of a setting: the listed views' blocks of the full-rig features.
-        let x: Vec<Vec<f32>> =
-            data.iter().zip(&heights).map(|(d, &h)| setting.features(&d.features, &all, h)).collect();
-        // The mixture's experts use the bandwidth validated for the kernel regressor.
-        let mut kernel_sigma_factor: Option<f64> = None;
-        for &method in methods {
-            let t0 = std::time::Instant::now();
-            eprintln!(
-                "[{:.1}s] {}: {} regression, {} features → {} targets",
-                started.elapsed().as_secs_f64(),
-                names,
-                method.name(),
-                x[0].len(),
-                y[0].len()
-            );
-            let mut opts = fit_options(&args, y[0].len(), k);
-            if let (Method::Mixture, Some(f)) = (method, kernel_sigma_factor) {
-                opts.sigma_factors = vec![f];
-            }
-            let mut reg = Regressor::fit(method, &x, &y, &opts)?;
-            if method == Method::Kernel {
-                kernel_sigma_factor = Some(reg.map.sigma / (reg.map.principal.max(1) as f64).sqrt());
-            }
-            reg.info = serde_json::json!({
-                "method": method.name(), "views": setting.views, "known_height": setting.known_height,
-                "features": setting.blocks.iter().map(|&b| FEATURE_BLOCKS[b].0).collect::<Vec<_>>(),
-                "n": args.n, "seed": args.seed, "mask_noise": !args.clean, "camera_jitter": !args.fixed_cameras,
-                "arm_abduction_deg": limbs.arm_abduction_deg, "leg_abduction_deg": limbs.leg_abduction_deg,
-                "wrist_turn_deg": limbs.wrist_turn_deg,
-                "features_rectified": true,
-                "targets": { "beta": k, "pose_joints": model.body.skeleton.len(), "root_translation_from_ground_point": 3 },
-                "lambda_linear": reg.lambda_linear, "lambda_kernel": reg.lambda_kernel, "sigma": reg.map.sigma,
-                "principal": reg.map.principal, "fourier": reg.map.fourier(),
-                "fit_seconds": t0.elapsed().as_secs_f64(),
-            })
-            .to_string();
-            eprintln!(
-                "    λ_linear {} λ_kernel {} σ {:.2} ({:.1}s)",
-                reg.lambda_linear,
-                reg.lambda_kernel,
-                reg.map.sigma,
-                t0.elapsed().as_secs_f64()
-            );
-            set.push((setting.clone(), reg));
-        }
-    }
+    let (set, height_model) = bodyshape_estimate::train::train(&model, &options)?;
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     }
@@ -569,7 +488,9 @@ mod tests {
         )
         .expect("scape");
         let rig = Rig::default_rig();
-        let draw = |f: SampleFamily| dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset");
+        let draw = |f: SampleFamily| {
+            bodyshape_estimate::dataset::dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset")
+        };
         assert_eq!(family(&[]).wrist_turn_deg, 15.0, "the committed regressor's hands");
         let (held, turned) = (draw(family(&["--wrist-turn", "0"])), draw(family(&["--wrist-turn", "20"])));
         let wrists: Vec<usize> =

@@ -42,6 +42,7 @@ pub mod regressors;
 pub mod report;
 pub mod starts;
 pub mod tilt;
+pub mod train;
 pub mod uncertainty;
 pub mod views;
 pub mod warning;
