@@ -9,6 +9,7 @@
 //! fold-free; bilinear resampling).
 
 pub mod edit;
+pub mod eval;
 pub mod photo;
 pub mod placement;
 pub mod warp;
