@@ -131,7 +131,14 @@ pub fn run() -> Result<()> {
             cmd_measure(&model, &mesh, density, json)
         }
         Command::Bench { json, model, regressor, n } => {
-            crate::bench::run(cli.body_model.as_deref(), model.as_deref(), regressor.as_deref(), n.max(3), json)
+            let out =
+                bodyshape_bench::run(cli.body_model.as_deref(), model.as_deref(), regressor.as_deref(), n.max(3))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&out)?);
+            } else {
+                print!("{}", bodyshape_bench::text_report(&out));
+            }
+            Ok(())
         }
         Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
@@ -162,18 +169,7 @@ fn assets_build(wheel: &Path, out: &Path) -> Result<()> {
     let bytes = model.to_bytes();
     let path = out.join(bodyshape_body::DEFAULT_MODEL_FILE);
     write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
-    let meta = serde_json::json!({
-        "file": bodyshape_body::DEFAULT_MODEL_FILE,
-        "format_version": bodyshape_body::model::VERSION,
-        "source": "anny 0.6.2 wheel, anny/data/mpfb2 (MakeHuman CC0 assets)",
-        "vertices": model.vertex_count(),
-        "triangles": model.template.triangles.len(),
-        "joints": model.skeleton.names,
-        "macro_targets": model.targets.len(),
-        "landmarks": model.landmarks.iter().map(|l| &l.name).collect::<Vec<_>>(),
-        "licence": "CC0-1.0",
-        "attribution": model.attribution,
-    });
+    let meta = model.asset_metadata();
     let meta_path = out.join("makehuman-body.json");
     write_atomic(&meta_path, serde_json::to_string_pretty(&meta)?.as_bytes())?;
     eprintln!(
@@ -211,24 +207,7 @@ fn cmd_body(
     let body = make_body(model, phenotype, pose, skinning)?;
     mesh_format_checked(out)?;
     if let Some(path) = joints_out {
-        let point = |p: nalgebra::Vector3<f64>| [p.x, p.y, p.z];
-        let joints: serde_json::Map<String, serde_json::Value> = model
-            .skeleton
-            .names
-            .iter()
-            .zip(&body.joints)
-            .map(|(n, j)| (n.clone(), serde_json::json!(point(*j))))
-            .collect();
-        let landmarks: serde_json::Map<String, serde_json::Value> = model
-            .landmarks
-            .iter()
-            .map(|l| {
-                let c = l.vertices.iter().map(|&i| body.mesh.vertex(i as usize)).sum::<nalgebra::Vector3<f64>>()
-                    / l.vertices.len().max(1) as f64;
-                (l.name.clone(), serde_json::json!({ "point": point(c), "vertices": l.vertices }))
-            })
-            .collect();
-        let doc = serde_json::json!({ "joints": joints, "landmarks": landmarks, "parents": model.skeleton.parents });
+        let doc = model.joints_document(&body);
         write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
     }
@@ -252,28 +231,8 @@ fn cmd_measure(model: &BodyModel, path: &Path, density: f64, json: bool) -> Resu
 fn print_measurements(m: &Measurements, json: bool) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(m)?);
-        return Ok(());
-    }
-    println!("{:<20} {:>10}", "measurement", "value");
-    let row = |name: &str, v: Option<f64>, unit: &str| {
-        if let Some(v) = v {
-            println!("{name:<20} {v:>10.3} {unit}");
-        }
-    };
-    row("height", Some(m.height_m), "m");
-    row("volume", Some(m.volume_l), "L");
-    row("mass", Some(m.mass_kg), &format!("kg (density {} kg/L)", m.density_kg_per_l));
-    row("chest girth", m.chest_circ_m, "m");
-    row("waist girth", m.waist_circ_m, "m");
-    row("hip girth", m.hip_circ_m, "m");
-    row("neck girth", m.neck_circ_m, "m");
-    row("upper-arm girth", m.upper_arm_circ_m, "m");
-    row("thigh girth", m.thigh_circ_m, "m");
-    row("inseam", m.inseam_m, "m");
-    row("shoulder breadth", m.shoulder_breadth_m, "m");
-    row("arm length", m.arm_length_m, "m");
-    for w in &m.warnings {
-        println!("warning: {w}");
+    } else {
+        print!("{}", m.text_table());
     }
     Ok(())
 }
@@ -284,7 +243,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
     let person = bodyshape_estimate::demo::photographed(&scape, seed)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     for ((name, img), input) in person.images.iter().zip(&person.inputs) {
-        crate::synth_cmd::write_images(out, name, img)?;
+        bodyshape_synth::folders::write_images(out, name, img)?;
         // The background plate: the same camera with nobody in front of it.
         if let Some(plate) = &input.plate {
             write_atomic(&out.join(&plate.name), &plate.bytes)?;
@@ -328,25 +287,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
     )?;
     let result: serde_json::Value = serde_json::from_slice(&std::fs::read(estimate_dir.join("result.json"))?)?;
     let truth = serde_json::to_value(&m)?;
-    println!("\n{:<20} {:>9} {:>9} {:>9}", "measurement", "truth", "estimate", "error");
-    for (key, label, unit, scale) in [
-        ("height_m", "height", "mm", 1e3),
-        ("volume_l", "volume", "L", 1.0),
-        ("mass_kg", "mass", "kg", 1.0),
-        ("chest_circ_m", "chest girth", "mm", 1e3),
-        ("waist_circ_m", "waist girth", "mm", 1e3),
-        ("hip_circ_m", "hip girth", "mm", 1e3),
-        ("neck_circ_m", "neck girth", "mm", 1e3),
-        ("upper_arm_circ_m", "upper-arm girth", "mm", 1e3),
-        ("thigh_circ_m", "thigh girth", "mm", 1e3),
-        ("inseam_m", "inseam", "mm", 1e3),
-        ("shoulder_breadth_m", "shoulder breadth", "mm", 1e3),
-        ("arm_length_m", "arm length", "mm", 1e3),
-    ] {
-        if let (Some(t), Some(e)) = (truth[key].as_f64(), result[key].as_f64()) {
-            println!("{label:<20} {:>9.1} {:>9.1} {:>+9.1} {unit}", t * scale, e * scale, (e - t) * scale);
-        }
-    }
+    print!("\n{}", bodyshape_estimate::demo::comparison_table(&truth, &result));
     println!(
         "({:.1} s in all; the estimate, its overlays and the report are in {}; open {})",
         started.elapsed().as_secs_f64(),

@@ -27,11 +27,8 @@ pub struct EstimateArgs {
     /// Background plate of the side view (as --front-bg).
     #[arg(long)]
     pub side_bg: Option<PathBuf>,
-    /// Another view of the camera file, NAME=PATH: its mask, or its photo with
-    /// --view-bg NAME=PLATE; repeatable, needs --cameras. A view the regressors were not
-    /// trained on (a back or three-quarter camera) joins the refinement only; one that
-    /// stands where the front or side camera stood in training (within 5° round the
-    /// body) is regressed as that view.
+    /// Another view of the camera file, NAME=PATH (its mask or photo; repeatable, needs
+    /// --cameras): a back or three-quarter view joins the refinement only.
     #[arg(long = "view", value_name = "NAME=PATH")]
     pub views: Vec<String>,
     /// Background plate of a --view photo, NAME=PLATE (as --front-bg).
@@ -46,11 +43,8 @@ pub struct EstimateArgs {
     /// --camera-tilt, and are placed from the silhouette and --height-m (required).
     #[arg(long)]
     pub focal_px: Option<f64>,
-    /// How far uncalibrated cameras (--focal-px or EXIF) look down (°; negative: up),
-    /// the same for every view, or `auto`: searched, one tilt for every view and then
-    /// each view's own, those whose fit agrees best with the pictures. A phone held at
-    /// chest height and aimed at the middle of the body looks down 5–10°, which a
-    /// level camera reads as a body with a larger trunk and smaller legs.
+    /// How far uncalibrated cameras look down (°; negative: up), or `auto`: searched,
+    /// one tilt for every view and then each view's own (a phone at chest height: 5–10°).
     #[arg(long, default_value = "auto", value_parser = CameraTilt::parse)]
     pub camera_tilt: CameraTilt,
     /// The person's height (m), if known: a regressor input, and β is conditioned on it.
@@ -68,31 +62,21 @@ pub struct EstimateArgs {
     /// Regression only, no refinement.
     #[arg(long)]
     pub no_refine: bool,
-    /// Refine photos with the edge (Canny) and shading terms too, not through their
-    /// masks alone. Off by default: the shading term assumes one skin albedo under
-    /// one directional light, which clothes and real lighting break; it is measured
-    /// on synthetic photos only (docs/log/06-refinement.md).
+    /// Refine photos by their Canny edges and shading too (off by default: measured on
+    /// synthetic photos only; one albedo under one light, which clothes and rooms break).
     #[arg(long, conflicts_with = "no_refine")]
     pub photo_terms: bool,
     /// Write the result even when the fitted body matches a mask with IoU under 0.8
     /// (refused by default: the measurements would be wrong).
     #[arg(long)]
     pub allow_poor_fit: bool,
-    /// How far the masks' outlines lie outside the body's (one offset in pixels for
-    /// every view), as from a renderer that fills every pixel a triangle touches
-    /// (OpenCV's fillPoly) or a segmenter that over- or under-segments evenly: `auto`
-    /// fits the masks as exact, then the offset from that answer, and takes it out of
-    /// the measurements where it reads 0.3 px or more (mask files only: masks segmented
-    /// here from photos are taken as exact); `fit` fits it with the body throughout;
-    /// `off` takes the masks as exact. Written as `fit.mask_offset_px`.
+    /// How far the masks' outlines lie outside the body's (px, one offset for every view):
+    /// `auto` reads it from the exact-mask fit and takes out 0.3 px or more (mask files
+    /// only), `fit` fits it throughout, `off` takes the masks as exact.
     #[arg(long, default_value = "auto", value_parser = MaskOffset::parse, conflicts_with = "no_refine")]
     pub mask_offset: MaskOffset,
-    /// The most pixels the body may span (its silhouette's longer side, in the view
-    /// where it is largest) in the pictures the fit works on: larger pictures are
-    /// fitted at 1/k of their resolution, k the smallest whole number that brings the
-    /// body within (masks by majority over k × k blocks, cameras scaled alike); the
-    /// IoU and the outline offset are still given at the pictures' own resolution.
-    /// 0 fits at full resolution (a 12-megapixel phone picture: ~20 s instead of ~4).
+    /// The most pixels the body may span in the pictures the fit works on: larger
+    /// pictures are fitted at 1/k resolution (IoU still at full); 0: full resolution.
     #[arg(long, default_value_t = MAX_BODY_SPAN_PX)]
     pub max_body_px: u32,
     #[command(flatten)]

@@ -21,10 +21,8 @@ pub struct TrainArgs {
     pub n: u64,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Settings to learn, separated by ';': each a comma-separated list of default-rig
-    /// views, `+height` where the known height is an input too, and optionally
-    /// `:METHODS` to learn only those regressors for it (default: two views and the
-    /// front view alone with every regressor, both with the known height by moe).
+    /// Settings to learn, ';'-separated: `VIEWS[+height][:METHODS]` (views of the default
+    /// rig; `+height`: the known height is an input too; METHODS as --regressor).
     #[arg(long, default_value = "front,side;front;front,side+height:moe;front+height:moe")]
     pub views: String,
     /// Regressors to learn for every setting: ridge, kernel (RBF kernel ridge on
@@ -57,10 +55,8 @@ pub struct TrainArgs {
     /// tilt (°), each uniform in ±the amount.
     #[arg(long, default_value = "0.3,0.15,3")]
     pub camera_jitter_range: String,
-    /// How far the training bodies' upper arms are raised from the body (°, LO,HI;
-    /// 0: hanging down, 90: horizontal): wider than the measurement-pose family's
-    /// 30–60, so that people photographed with their arms down, or out, are estimated
-    /// too.
+    /// How far the training bodies' upper arms are raised (°, LO,HI; 0 hanging, 90
+    /// horizontal): wider than the measurement pose's 30–60.
     #[arg(long, default_value = "5,90")]
     pub arm_abduction: String,
     /// How far the training bodies' legs are turned out from the body (°, LO,HI, at
@@ -69,10 +65,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "0,10")]
     pub leg_abduction: String,
     /// Turn each training body's wrists by up to this much (°, at most 45) about each
-    /// of their axes, uniform per sample, so that the regressor reads hands not held
-    /// in line with the forearms. The default 15 is the committed regressor's (chosen
-    /// on validation seed 5); 0 trains on the measurement-pose family's
-    /// hands alone. `eval --wrist-turn` measures either.
+    /// axis; 15 is the committed regressor's, 0 the measurement pose's hands.
     #[arg(long, default_value_t = 15.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
     pub wrist_turn: f64,
     #[arg(long, default_value = "assets/regressor.bsr.gz")]
@@ -133,10 +126,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub one_leg_out: bool,
     /// Turn each held-out body's wrists by up to this much (°, at most 45) about each
-    /// of their axes, uniform per sample (the rest of each sample stays the same). The
-    /// default 0 is the family's hands, in line with the forearms; other amounts
-    /// measure how far regression and refinement (its wrist proposals and hand
-    /// search) generalise to hands held otherwise.
+    /// axis (0: the measurement pose's hands, in line with the forearms).
     #[arg(long, default_value_t = 0.0, value_parser = crate::synth_cmd::parse_wrist_turn)]
     pub wrist_turn: f64,
     /// What the estimate sees: `mask` (rendered masks, with noise unless --clean) or
@@ -151,11 +141,8 @@ pub struct EvalArgs {
     /// off the truth and report the fraction that ends within 5 mm vertex error.
     #[arg(long, requires = "refine")]
     pub refine_perturbed: bool,
-    /// With --refine: start every refinement from the true β and pose instead of the
-    /// regressor's answer, to measure what the masks' noise alone costs (the fit's
-    /// floor); the rows are marked `"from_truth": true`. A MakeHuman body
-    /// (`--shape phenotype`) starts from the closest body of the shape space to its
-    /// rest mesh (β by vertex least squares) in its true pose.
+    /// With --refine: start every fit at the true β and pose (a MakeHuman body: the
+    /// shape space's closest body), to measure what the masks' noise alone costs.
     #[arg(
         help_heading = "Validation (research) options",
         long,
@@ -176,11 +163,8 @@ pub struct EvalArgs {
     /// reads a JPEG file. Default: the lossless render.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
     pub jpeg_quality: Option<u8>,
-    /// The held-out bodies: `pca`, drawn from the SCAPE model's shape prior (what the
-    /// regressors were trained on), or `phenotype`, MakeHuman adults drawn uniformly
-    /// over the macro box and posed by DQS skinning (bodies the SCAPE model did not
-    /// make, with no true β: --refine-perturbed needs `pca`, --refine-from-truth starts
-    /// them from the closest body of the shape space).
+    /// The held-out bodies: `pca` (the SCAPE shape prior, as trained) or `phenotype`
+    /// (MakeHuman adults over the macro box, DQS-posed; no true β).
     #[arg(long, default_value = "pca", value_parser = ["pca", "phenotype"])]
     pub shape: String,
     /// With --refine: the weight of β's PCA prior (`fit::RefineOptions::prior_weight`;
@@ -206,16 +190,12 @@ pub struct EvalArgs {
     /// (`fit::RefineOptions::restart_points_off`), to measure what it does.
     #[arg(help_heading = "Validation (research) options", long, requires = "refine")]
     pub no_restart: bool,
-    /// With --refine: how the masks' outline offset is treated, as `estimate
-    /// --mask-offset` does (auto: photos' masks taken as exact); the rows'
-    /// `outline_offset_px` is the offset taken out, `outline_offset_seen_px` what the
-    /// check found.
+    /// With --refine: the masks' outline offset treated as `estimate --mask-offset`
+    /// does (rows' `outline_offset_px`: taken out; `outline_offset_seen_px`: read).
     #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::MaskOffset::parse, requires = "refine")]
     pub mask_offset: bodyshape_estimate::MaskOffset,
-    /// With --refine: write every refined view whose silhouette agrees with the true
-    /// body's under IoU 0.98 to DIR/SAMPLE_VIEW.png (white: both; red: the true
-    /// silhouette only; cyan: the fit only; grey: the input mask only), to see
-    /// where a fit goes wrong. SAMPLE is the index `synth --seed S` writes the body under.
+    /// With --refine: write each refined view under IoU 0.98 against the true
+    /// silhouette to DIR/SAMPLE_VIEW.png (white both, red truth, cyan fit, grey noise).
     #[arg(help_heading = "Validation (research) options", long, requires = "refine", value_name = "DIR")]
     pub dump_views: Option<PathBuf>,
     /// With --refine: refine only these held-out samples (comma-separated indices, as
@@ -471,7 +451,7 @@ mod tests {
     }
 
     #[test]
-    fn training_bodies_turn_their_wrists_as_asked() {
+    fn train_takes_a_wrist_turn_up_to_45_degrees_and_defaults_to_the_committed_15() {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
@@ -482,30 +462,7 @@ mod tests {
             training_family(&cli.train).expect("family")
         };
         assert!(<Cli as clap::Parser>::try_parse_from(["train", "--wrist-turn", "50"]).is_err());
-        let model = bodyshape_estimate::models::load_scape(
-            None,
-            bodyshape_estimate::models::load_body_model(None).expect("body"),
-        )
-        .expect("scape");
-        let rig = Rig::default_rig();
-        let draw = |f: SampleFamily| {
-            bodyshape_estimate::dataset::dataset(&model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset")
-        };
         assert_eq!(family(&[]).wrist_turn_deg, 15.0, "the committed regressor's hands");
-        let (held, turned) = (draw(family(&["--wrist-turn", "0"])), draw(family(&["--wrist-turn", "20"])));
-        let wrists: Vec<usize> =
-            ["wrist_l", "wrist_r"].iter().map(|n| model.body.skeleton.index(n).expect("wrist")).collect();
-        for (h, t) in held.iter().zip(&turned) {
-            assert_eq!(h.params.beta, t.params.beta);
-            for (j, (a, b)) in h.params.pose.axis_angle.iter().zip(&t.params.pose.axis_angle).enumerate() {
-                if wrists.contains(&j) {
-                    assert_eq!(a.norm(), 0.0, "the family's hands are in line with the forearms");
-                    assert!(b.norm() > 1e-3 && b.norm() <= 20f64.to_radians() * 3f64.sqrt() + 1e-9, "{b:?}");
-                } else {
-                    assert_eq!(a, b, "joint {j}: only the wrists turn");
-                }
-            }
-            assert_ne!(h.features, t.features, "the turned hands are seen");
-        }
+        assert_eq!(family(&["--wrist-turn", "20"]).wrist_turn_deg, 20.0);
     }
 }

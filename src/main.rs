@@ -1,7 +1,6 @@
 //! `bodyshape`: the command line. It parses and validates, wires the crates
 //! together and writes outputs atomically; the work is done in the libraries.
 
-mod bench;
 mod cli;
 mod estimate_cmd;
 mod files;

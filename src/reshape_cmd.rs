@@ -66,12 +66,8 @@ pub struct ReshapeArgs {
     /// Regression only, no refinement of the fit.
     #[arg(long)]
     pub no_refine: bool,
-    /// How far the --mask's outline lies outside the person's, as `estimate` treats
-    /// it: `auto` fits the mask as exact, then the offset from that answer, and takes
-    /// it out where it reads 0.3 px or more (a mask grown by a pixel would fit, and
-    /// reshape, a heavier body than the photo shows); `fit` fits it throughout; `off`
-    /// takes the mask as exact. A mask segmented here is taken as exact. Written as
-    /// `fit.mask_offset_px`.
+    /// How far the --mask's outline lies outside the person's, as `estimate
+    /// --mask-offset` treats it (auto: a segmented photo's mask is taken as exact).
     #[arg(long, default_value = "auto", value_parser = bodyshape_estimate::MaskOffset::parse, conflicts_with = "no_refine")]
     pub mask_offset: bodyshape_estimate::MaskOffset,
     /// The most pixels the person may span in the picture the fit works on, as

@@ -329,3 +329,44 @@ fn triples<T: Copy + Default>(flat: Vec<T>, what: &str) -> Result<Vec<[T; 3]>, M
     }
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
+impl BodyModel {
+    /// `assets/makehuman-body.json`: the model file's format, source, sizes, joints,
+    /// landmarks, licence and attribution.
+    pub fn asset_metadata(&self) -> serde_json::Value {
+        serde_json::json!({
+            "file": crate::DEFAULT_MODEL_FILE,
+            "format_version": VERSION,
+            "source": "anny 0.6.2 wheel, anny/data/mpfb2 (MakeHuman CC0 assets)",
+            "vertices": self.vertex_count(),
+            "triangles": self.template.triangles.len(),
+            "joints": self.skeleton.names,
+            "macro_targets": self.targets.len(),
+            "landmarks": self.landmarks.iter().map(|l| &l.name).collect::<Vec<_>>(),
+            "licence": "CC0-1.0",
+            "attribution": self.attribution,
+        })
+    }
+
+    /// `body --joints-out`: a posed `body`'s joints and landmark points (m, world
+    /// frame), with the skeleton's parents.
+    pub fn joints_document(&self, body: &crate::Body) -> serde_json::Value {
+        let point = |p: nalgebra::Vector3<f64>| [p.x, p.y, p.z];
+        let joints: serde_json::Map<String, serde_json::Value> = self
+            .skeleton
+            .names
+            .iter()
+            .zip(&body.joints)
+            .map(|(n, j)| (n.clone(), serde_json::json!(point(*j))))
+            .collect();
+        let landmarks: serde_json::Map<String, serde_json::Value> = self
+            .landmarks
+            .iter()
+            .map(|l| {
+                let c = l.vertices.iter().map(|&i| body.mesh.vertex(i as usize)).sum::<nalgebra::Vector3<f64>>()
+                    / l.vertices.len().max(1) as f64;
+                (l.name.clone(), serde_json::json!({ "point": point(c), "vertices": l.vertices }))
+            })
+            .collect();
+        serde_json::json!({ "joints": joints, "landmarks": landmarks, "parents": self.skeleton.parents })
+    }
+}

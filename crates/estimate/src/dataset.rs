@@ -229,3 +229,37 @@ pub fn sample_photos(
         .collect();
     segmented_photos(params, images, jpeg_quality)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn training_bodies_turn_their_wrists_as_asked() {
+        let model = bodyshape_testkit::scape();
+        let rig = Rig::default_rig();
+        let family = |wrist_turn_deg: f64| SampleFamily {
+            shape: ShapeSource::Pca,
+            arm_abduction_deg: (5.0, 90.0),
+            leg_abduction_deg: (0.0, 10.0),
+            one_leg_out: false,
+            wrist_turn_deg,
+        };
+        let draw = |f: SampleFamily| dataset(model, &rig, 7, 3, None, None, f, Pictures::Masks).expect("dataset");
+        let (held, turned) = (draw(family(0.0)), draw(family(20.0)));
+        let wrists: Vec<usize> =
+            ["wrist_l", "wrist_r"].iter().map(|n| model.body.skeleton.index(n).expect("wrist")).collect();
+        for (h, t) in held.iter().zip(&turned) {
+            assert_eq!(h.params.beta, t.params.beta);
+            for (j, (a, b)) in h.params.pose.axis_angle.iter().zip(&t.params.pose.axis_angle).enumerate() {
+                if wrists.contains(&j) {
+                    assert_eq!(a.norm(), 0.0, "the family's hands are in line with the forearms");
+                    assert!(b.norm() > 1e-3 && b.norm() <= 20f64.to_radians() * 3f64.sqrt() + 1e-9, "{b:?}");
+                } else {
+                    assert_eq!(a, b, "joint {j}: only the wrists turn");
+                }
+            }
+            assert_ne!(h.features, t.features, "the turned hands are seen");
+        }
+    }
+}

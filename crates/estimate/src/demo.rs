@@ -60,3 +60,33 @@ pub fn photographed(scape: &ScapeModel, seed: u64) -> Result<DemoPerson> {
     let cameras = CameraSource::Calibrated { rig: params.rig.clone(), name: "cameras.json".into() };
     Ok(DemoPerson { params, posed, standard, truth, images, inputs, cameras })
 }
+
+/// Truth against estimate for twelve measurements (`truth` and `estimate` objects
+/// with CONVENTIONS.md keys, as `result.json` has them), one line each.
+pub fn comparison_table(truth: &serde_json::Value, result: &serde_json::Value) -> String {
+    let mut table = format!("{:<20} {:>9} {:>9} {:>9}\n", "measurement", "truth", "estimate", "error");
+    for (key, label, unit, scale) in [
+        ("height_m", "height", "mm", 1e3),
+        ("volume_l", "volume", "L", 1.0),
+        ("mass_kg", "mass", "kg", 1.0),
+        ("chest_circ_m", "chest girth", "mm", 1e3),
+        ("waist_circ_m", "waist girth", "mm", 1e3),
+        ("hip_circ_m", "hip girth", "mm", 1e3),
+        ("neck_circ_m", "neck girth", "mm", 1e3),
+        ("upper_arm_circ_m", "upper-arm girth", "mm", 1e3),
+        ("thigh_circ_m", "thigh girth", "mm", 1e3),
+        ("inseam_m", "inseam", "mm", 1e3),
+        ("shoulder_breadth_m", "shoulder breadth", "mm", 1e3),
+        ("arm_length_m", "arm length", "mm", 1e3),
+    ] {
+        if let (Some(t), Some(e)) = (truth[key].as_f64(), result[key].as_f64()) {
+            table.push_str(&format!(
+                "{label:<20} {:>9.1} {:>9.1} {:>+9.1} {unit}\n",
+                t * scale,
+                e * scale,
+                (e - t) * scale
+            ));
+        }
+    }
+    table
+}

@@ -40,6 +40,7 @@ pub mod output;
 pub mod pictures;
 pub mod regressors;
 pub mod report;
+pub mod semantic;
 pub mod starts;
 pub mod tilt;
 pub mod train;

@@ -280,3 +280,31 @@ pub fn measure_any(mesh: &Mesh, density_kg_per_l: f64) -> Result<Measurements, M
         warnings: Vec::new(),
     })
 }
+impl Measurements {
+    /// The measurements for people: one line each (name, value, unit), then one
+    /// line per warning (`warning: …`).
+    pub fn text_table(&self) -> String {
+        let mut out = format!("{:<20} {:>10}\n", "measurement", "value");
+        let mut row = |name: &str, v: Option<f64>, unit: &str| {
+            if let Some(v) = v {
+                out.push_str(&format!("{name:<20} {v:>10.3} {unit}\n"));
+            }
+        };
+        row("height", Some(self.height_m), "m");
+        row("volume", Some(self.volume_l), "L");
+        row("mass", Some(self.mass_kg), &format!("kg (density {} kg/L)", self.density_kg_per_l));
+        row("chest girth", self.chest_circ_m, "m");
+        row("waist girth", self.waist_circ_m, "m");
+        row("hip girth", self.hip_circ_m, "m");
+        row("neck girth", self.neck_circ_m, "m");
+        row("upper-arm girth", self.upper_arm_circ_m, "m");
+        row("thigh girth", self.thigh_circ_m, "m");
+        row("inseam", self.inseam_m, "m");
+        row("shoulder breadth", self.shoulder_breadth_m, "m");
+        row("arm length", self.arm_length_m, "m");
+        for w in &self.warnings {
+            out.push_str(&format!("warning: {w}\n"));
+        }
+        out
+    }
+}

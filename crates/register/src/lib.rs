@@ -10,6 +10,7 @@ pub mod articulated;
 pub mod markers;
 pub mod nicp;
 pub mod scan;
+pub mod synthetic;
 
 pub use markers::Marker;
 pub use nicp::{Options, Registration, register};

@@ -5,6 +5,7 @@
 //! [`raster::rasterise`] (mesh + camera → z-buffer) → [`render`] (mask, depth,
 //! normals, shading, photo, edges).
 
+pub mod folders;
 pub mod noise;
 pub mod raster;
 

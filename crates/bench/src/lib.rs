@@ -1,4 +1,4 @@
-//! `bodyshape bench`: medians of the core operations on one thread (faer's
+//! The benchmarks (`bodyshape bench`): medians of the core operations on one thread (faer's
 //! parallelism off), warm caches. Keys as CONVENTIONS.md (`mesh_from_params`,
 //! `dqs_skinning`, `render_mask_front`, `synth_sample_two_masks`, …); synthesis
 //! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
@@ -47,13 +47,15 @@ struct Bench<'a> {
     mesh0: bodyshape_geometry::Mesh,
 }
 
+/// Runs every timing with `n` repetitions (estimates: `n` held-out bodies, 11 to
+/// 51) over the models at the given paths (None: the embedded ones); the JSON
+/// document `bench --json` prints (medians and 90th percentiles in seconds).
 pub fn run(
     body_model: Option<&std::path::Path>,
     scape_model: Option<&std::path::Path>,
     regressor: Option<&std::path::Path>,
     n: usize,
-    json: bool,
-) -> Result<()> {
+) -> Result<serde_json::Value> {
     faer::set_global_parallelism(faer::Par::Seq);
     let mut sink = 0.0;
     let (model, scape, mut out) = model_timings(body_model, scape_model, n, &mut sink)?;
@@ -82,7 +84,7 @@ pub fn run(
     std::hint::black_box(sink);
     out.insert("vertices".into(), model.vertex_count().into());
     out.insert("threads".into(), 1.into());
-    report(&serde_json::Value::Object(out), json)
+    Ok(serde_json::Value::Object(out))
 }
 
 /// The loads of the body and SCAPE models, the phenotype's rest mesh, DQS skinning
@@ -402,7 +404,7 @@ impl Bench<'_> {
         let scape = self.scape;
         Ok({
             faer::set_global_parallelism(faer::Par::rayon(0));
-            let s = crate::register_cmd::synthetic_scan(
+            let s = bodyshape_register::synthetic::synthetic_scan(
                 scape,
                 9090,
                 0,
@@ -411,9 +413,11 @@ impl Bench<'_> {
             );
             let scan = bodyshape_register::Scan::new(&s.cloud)?;
             let mut points = 0;
+            let template = bodyshape_scape::model::scape_template(&scape.body);
+            let options = bodyshape_register::Options::default();
             let times = time(2, || {
                 if let Ok(r) =
-                    crate::register_cmd::register_logged(&scape.body, &scan, &s.markers, &Default::default(), true)
+                    bodyshape_register::register(&scape.body, &template, &scan, &s.markers, &options, &mut |_: &str| {})
                 {
                     *sink += r.vertices[0].x;
                 }
@@ -471,24 +475,22 @@ impl Bench<'_> {
     }
 }
 
-/// Prints the timings: JSON, or one line of median per timing and the throughput.
-fn report(out: &serde_json::Value, json: bool) -> Result<()> {
-    if json {
-        println!("{}", serde_json::to_string_pretty(out)?);
-        return Ok(());
-    }
+/// The timings for people: one line of median per timing, then the throughput.
+pub fn text_report(out: &serde_json::Value) -> String {
+    let mut text = String::new();
     for (k, v) in out.as_object().into_iter().flatten() {
         if let Some(m) = v.get("median_s") {
-            println!("{k:<26} median {:>8.3} ms", m.as_f64().unwrap_or(0.0) * 1e3);
+            text.push_str(&format!("{k:<26} median {:>8.3} ms\n", m.as_f64().unwrap_or(0.0) * 1e3));
         }
     }
     let t = &out["synth_throughput"];
-    println!(
+    text.push_str(&format!(
         "synth throughput ({} threads): {:.0} samples/s with two masks, {:.0} with masks, edges and shading; peak memory {:.0} MB",
         t["threads"],
         t["two_masks_samples_per_s"].as_f64().unwrap_or(f64::NAN),
         t["masks_edges_shading_samples_per_s"].as_f64().unwrap_or(f64::NAN),
         t["peak_memory_mb"].as_f64().unwrap_or(f64::NAN)
-    );
-    Ok(())
+    ));
+    text.push('\n');
+    text
 }
