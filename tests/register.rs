@@ -176,7 +176,7 @@ fn a_body_off_the_macro_family_registers() {
     let e_start = bodyshape_register::evaluate(&start, &v, &truth.triangles);
     let e_final = bodyshape_register::evaluate(&reg, &v, &truth.triangles);
     assert!(e_final.mean_mm < 5.0, "{e_final:?}");
-    // Since the samples stand on the floor (session 12) the phenotype start no longer
+    // Since the samples stand on the floor the phenotype start no longer
     // pays for the truth's feet sunk into it: it comes within 1.70 mm here, the stages
     // to 1.58 mm (1.36 mm in the filled holes). Before, the start was further off and
     // this asked for 15%.

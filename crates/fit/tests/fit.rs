@@ -592,10 +592,10 @@ fn wrists_held() -> RefineOptions {
 /// (`rim_spacing_px` 0) and the elbows held as the other joints (`elbow_sigma` 1°, no
 /// elbow proposals): the energy under which the start of [`assert_turned_hand_found`]
 /// was found to hold the hand in a local minimum and the hand mechanisms were built.
-/// Counted by the outline's length (the default since session 47), the hand's dense
+/// Counted by the outline's length (the default `rim_spacing_px`), the hand's dense
 /// vertices no longer outweigh the arm's, and the same start is not held (side IoU
 /// 0.995 from it with the wrists held); larger turns end elsewhere (4 mm off), a case
-/// neither mechanism was built for. With the elbows free to bend (session 48) the arm
+/// neither mechanism was built for. With the elbows free to bend (`elbow_sigma` 3°) the arm
 /// too takes the hand out of it (side IoU 0.993).
 fn hands_as_found() -> RefineOptions {
     let default = RefineOptions::default();
