@@ -3,7 +3,7 @@
 //! far enough, new correspondences; a phase ends at its best state.
 
 use crate::energy::*;
-use crate::linear_body::{LinearBody, PLACEMENT, REFINED_JOINTS};
+use crate::linear_body::{LinearBody, REFINED_JOINTS};
 use crate::options::{RefineOptions, relinearise_threshold};
 use crate::view::*;
 use bodyshape_scape::ScapeModel;
@@ -41,17 +41,16 @@ impl Fitting<'_> {
     /// and placement, the joint changes folded into the pose, the centroid kept where
     /// θ put it.
     pub(crate) fn relinearised(&self, body: &LinearBody, next: &[f64]) -> (LinearBody, Vec<f64>) {
-        let k = body.components();
-        let o = k + PLACEMENT;
+        let layout = body.layout();
         let predicted = body.world(next);
-        let b = LinearBody::new(self.model, &next[..k], &body.pose_after(next));
-        let mut t = b.initial_theta(&next[..k]);
-        t[k..o].copy_from_slice(&next[k..o]);
+        let b = LinearBody::new(self.model, &next[layout.shape()], &body.pose_after(next));
+        let mut t = b.initial_theta(&next[layout.shape()]);
+        t[layout.placement()].copy_from_slice(&next[layout.placement()]);
         let now = b.world(&t);
         let shift =
             (predicted.iter().sum::<Vector3<f64>>() - now.iter().sum::<Vector3<f64>>()) / now.len().max(1) as f64;
-        for a in 0..3 {
-            t[k + a] += shift[a];
+        for (a, p) in layout.translation().enumerate() {
+            t[p] += shift[a];
         }
         // The outline offset carries over.
         t.extend_from_slice(&next[body.parameters()..]);
@@ -70,7 +69,7 @@ impl Fitting<'_> {
         current: &RefineOptions,
         (mut body, mut theta, mut pose_change): (LinearBody, Vec<f64>, Vec<f64>),
     ) -> Result<(State, usize), FitError> {
-        let o = body.components() + PLACEMENT;
+        let joints = body.layout().joint_rotations();
         let (mut corr, mut energy) = {
             let problem = self.problem(&body, images, &pose_change, current)?;
             let corr = problem.correspondences(&theta);
@@ -86,13 +85,13 @@ impl Fitting<'_> {
             else {
                 break;
             };
-            let change: Vec<f64> = pose_change.iter().zip(&next[o..]).map(|(a, w)| a + w).collect();
+            let change: Vec<f64> = pose_change.iter().zip(&next[joints.start..]).map(|(a, w)| a + w).collect();
             // Re-linearise at the new pose once a joint has turned more than
             // `relinearise_rad` from the body's pose; smaller turns stay rigid
             // rotations of the linearised body.
             // A wrist turns its hand, a rigid part, and rebuilds only past its own,
             // larger threshold.
-            let rebuilt = next[o..body.parameters()]
+            let rebuilt = next[joints.clone()]
                 .iter()
                 .enumerate()
                 .any(|(i, w)| {

@@ -1,11 +1,19 @@
 //! Jacobian pieces the energy and the correspondences share: a point's projection
 //! and its 2 × 3 Jacobian, vertex normals' Jacobians, the residual rows stacked
-//! into one matrix, and the mask's signed distance read at a rim projection.
+//! into one matrix ([`Row`]), and the mask's signed distance read at a rim projection.
 
 use crate::view::ViewTerms;
 use bodyshape_synth::Camera;
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 use rayon::prelude::*;
+
+/// One weighted residual `ρ = √w r` and its Jacobian row `∂ρ/∂θ` (empty: zero, where
+/// no derivatives were asked for or the residual is truncated).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Row {
+    pub value: f64,
+    pub jacobian: Vec<f64>,
+}
 
 /// Projection `(u, v)` of world point `x` and its Jacobian `∂(u, v)/∂x` `[2 × 3]`.
 pub(crate) fn project_with_jacobian(camera: &Camera, x: &Vector3<f64>) -> (Vector2<f64>, Matrix2x3<f64>) {
@@ -21,7 +29,7 @@ pub(crate) fn project_with_jacobian(camera: &Camera, x: &Vector3<f64>) -> (Vecto
 /// The Jacobian `[m × n]` (column-major) whose rows are `rows`' rows, each padded
 /// with zeros to `n` columns: a few columns per parallel task, each filled in blocks
 /// of rows, so that each block's rows stay in cache while its columns are written.
-pub(crate) fn stacked_jacobian(rows: &[(f64, Vec<f64>)], n: usize) -> faer::Mat<f64> {
+pub(crate) fn stacked_jacobian(rows: &[Row], n: usize) -> faer::Mat<f64> {
     const BLOCK: usize = 64;
     const COLUMNS: usize = 8;
     let mut jacobian = faer::Mat::<f64>::zeros(rows.len(), n);
@@ -29,8 +37,8 @@ pub(crate) fn stacked_jacobian(rows: &[(f64, Vec<f64>)], n: usize) -> faer::Mat<
         for (b, block) in rows.chunks(BLOCK).enumerate() {
             for c in 0..columns.ncols() {
                 let mut column = columns.as_mut().col_mut(c);
-                for (r, (_, row)) in block.iter().enumerate() {
-                    if let Some(&x) = row.get(chunk * COLUMNS + c) {
+                for (r, row) in block.iter().enumerate() {
+                    if let Some(&x) = row.jacobian.get(chunk * COLUMNS + c) {
                         column[b * BLOCK + r] = x;
                     }
                 }

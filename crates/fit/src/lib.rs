@@ -15,6 +15,7 @@ pub mod energy;
 pub mod hand_overlap;
 pub mod image_terms;
 mod jacobians;
+pub mod layout;
 pub mod linear_body;
 pub mod options;
 pub mod photo_terms;
@@ -26,6 +27,7 @@ mod tests_refine;
 pub mod view;
 
 pub use energy::{Fit, Problem, Terms, iou, outline_moved, reflected_start};
+pub use layout::{Layout, Parameter};
 pub use linear_body::LinearBody;
 pub use options::RefineOptions;
 pub use refine::{refine, refine_best};

@@ -9,6 +9,7 @@
 //! refinement re-linearises (a true SCAPE rebuild) after each pose step.
 //! The world body is `X = R_y(ψ) (P − c) + c + t`.
 
+use crate::layout::Layout;
 use bodyshape_body::Pose;
 use bodyshape_scape::ScapeModel;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -16,9 +17,6 @@ use rayon::prelude::*;
 
 /// Vertices per parallel task where every vertex is visited (posing, placing).
 const VERTEX_BLOCK: usize = 2048;
-
-/// Placement parameters after β: translation (3) and turn ψ (1).
-pub const PLACEMENT: usize = 4;
 
 /// The joints whose rotations refinement adjusts: the measurement pose's joints and
 /// the pelvis, so a body that leans is not forced upright (the pelvis's turn about
@@ -165,9 +163,14 @@ impl LinearBody {
         self.basis.len()
     }
 
+    /// Where each parameter sits in θ.
+    pub fn layout(&self) -> Layout {
+        Layout { components: self.components(), joints: self.joints.len() }
+    }
+
     /// Length of θ: K + 4 + 3 × refined joints.
     pub fn parameters(&self) -> usize {
-        self.components() + PLACEMENT + 3 * self.joints.len()
+        self.layout().body()
     }
 
     /// θ at the linearisation for shape β: placed as the model places it, no turn,
@@ -198,11 +201,11 @@ impl LinearBody {
 
     /// World-frame joint rotation vectors `W_j ω_j` of θ.
     fn joint_turns(&self, theta: &[f64]) -> Vec<Vector3<f64>> {
-        let o = self.components() + PLACEMENT;
+        let layout = self.layout();
         self.joints
             .iter()
             .enumerate()
-            .map(|(r, (_, _, w))| w * Vector3::new(theta[o + 3 * r], theta[o + 3 * r + 1], theta[o + 3 * r + 2]))
+            .map(|(r, (_, _, w))| w * Vector3::from_column_slice(&theta[layout.joint(r)]))
             .collect()
     }
 
@@ -233,24 +236,24 @@ impl LinearBody {
 
     /// [`Self::world`] from the articulated `P_i` `[V]` of [`Self::articulated`].
     pub fn world_from(&self, articulated: &[Vector3<f64>], theta: &[f64]) -> Vec<Vector3<f64>> {
-        let k = self.components();
-        let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
-        let r = turn(theta[k + 3]);
+        let layout = self.layout();
+        let t = Vector3::from_column_slice(&theta[layout.translation()]);
+        let r = turn(theta[layout.turn()]);
         articulated.par_iter().with_min_len(VERTEX_BLOCK).map(|p| r * (p - self.pivot) + self.pivot + t).collect()
     }
 
     /// The root joint in the world at θ, and its Jacobian columns `[K + 4 + 3J]`
     /// (it moves with the placement only).
     pub fn root_world(&self, theta: &[f64]) -> (Vector3<f64>, Vec<Vector3<f64>>) {
-        let k = self.components();
-        let psi = theta[k + 3];
-        let t = Vector3::new(theta[k], theta[k + 1], theta[k + 2]);
+        let layout = self.layout();
+        let psi = theta[layout.turn()];
+        let t = Vector3::from_column_slice(&theta[layout.translation()]);
         let at = turn(psi) * (self.root - self.pivot) + self.pivot + t;
         let mut cols = vec![Vector3::zeros(); self.parameters()];
-        cols[k] = Vector3::x();
-        cols[k + 1] = Vector3::y();
-        cols[k + 2] = Vector3::z();
-        cols[k + 3] = turn_derivative(psi) * (self.root - self.pivot);
+        for (a, c) in layout.translation().enumerate() {
+            cols[c] = Vector3::ith(a, 1.0);
+        }
+        cols[layout.turn()] = turn_derivative(psi) * (self.root - self.pivot);
         (at, cols)
     }
 
@@ -270,7 +273,7 @@ impl LinearBody {
     /// derivative and the world joint turns `W_j ω_j` `[J]`, computed once for many
     /// vertices.
     pub fn vertex_jacobian_setup(&self, theta: &[f64]) -> JacobianSetup {
-        let psi = theta[self.components() + 3];
+        let psi = theta[self.layout().turn()];
         JacobianSetup { turn: turn(psi), turn_derivative: turn_derivative(psi), joint_turns: self.joint_turns(theta) }
     }
 
@@ -304,10 +307,10 @@ impl LinearBody {
 
     /// The pose with θ's joint turns applied (exactly, as rotations).
     pub fn pose_after(&self, theta: &[f64]) -> Pose {
-        let o = self.components() + PLACEMENT;
+        let layout = self.layout();
         let mut pose = self.pose.clone();
         for (r, (j, _, _)) in self.joints.iter().enumerate() {
-            let w = Vector3::new(theta[o + 3 * r], theta[o + 3 * r + 1], theta[o + 3 * r + 2]);
+            let w = Vector3::from_column_slice(&theta[layout.joint(r)]);
             if w.norm() > 0.0 {
                 pose.rotate(*j, UnitQuaternion::from_scaled_axis(w));
             }

@@ -5,7 +5,7 @@
 use crate::descent::*;
 use crate::energy::*;
 use crate::hand_overlap::PartOverlap;
-use crate::linear_body::{LinearBody, PLACEMENT, REFINED_JOINTS};
+use crate::linear_body::{LinearBody, REFINED_JOINTS};
 use crate::options::{RefineOptions, joint_sigma};
 use crate::schedule::settling;
 use crate::view::*;
@@ -79,14 +79,14 @@ impl Fitting<'_> {
         let proposal =
             RefineOptions { iterations: PROPOSAL_STEPS, relinearise_rad: std::f64::consts::PI, ..settle.clone() };
         let (body, theta, pose_change) = state;
-        let o = body.components() + PLACEMENT;
+        let layout = body.layout();
         let problem = self.problem(body, images, pose_change, &proposal)?;
         let mut turned: Vec<(f64, Vec<f64>)> = Vec::new();
         for j in turns.joints.iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
             for &axis in turns.axes {
                 for sign in [-1.0, 1.0] {
                     let mut t = theta.clone();
-                    t[o + 3 * j + axis] += sign * turns.angle;
+                    t[layout.joint(j).start + axis] += sign * turns.angle;
                     let c = problem.correspondences(&t);
                     turned.push((problem.terms(&t, &c).total(), t));
                 }
@@ -134,7 +134,7 @@ impl Fitting<'_> {
         let (body, theta, pose_change) = state;
         let problem = self.problem(body, images, pose_change, &settle)?;
         let before = disagreeing_pixels(&problem, theta);
-        let o = body.components() + PLACEMENT;
+        let layout = body.layout();
         let mut t = theta.clone();
         let mut found = 0;
         for r in ["wrist_l", "wrist_r"].iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)) {
@@ -142,7 +142,7 @@ impl Fitting<'_> {
             let Some(mut overlap) = PartOverlap::new(&problem.mesh(&t), &on_hand, &images.views, MARGIN_PX) else {
                 continue;
             };
-            let slots = o + 3 * r..o + 3 * r + 3;
+            let slots = layout.joint(r);
             let start: Vec<f64> = t[slots.clone()].to_vec();
             let mut best = overlap.disagreement(&body.world(&t));
             let first = best;
@@ -196,8 +196,7 @@ pub fn limb_set_back(
     start: &Pose,
     chain: &[&str],
 ) -> (LinearBody, Vec<f64>, Vec<f64>) {
-    let k = body.components();
-    let o = k + PLACEMENT;
+    let layout = body.layout();
     let rows: Vec<usize> = chain.iter().filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n)).collect();
     let mut pose = body.pose_after(theta);
     let mut change = pose_change.clone();
@@ -208,9 +207,9 @@ pub fn limb_set_back(
     }
     let off_chain: Vec<bool> = body.drivers.iter().map(|d| !rows.iter().any(|&r| d.contains(&(r as u8)))).collect();
     let before = body.world(theta);
-    let b = LinearBody::new(model, &theta[..k], &pose);
-    let mut t = b.initial_theta(&theta[..k]);
-    t[k..o].copy_from_slice(&theta[k..o]);
+    let b = LinearBody::new(model, &theta[layout.shape()], &pose);
+    let mut t = b.initial_theta(&theta[layout.shape()]);
+    t[layout.placement()].copy_from_slice(&theta[layout.placement()]);
     let now = b.world(&t);
     let (sum, n) = before
         .iter()
@@ -219,8 +218,8 @@ pub fn limb_set_back(
         .filter(|(_, keep)| **keep)
         .fold((Vector3::zeros(), 0usize), |(s, n), ((p, q), _)| (s + (p - q), n + 1));
     let shift = sum / n.max(1) as f64;
-    for a in 0..3 {
-        t[k + a] += shift[a];
+    for (a, p) in layout.translation().enumerate() {
+        t[p] += shift[a];
     }
     t.extend_from_slice(&theta[body.parameters()..]);
     (b, t, change)
@@ -241,12 +240,13 @@ pub(crate) fn chain_turn(
     chain: &[&str],
     options: &RefineOptions,
 ) -> f64 {
-    let o = body.components() + PLACEMENT;
+    let layout = body.layout();
     chain
         .iter()
         .filter_map(|n| REFINED_JOINTS.iter().position(|j| j == n).map(|r| (r, *n)))
         .map(|(r, name)| {
-            let turn = (0..3).map(|a| (pose_change[3 * r + a] + theta[o + 3 * r + a]).powi(2)).sum::<f64>().sqrt();
+            let turn =
+                (0..3).map(|a| (pose_change[3 * r + a] + theta[layout.joint(r).start + a]).powi(2)).sum::<f64>().sqrt();
             turn * options.pose_sigma / joint_sigma(options, name)
         })
         .fold(0.0, f64::max)

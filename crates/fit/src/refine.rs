@@ -276,6 +276,7 @@ pub(crate) fn answer(fitting: &Fitting, images: &Images, options: &RefineOptions
     let k = fitting.model.components();
     let Run { iterations, state: (body, theta, pose_change), corr, .. } = run;
     let problem = fitting.problem(&body, images, &pose_change, options)?;
+    let layout = body.layout();
     let mesh = problem.mesh(&theta);
     let offset = problem.outline_offset(&theta);
     let iou = images
@@ -302,10 +303,10 @@ pub(crate) fn answer(fitting: &Fitting, images: &Images, options: &RefineOptions
         })
         .unwrap_or_default();
     Ok(Fit {
-        beta: theta[..k].to_vec(),
+        beta: theta[layout.shape()].to_vec(),
         pose: body.pose_after(&theta),
-        translation: Vector3::new(theta[k], theta[k + 1], theta[k + 2]),
-        turn: theta[k + 3],
+        translation: Vector3::from_column_slice(&theta[layout.translation()]),
+        turn: theta[layout.turn()],
         terms: problem.terms(&theta, &corr),
         mesh,
         iou,

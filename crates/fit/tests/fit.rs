@@ -68,9 +68,11 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
     let rms = (2.0 * (at_truth.model_to_image + at_truth.image_to_model) / (w * count as f64)).sqrt();
     assert!(rms < 0.1, "RMS residual at the truth {rms} px over {count} residuals");
     // Moving away in shape or place raises the data energy.
-    let k = body.components();
-    let o = k + 4;
-    for (c, step) in [(0, 0.5), (3, 0.5), (k, 0.01), (k + 1, 0.01), (k + 3, 0.03), (o + 14, 0.1), (o + 20, 0.1)] {
+    let layout = body.layout();
+    let (k, o, turn) = (layout.components, layout.joint_rotations().start, layout.turn());
+    for (c, step) in
+        [(0, 0.5), (3, 0.5), (k, 0.01), (layout.height(), 0.01), (turn, 0.03), (o + 14, 0.1), (o + 20, 0.1)]
+    {
         let mut moved = truth.clone();
         moved[c] += step;
         let cm = p.correspondences(&moved);
@@ -84,27 +86,27 @@ fn energy_is_minimal_at_the_truth_and_its_gradient_is_right() {
     let mut theta = truth.clone();
     theta[1] += 0.3;
     theta[k] += 0.004;
-    theta[k + 3] += 0.01;
+    theta[turn] += 0.01;
     theta[o + 14] += 0.03;
     theta[o + 1] -= 0.02;
     assert_gradient_matches_differences(
         &p,
         &theta,
-        &[0, 1, 5, k, k + 1, k + 2, k + 3, o, o + 1, o + 14, o + 19, o + 26],
+        &[0, 1, 5, k, k + 1, k + 2, turn, o, o + 1, o + 14, o + 19, o + 26],
     );
 }
 
 #[test]
 fn the_joint_prior_counts_a_wrist_and_an_elbow_by_their_own_sigmas() {
-    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    use bodyshape_fit::linear_body::REFINED_JOINTS;
     let model = bodyshape_testkit::scape();
     let (_, views, body, truth, _) = setup(0);
     let options =
         RefineOptions { wrist_sigma: 5f64.to_radians(), elbow_sigma: 2f64.to_radians(), ..RefineOptions::default() };
     let p = Problem::new(&body, &views, &model.shape.prior_mean, &model.shape.prior_covariance, vec![], options)
         .expect("problem");
-    let o = body.components() + PLACEMENT;
-    let row = |name: &str| o + 3 * REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint");
+    let row =
+        |name: &str| body.layout().joint(REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint")).start;
     let corr = p.correspondences(&truth);
     let at_truth = p.terms(&truth, &corr).pose_prior;
     assert!(at_truth.abs() < 1e-12, "the prior is zero at the start: {at_truth}");
@@ -160,8 +162,8 @@ fn the_outline_offset_is_fitted_and_its_gradient_is_right() {
     let mut theta = truth.clone();
     theta[2] += 0.2;
     theta.push(0.4);
-    let k = body.components();
-    assert_gradient_matches_differences(&p, &theta, &[0, 2, k, k + 3, body.parameters()]);
+    let layout = body.layout();
+    assert_gradient_matches_differences(&p, &theta, &[0, 2, layout.components, layout.turn(), layout.outline_offset()]);
     // A body fitted with the offset comes back to the truth; without, it is fattened.
     let (beta, pose) = perturbed(&params);
     let fit = refine(model, &grown, &beta, &pose, &with_offset).expect("refines");
@@ -441,8 +443,8 @@ fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
     assert!(edge_rms < 0.1, "edge RMS at the truth {edge_rms} px");
     assert!(shading_rms < 0.005, "shading RMS at the truth {shading_rms}");
     // Moving the arm or the shape raises the photo terms.
-    let k = body.components();
-    let o = k + 4;
+    let layout = body.layout();
+    let (k, o, turn) = (layout.components, layout.joint_rotations().start, layout.turn());
     for (c, step) in [(0, 0.5), (o + 14, 0.1), (o + 20, 0.1)] {
         let mut moved = truth.clone();
         moved[c] += step;
@@ -453,9 +455,9 @@ fn photo_terms_vanish_at_the_truth_and_their_gradient_is_right() {
     let mut theta = truth.clone();
     theta[1] += 0.3;
     theta[k] += 0.004;
-    theta[k + 3] += 0.01;
+    theta[turn] += 0.01;
     theta[o + 14] += 0.03;
-    assert_gradient_matches_differences(&p, &theta, &[0, 1, 5, k, k + 1, k + 3, o, o + 1, o + 14, o + 19, o + 26]);
+    assert_gradient_matches_differences(&p, &theta, &[0, 1, 5, k, k + 1, turn, o, o + 1, o + 14, o + 19, o + 26]);
 }
 
 #[test]
@@ -473,11 +475,11 @@ fn a_perturbed_truth_is_recovered_from_photos() {
 
 #[test]
 fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
-    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    use bodyshape_fit::linear_body::REFINED_JOINTS;
     use bodyshape_fit::proposals::{LIMBS, limb_set_back};
     let model = bodyshape_testkit::scape();
     let (params, _, body, mut theta, world) = setup(1);
-    let o = body.components() + PLACEMENT;
+    let o = body.layout().joint_rotations().start;
     let row = |name: &str| REFINED_JOINTS.iter().position(|j| *j == name).expect("refined joint");
     // A fit that has led the left arm off (the elbow 8°, the wrist 6°) and turned the
     // right elbow 4° (and, it says, 2° before its last rebuild).
@@ -500,7 +502,7 @@ fn a_limb_set_back_takes_the_starts_turns_and_leaves_the_rest_in_place() {
     assert!((b.pose.axis_angle[j] - pose_led_off.axis_angle[j]).norm() < 1e-12, "the right elbow moved");
     assert_eq!(c[3 * row("elbow_r") + 2], change[3 * row("elbow_r") + 2]);
     // Every joint turn now lies in the body's pose: θ's are zero.
-    assert!(t[o..b.parameters()].iter().all(|w| *w == 0.0));
+    assert!(t[b.layout().joint_rotations()].iter().all(|w| *w == 0.0));
     let now = b.world(&t);
     let on_left_arm: Vec<bool> = body.drivers.iter().map(|d| d.contains(&(row("shoulder_l") as u8))).collect();
     let on_right_arm: Vec<bool> = body.drivers.iter().map(|d| d.contains(&(row("shoulder_r") as u8))).collect();
@@ -621,13 +623,12 @@ fn a_turned_hand_is_followed_under_the_wrists_looser_prior() {
 /// The most any vertex (m) of the body at θ lies from the same body rebuilt at θ's
 /// pose (a true SCAPE rebuild, placed alike), after the mean shift of all vertices.
 fn rebuild_gap(body: &LinearBody, theta: &[f64]) -> f64 {
-    use bodyshape_fit::linear_body::PLACEMENT;
     let model = bodyshape_testkit::scape();
-    let k = body.components();
+    let layout = body.layout();
     let linear = body.world(theta);
-    let rebuilt_body = LinearBody::new(model, &theta[..k], &body.pose_after(theta));
-    let mut t = rebuilt_body.initial_theta(&theta[..k]);
-    t[k..k + PLACEMENT].copy_from_slice(&theta[k..k + PLACEMENT]);
+    let rebuilt_body = LinearBody::new(model, &theta[layout.shape()], &body.pose_after(theta));
+    let mut t = rebuilt_body.initial_theta(&theta[layout.shape()]);
+    t[layout.placement()].copy_from_slice(&theta[layout.placement()]);
     let rebuilt = rebuilt_body.world(&t);
     let shift = linear.iter().zip(&rebuilt).map(|(a, b)| a - b).sum::<Vector3<f64>>() / linear.len() as f64;
     linear.iter().zip(&rebuilt).map(|(a, b)| (a - b - shift).norm()).fold(0.0, f64::max)
@@ -635,16 +636,15 @@ fn rebuild_gap(body: &LinearBody, theta: &[f64]) -> f64 {
 
 #[test]
 fn a_wrist_turned_within_its_rebuild_threshold_moves_the_body_as_a_rebuild_would() {
-    use bodyshape_fit::linear_body::{PLACEMENT, REFINED_JOINTS};
+    use bodyshape_fit::linear_body::REFINED_JOINTS;
     use bodyshape_fit::options::relinearise_threshold;
     let (_, _, body, theta, _) = setup(0);
     let options = RefineOptions::default();
-    let o = body.components() + PLACEMENT;
     let turned = |joint: &str, angle: f64| {
         let r = REFINED_JOINTS.iter().position(|j| *j == joint).expect("refined joint");
         let mut t = theta.clone();
-        for a in 0..3 {
-            t[o + 3 * r + a] = angle / 3f64.sqrt();
+        for p in body.layout().joint(r) {
+            t[p] = angle / 3f64.sqrt();
         }
         t
     };

@@ -55,23 +55,27 @@
 //!   `½ (δ/σ_δ)²` is its prior.
 //!
 //! θ = [β (K), t (3, m), ψ (rad), ω (3 per refined joint, rad), δ (px)] of a
-//! [`LinearBody`] (δ after the body's parameters; a θ without it reads δ = 0).
+//! [`LinearBody`], laid out by [`crate::layout::Layout`]. Each term is one type in
+//! [`terms`](self) yielding its residual rows and their Jacobian rows from one
+//! definition; [`Problem::terms`] sums them per term, Gauss–Newton stacks them.
 //! For fixed rim sets and correspondences the energy is smooth and its gradient
 //! analytic (projection Jacobians × `∂X/∂θ`). [`crate::refine()`] re-linearises the body (a
 //! true SCAPE rebuild at the new pose) once a step has turned a joint more than
 //! [`RefineOptions::relinearise_rad`] from the linearised pose.
 
+mod terms;
+
 use crate::image_terms::SignedDistance;
-use crate::jacobians::*;
-use crate::linear_body::{LinearBody, PLACEMENT, REFINED_JOINTS};
-use crate::options::{RefineOptions, joint_sigma};
+use crate::jacobians::stacked_jacobian;
+use crate::layout::Parameter;
+use crate::linear_body::LinearBody;
+use crate::options::RefineOptions;
 use crate::photo_terms::Light;
 use crate::view::*;
 use bodyshape_body::Pose;
 use bodyshape_geometry::Mesh;
 use bodyshape_synth::render::Layer;
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
-use rayon::prelude::*;
 
 /// The layers the photo terms read from the rendered body.
 pub(crate) const PHOTO_LAYERS: [Layer; 4] = [Layer::Mask, Layer::Depth, Layer::Normals, Layer::Edges];
@@ -146,11 +150,6 @@ impl Terms {
     pub fn start_free(&self) -> f64 {
         self.total() - self.pose_prior - self.placement
     }
-}
-
-/// Index and height (m) of the lowest vertex.
-pub(crate) fn lowest(world: &[Vector3<f64>]) -> (usize, f64) {
-    world.iter().enumerate().fold((0, f64::INFINITY), |b, (i, x)| if x.y < b.1 { (i, x.y) } else { b })
 }
 
 /// The refined body.
@@ -250,13 +249,7 @@ pub fn outline_moved(mask: Vec<u8>, width: u32, height: u32, offset: f64) -> Vec
     }
 }
 
-/// Truncation of a residual: the value (clamped) and whether it is still live.
-pub(crate) fn truncated(r: f64, limit: f64) -> (f64, bool) {
-    if r.abs() > limit { (limit * r.signum(), false) } else { (r, true) }
-}
-
 impl<'a> Problem<'a> {
-    /// Unit normals of the world body at θ, when a view has shading vertices.
     /// The problem of `images` for `body`, with the PCA prior `(mean, covariance
     /// [K × K])` and the joint changes made so far.
     pub fn new(
@@ -290,32 +283,20 @@ impl<'a> Problem<'a> {
         self
     }
 
-    /// Horizontal offset of the root joint from its reference, in σ units, and its
-    /// Jacobian rows (x and z).
-    pub(crate) fn placement_residuals(&self, theta: &[f64]) -> Option<[(f64, Vec<f64>); 2]> {
-        let (reference, sigma) = (self.root_reference?, self.options.placement_sigma_m?);
-        let (at, cols) = self.body.root_world(theta);
-        let d = (at - reference) / sigma;
-        let row = |a: usize| cols.iter().map(|c| c[a] / sigma).collect::<Vec<f64>>();
-        Some([(d.x, row(0)), (d.z, row(2))])
-    }
-
     /// Whether a step moves parameter `p` of θ: β unless `refine_shape` is off, the
     /// placement (the height unless `hold_height`), the joints when `refine_pose` is on.
     pub(crate) fn moves(&self, p: usize) -> bool {
-        let k = self.body.components();
-        if p < k {
-            self.options.refine_shape
-        } else if p < k + PLACEMENT {
-            !(self.options.hold_height && p == k + 1)
-        } else {
-            self.options.refine_pose
+        let layout = self.body.layout();
+        match layout.parameter(p) {
+            Parameter::Shape(_) | Parameter::OutlineOffset => self.options.refine_shape,
+            Parameter::Translation(_) | Parameter::Turn => !(self.options.hold_height && p == layout.height()),
+            Parameter::Joint { .. } => self.options.refine_pose,
         }
     }
 
     /// Index of the outline offset `δ` in θ: after the body's parameters.
     pub(crate) fn offset_index(&self) -> usize {
-        self.body.parameters()
+        self.body.layout().outline_offset()
     }
 
     /// The outline offset `δ` (px) θ holds, 0 when it is not fitted (or θ has no slot).
@@ -337,16 +318,6 @@ impl<'a> Problem<'a> {
         body
     }
 
-    /// The joint prior's weight `λ_θ / σ_j²` of each of θ's joint rows `[3J]` (per
-    /// rad²): [`joint_sigma`] of the row's joint.
-    pub(crate) fn pose_weights(&self) -> Vec<f64> {
-        let weight = |r: usize| {
-            let sigma = joint_sigma(&self.options, REFINED_JOINTS.get(r / 3).copied().unwrap_or(""));
-            if self.options.refine_pose { self.options.pose_prior_weight / sigma.powi(2) } else { 0.0 }
-        };
-        (0..self.pose_change.len()).map(weight).collect()
-    }
-
     pub(crate) fn weight(&self) -> f64 {
         1.0 / (self.options.sigma_px.powi(2) * self.options.correlation)
     }
@@ -360,25 +331,6 @@ impl<'a> Problem<'a> {
 }
 
 impl<'a> Problem<'a> {
-    /// Unit normals of the world body at θ, when a view has shading vertices.
-    pub(crate) fn normals_if_shading(&self, world: &[Vector3<f64>], corr: &[Correspondences]) -> Vec<Vector3<f64>> {
-        if corr.iter().all(|c| c.shading.is_empty()) {
-            return Vec::new();
-        }
-        bodyshape_geometry::mesh::normal_sums(world, &self.body.triangles)
-            .into_iter()
-            .map(|m| m.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
-            .collect()
-    }
-
-    /// The edge residual `d − b` of a distance `d` (px) to the photo's edges, `b` the
-    /// vertex's distance at the truth; constant beyond the truncation; and whether
-    /// it is live.
-    pub(crate) fn edge_residual(&self, d: f64, b: f64) -> (f64, bool) {
-        let limit = self.options.edge_truncate_px;
-        if d >= limit { (limit - b, false) } else { (d - b, true) }
-    }
-
     /// Weights of the edge and shading residuals.
     pub(crate) fn photo_weights(&self) -> (f64, f64) {
         (
@@ -387,189 +339,10 @@ impl<'a> Problem<'a> {
         )
     }
 
-    /// The energy's terms at θ for fixed correspondences.
-    pub fn terms(&self, theta: &[f64], corr: &[Correspondences]) -> Terms {
-        let world = self.body.world(theta);
-        let w = self.weight();
-        let limit = self.options.truncate_px;
-        let mut t = Terms::default();
-        let normals = self.normals_if_shading(&world, corr);
-        let (we, ws) = self.photo_weights();
-        let offset = self.outline_offset(theta);
-        if let Some(sigma) = self.options.outline_offset_sigma_px {
-            t.outline_offset = 0.5 * (offset / sigma).powi(2);
-        }
-        for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
-            if let Some(photo) = &terms.photo {
-                for &(i, b) in &c.edges {
-                    let p = view.camera.project(&world[i]);
-                    t.edges += 0.5 * we * self.edge_residual(photo.edge_distance.sample(p.u, p.v).0, b).0.powi(2);
-                }
-                if let Some(light) = &c.light {
-                    for &(i, bias) in &c.shading {
-                        let p = view.camera.project(&world[i]);
-                        let r = photo.intensity.sample(p.u, p.v).0
-                            - light.ambient
-                            - light.direction.dot(&normals[i])
-                            - bias;
-                        t.shading += 0.5 * ws * r * r;
-                    }
-                }
-            }
-            for (k, &(i, bias, reads)) in c.rim.iter().enumerate() {
-                let p = view.camera.project(&world[i]);
-                let s = rim_distance(terms, Vector2::new(p.u, p.v), reads).0;
-                let wk = c.rim_weight.get(k).copied().unwrap_or(1.0);
-                t.model_to_image += 0.5 * w * wk * truncated(s - bias - offset, limit).0.powi(2);
-            }
-            for &(j, i, s_model, q0) in &c.pairs {
-                let p = view.camera.project(&world[i]);
-                let o = &terms.outline[j];
-                let r = s_model + o.normal.dot(&(Vector2::new(p.u, p.v) - q0)) + offset;
-                t.image_to_model += 0.5 * w * truncated(r, limit).0.powi(2);
-            }
-        }
-        t.prior = 0.5 * self.options.prior_weight * self.prior_quadratic(theta);
-        if let Some(sigma) = self.options.ground_sigma_m {
-            t.ground = 0.5 * (lowest(&world).1 / sigma).powi(2);
-        }
-        if let Some(rows) = self.placement_residuals(theta) {
-            t.placement = 0.5 * rows.iter().map(|r| r.0 * r.0).sum::<f64>();
-        }
-        let o = self.body.components() + PLACEMENT;
-        t.pose_prior = 0.5
-            * self
-                .pose_weights()
-                .iter()
-                .zip(&self.pose_change)
-                .zip(&theta[o..])
-                .map(|((p, a), w)| p * (a + w).powi(2))
-                .sum::<f64>();
-        t
-    }
-
     pub(crate) fn prior_quadratic(&self, theta: &[f64]) -> f64 {
         let k = self.body.components();
         let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
         (d.transpose() * &self.prior_precision * &d)[(0, 0)]
-    }
-
-    /// Residual rows: (weighted residual, Jacobian row `[K + 4]`) for fixed correspondences.
-    pub(crate) fn residuals(&self, theta: &[f64], corr: &[Correspondences]) -> Vec<(f64, Vec<f64>)> {
-        let posed = self.body.posed(&theta[..self.body.components()]);
-        let articulated = self.body.articulated_from(posed.clone(), theta);
-        let world = self.body.world_from(&articulated, theta);
-        let sw = self.weight().sqrt();
-        let limit = self.options.truncate_px;
-        let mut rows = Vec::new();
-        let normals = self.normals_if_shading(&world, corr);
-        let (we, ws) = self.photo_weights();
-        let offset = self.outline_offset(theta);
-        let vertex_triangles =
-            if normals.is_empty() { Vec::new() } else { vertex_triangles(&self.body.triangles, world.len()) };
-        // Jacobians of the rim vertices, the photo terms' vertices and, for the shading
-        // normals, of their one-rings: computed once, in parallel.
-        let mut needed: Vec<usize> = corr.iter().flat_map(|c| c.edges.iter().map(|e| e.0)).collect();
-        // Every outline pair's vertex is a rim vertex.
-        needed.extend(corr.iter().flat_map(|c| c.rim.iter().map(|r| r.0)));
-        for c in corr {
-            for &(i, _) in &c.shading {
-                needed.extend(
-                    vertex_triangles[i].iter().flat_map(|&t| self.body.triangles[t as usize].map(|v| v as usize)),
-                );
-            }
-        }
-        needed.sort_unstable();
-        needed.dedup();
-        let setup = self.body.vertex_jacobian_setup(theta);
-        let jacobians: std::collections::HashMap<usize, Vec<Vector3<f64>>> = needed
-            .par_iter()
-            .map(|&i| (i, self.body.vertex_jacobian_with(&setup, i, &posed[i], &articulated[i])))
-            .collect();
-        let jacobian = |i: usize| -> &[Vector3<f64>] { jacobians.get(&i).map_or(&[], |j| j.as_slice()) };
-        for ((view, terms), c) in self.views.iter().zip(self.terms).zip(corr) {
-            if let Some(photo) = &terms.photo {
-                let (swe, sws) = (we.sqrt(), ws.sqrt());
-                rows.par_extend(c.edges.par_iter().map(|&(i, b)| {
-                    let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
-                    let (d, grad) = photo.edge_distance.sample(uv.x, uv.y);
-                    let (r, live) = self.edge_residual(d, b);
-                    let jac = if live {
-                        let g = dq.transpose() * grad;
-                        jacobian(i)
-                            .iter()
-                            .enumerate()
-                            .map(|(p, col)| if self.moves(p) { swe * g.dot(col) } else { 0.0 })
-                            .collect()
-                    } else {
-                        vec![0.0; theta.len()]
-                    };
-                    (swe * r, jac)
-                }));
-                if let Some(light) = &c.light {
-                    rows.par_extend(c.shading.par_iter().map(|&(i, bias)| {
-                        let (uv, dq) = project_with_jacobian(&view.camera, &world[i]);
-                        let (intensity, grad) = photo.intensity.sample(uv.x, uv.y);
-                        let r = intensity - light.ambient - light.direction.dot(&normals[i]) - bias;
-                        let g = dq.transpose() * grad;
-                        let cols = jacobian(i);
-                        let dn = normal_jacobian(i, &world, &self.body.triangles, &vertex_triangles, &jacobian);
-                        let jac = cols
-                            .iter()
-                            .zip(&dn)
-                            .enumerate()
-                            .map(
-                                |(p, (col, dn))| {
-                                    if self.moves(p) { sws * (g.dot(col) - light.direction.dot(dn)) } else { 0.0 }
-                                },
-                            )
-                            .collect();
-                        (sws * r, jac)
-                    }));
-                }
-            }
-            let row = |i: usize, direction: &Vector2<f64>| -> Vec<f64> {
-                let (_, dq) = project_with_jacobian(&view.camera, &world[i]);
-                let g = dq.transpose() * direction;
-                jacobian(i)
-                    .iter()
-                    .enumerate()
-                    .map(|(c, col)| if self.moves(c) { sw * g.dot(col) } else { 0.0 })
-                    .collect()
-            };
-            rows.par_extend(c.rim.par_iter().enumerate().map(|(k, &(i, bias, reads))| {
-                let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
-                let (s, grad) = rim_distance(terms, uv, reads);
-                let (r, live) = truncated(s - bias - offset, limit);
-                let sk = c.rim_weight.get(k).copied().unwrap_or(1.0).sqrt();
-                let jac = if live {
-                    self.with_offset_column(row(i, &grad), -sw).into_iter().map(|x| sk * x).collect()
-                } else {
-                    vec![0.0; theta.len()]
-                };
-                (sk * sw * r, jac)
-            }));
-            rows.par_extend(c.pairs.par_iter().map(|&(j, i, s_model, q0)| {
-                let (uv, _) = project_with_jacobian(&view.camera, &world[i]);
-                let o = &terms.outline[j];
-                let (r, live) = truncated(s_model + o.normal.dot(&(uv - q0)) + offset, limit);
-                let jac = if live { self.with_offset_column(row(i, &o.normal), sw) } else { vec![0.0; theta.len()] };
-                (sw * r, jac)
-            }));
-        }
-        if let Some(sigma) = self.options.ground_sigma_m {
-            let (i, y) = lowest(&world);
-            let cols = self.body.vertex_jacobian(theta, i, &posed[i], &articulated[i]);
-            let jac = cols.iter().enumerate().map(|(c, col)| if self.moves(c) { col.y / sigma } else { 0.0 }).collect();
-            rows.push((y / sigma, jac));
-        }
-        if let Some(placement) = self.placement_residuals(theta) {
-            rows.extend(placement);
-        }
-        if let Some(sigma) = self.options.outline_offset_sigma_px {
-            rows.push((offset / sigma, self.with_offset_column(Vec::new(), 1.0 / sigma)));
-        }
-        rows
     }
 
     /// Analytic gradient `∂E/∂θ` for fixed correspondences.
@@ -581,30 +354,15 @@ impl<'a> Problem<'a> {
     /// Gauss–Newton `JᵀJ` (+ prior Hessian) and the gradient `Jᵀr` (+ prior gradient).
     pub(crate) fn normal_equations(&self, theta: &[f64], corr: &[Correspondences]) -> (DMatrix<f64>, DVector<f64>) {
         let n = theta.len();
-        let k = self.body.components();
         let rows = self.residuals(theta, corr);
         // The stacked Jacobian `[m × n]` and residuals `[m]`: `JᵀJ` and `Jᵀr` by gemm.
         let jacobian = stacked_jacobian(&rows, n);
-        let residuals = faer::Mat::<f64>::from_fn(rows.len(), 1, |r, _| rows[r].0);
+        let residuals = faer::Mat::<f64>::from_fn(rows.len(), 1, |r, _| rows[r].value);
         let (jtj, jtr) = (jacobian.transpose() * &jacobian, jacobian.transpose() * &residuals);
         let mut h = DMatrix::<f64>::from_fn(n, n, |r, c| jtj[(r, c)]);
         let mut g = DVector::<f64>::from_fn(n, |r, _| jtr[(r, 0)]);
-        let d = DVector::from_iterator(k, theta[..k].iter().zip(&self.prior_mean).map(|(b, m)| b - m));
-        // A held β's prior is a constant.
-        let pw = if self.options.refine_shape { self.options.prior_weight } else { 0.0 };
-        for r in 0..k {
-            for c in 0..k {
-                h[(r, c)] += pw * self.prior_precision[(r, c)];
-            }
-        }
-        let gp = &self.prior_precision * d * pw;
-        for c in 0..k {
-            g[c] += gp[c];
-        }
-        let o = k + PLACEMENT;
-        for (r, (a, pwt)) in self.pose_change.iter().zip(self.pose_weights()).enumerate() {
-            h[(o + r, o + r)] += pwt;
-            g[o + r] += pwt * (a + theta[o + r]);
+        for prior in self.priors() {
+            prior.add_normal_equations(self, theta, &mut h, &mut g);
         }
         (h, g)
     }
