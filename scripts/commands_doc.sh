@@ -14,7 +14,7 @@ tmp=$(mktemp)
   echo "\`scripts/commands_doc.sh\`). The README shows the common uses; flags under"
   echo "\"Validation (research) options\" measure the method and are not needed to use it."
   echo "What each command's figures were measured on is in [log/](log/)."
-  for cmd in estimate weight-change reshape measure body "model sample" demo synth train eval \
+  for cmd in estimate serve weight-change reshape measure body "model sample" demo synth train eval \
              weight-change-eval reshape-eval register register-eval "model build" "model eval" "assets build" bench; do
     anchor=${cmd// /-}
     echo

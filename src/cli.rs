@@ -78,6 +78,8 @@ enum Command {
     Train(crate::learn_cmd::TrainArgs),
     /// Estimate a body, its measurements and mass from a front (and side) mask.
     Estimate(crate::estimate_cmd::EstimateArgs),
+    /// Serve estimates, weight change and reshaping over HTTP, with a web page.
+    Serve(crate::serve_cmd::ServeArgs),
     /// Mass, volume and girth change between two `estimate` folders.
     WeightChange(crate::weight_change_cmd::WeightChangeArgs),
     /// Synthetic weight-change pairs: the error of the estimated mass change.
@@ -143,6 +145,7 @@ pub fn run() -> Result<()> {
         Command::Train(args) => crate::learn_cmd::train(args, cli.body_model.as_deref()),
         Command::Eval(args) => crate::learn_cmd::eval(args, cli.body_model.as_deref()),
         Command::Estimate(args) => crate::estimate_cmd::run(args, cli.body_model.as_deref()),
+        Command::Serve(args) => crate::serve_cmd::run(args, cli.body_model.as_deref()),
         Command::WeightChange(args) => crate::weight_change_cmd::run(args),
         Command::WeightChangeEval(args) => crate::weight_change_cmd::run_eval(args, cli.body_model.as_deref()),
         Command::Reshape(args) => crate::reshape_cmd::run(args, cli.body_model.as_deref()),

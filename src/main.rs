@@ -8,6 +8,7 @@ mod learn_cmd;
 mod model_cmd;
 mod register_cmd;
 mod reshape_cmd;
+mod serve_cmd;
 mod synth_cmd;
 mod weight_change_cmd;
 

@@ -5,12 +5,12 @@
 
 use crate::estimate_cmd::ModelFiles;
 use anyhow::{Context, Result, bail};
-use bodyshape_estimate::{CameraTilt, Fitted, Picture};
+use bodyshape_estimate::{CameraTilt, Picture};
 use bodyshape_geometry::atomic::write_atomic;
 use bodyshape_measure::DEFAULT_DENSITY_KG_PER_L;
 use bodyshape_reshape::eval::{CaseResult, EvalPhotos, eval_changes, evaluate_photo};
-use bodyshape_reshape::{Change, PhotoReshape, ReshapeOptions, Reshaped, reshape_photo};
-use bodyshape_synth::{Camera, Rig};
+use bodyshape_reshape::{Change, PhotoReshape, ReshapeOptions, reshape_photo};
+use bodyshape_synth::Rig;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
@@ -86,12 +86,6 @@ fn png_bytes(data: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
     bodyshape_estimate::pictures::png(data, w, h, image::ExtendedColorType::Rgb8)
 }
 
-/// Two RGB images of one size side by side.
-fn side_by_side(a: &[u8], b: &[u8], w: u32, h: u32) -> Vec<u8> {
-    let row = 3 * w as usize;
-    (0..h as usize).flat_map(|y| a[y * row..(y + 1) * row].iter().chain(&b[y * row..(y + 1) * row]).copied()).collect()
-}
-
 fn check_png_path(path: &Path, flag: &str) -> Result<()> {
     if path.extension().and_then(|e| e.to_str()).map(|e| e.eq_ignore_ascii_case("png")) != Some(true) {
         bail!("{flag} {}: must end in .png", path.display());
@@ -136,19 +130,23 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
     for note in &done.notes {
         eprintln!("note: {note}");
     }
-    let PhotoReshape { photo, camera, camera_estimated: estimated_camera, fitted, reshaped: r, warnings, .. } = done;
-    let (w, h) = (camera.width, camera.height);
-    let out_png = png_bytes(&r.photo, w, h)?;
+    let (w, h) = (done.camera.width, done.camera.height);
+    let out_png = png_bytes(&done.reshaped.photo, w, h)?;
     let pair_png = match &args.side_by_side {
-        Some(_) => Some(png_bytes(&side_by_side(&photo, &r.photo, w, h), 2 * w, h)?),
+        Some(_) => Some(png_bytes(&done.side_by_side(), 2 * w, h)?),
         None => None,
     };
     write_atomic(&args.out, &out_png).with_context(|| format!("cannot write {}", args.out.display()))?;
     if let (Some(p), Some(bytes)) = (&args.side_by_side, pair_png) {
         write_atomic(p, &bytes).with_context(|| format!("cannot write {}", p.display()))?;
     }
+    let mut summary = serde_json::json!({ "out": args.out.display().to_string() });
+    let total_s = started.elapsed().as_secs_f64();
+    if let (Some(doc), serde_json::Value::Object(more)) = (summary.as_object_mut(), done.summary_json(total_s)) {
+        doc.extend(more);
+    }
+    let PhotoReshape { camera, fitted, reshaped: r, warnings, .. } = done;
     let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
-    let summary = reshape_summary(&args, &fitted, &r, &camera, estimated_camera, &warnings, started);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -176,49 +174,6 @@ pub fn run(args: ReshapeArgs, body_model: Option<&Path>) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// `reshape --json`'s document: the body before and after, the fit, the warp, the
-/// timing and the warnings.
-fn reshape_summary(
-    args: &ReshapeArgs,
-    fitted: &Fitted,
-    r: &Reshaped,
-    camera: &Camera,
-    estimated_camera: bool,
-    warnings: &[bodyshape_estimate::Warning],
-    started: std::time::Instant,
-) -> serde_json::Value {
-    let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
-    let mut summary = serde_json::json!({
-        "out": args.out.display().to_string(),
-        "before": r.edit.before,
-        "after": r.edit.after,
-        "density_kg_per_l": args.density,
-        "fit": {
-            "silhouette_iou": iou,
-            "refined": !args.no_refine,
-            "regressor": fitted.regressor,
-            "setting": fitted.setting,
-            "camera": camera.to_json(),
-            "camera_estimated": estimated_camera,
-        },
-        "warp": {
-            "min_jacobian_det": r.field.min_jacobian,
-            "constraints": r.field.constraints,
-            "residual_rms_px": r.field.residual_rms_px,
-            "smoothness": r.field.smoothness,
-        },
-        "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": started.elapsed().as_secs_f64() },
-        "warnings": warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
-    });
-    if let Some((kept, seen)) = fitted.outline_offset_px {
-        summary["fit"]["mask_offset_px"] = serde_json::json!(kept);
-        if let Some(seen) = seen {
-            summary["fit"]["mask_offset_seen_px"] = serde_json::json!(seen);
-        }
-    }
-    summary
 }
 
 #[derive(clap::Args, Debug)]

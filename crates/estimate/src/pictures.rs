@@ -48,8 +48,7 @@ impl Picture {
 
     /// Its size as shown (px, after the EXIF orientation), from the header alone.
     pub fn shown_dimensions(&self) -> Result<(u32, u32)> {
-        image_input::shown_dimensions(&self.bytes)
-            .with_context(|| format!("{}: not a readable PNG or JPEG image", self.name))
+        image_input::shown_dimensions(&self.bytes).with_context(|| self.name.clone())
     }
 
     /// The focal length (px) its EXIF tags give for its stored size, if any.

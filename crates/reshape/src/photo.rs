@@ -88,6 +88,55 @@ pub struct PhotoReshape {
     pub warnings: Vec<Warning>,
     /// How the mask was read (its notes), or that the person was segmented.
     pub notes: Vec<String>,
+    /// Whether the fit was refined, and the density (kg/L) of the edit.
+    pub refined: bool,
+    pub density_kg_per_l: f64,
+}
+
+impl PhotoReshape {
+    /// `reshape --json`'s document: the body before and after, the fit, the warp,
+    /// the timing (`total_s`, s, the caller's) and the warnings.
+    pub fn summary_json(&self, total_s: f64) -> serde_json::Value {
+        let (fitted, r) = (&self.fitted, &self.reshaped);
+        let iou = fitted.iou.first().map_or(f64::NAN, |v| v.1);
+        let mut summary = serde_json::json!({
+            "before": r.edit.before,
+            "after": r.edit.after,
+            "density_kg_per_l": self.density_kg_per_l,
+            "fit": {
+                "silhouette_iou": iou,
+                "refined": self.refined,
+                "regressor": fitted.regressor,
+                "setting": fitted.setting,
+                "camera": self.camera.to_json(),
+                "camera_estimated": self.camera_estimated,
+            },
+            "warp": {
+                "min_jacobian_det": r.field.min_jacobian,
+                "constraints": r.field.constraints,
+                "residual_rms_px": r.field.residual_rms_px,
+                "smoothness": r.field.smoothness,
+            },
+            "timing_s": { "fit": fitted.regress_s + fitted.refine_s, "warp": r.warp_s, "total": total_s },
+            "warnings": self.warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
+        });
+        if let Some((kept, seen)) = fitted.outline_offset_px {
+            summary["fit"]["mask_offset_px"] = serde_json::json!(kept);
+            if let Some(seen) = seen {
+                summary["fit"]["mask_offset_seen_px"] = serde_json::json!(seen);
+            }
+        }
+        summary
+    }
+
+    /// The photo and the reshaped photo side by side `[H·2W·3]` RGB.
+    pub fn side_by_side(&self) -> Vec<u8> {
+        let (a, b) = (&self.photo, &self.reshaped.photo);
+        let row = 3 * self.camera.width as usize;
+        (0..self.camera.height as usize)
+            .flat_map(|y| a[y * row..(y + 1) * row].iter().chain(&b[y * row..(y + 1) * row]).copied())
+            .collect()
+    }
 }
 
 /// Reshapes the person in `photo` (seen as `view`, with their `mask` where given,
@@ -141,7 +190,18 @@ pub fn reshape_photo(
     fitted.warnings.extend(mask_offset_warning(fitted.outline_offset_px));
     warnings.append(&mut fitted.warnings);
     let reshaped = reshape_fitted(model, &fitted, &camera, &rgb, &person, change, options.density_kg_per_l)?;
-    Ok(PhotoReshape { photo: rgb, mask: person, camera, camera_estimated, fitted, reshaped, warnings, notes })
+    Ok(PhotoReshape {
+        photo: rgb,
+        mask: person,
+        camera,
+        camera_estimated,
+        fitted,
+        reshaped,
+        warnings,
+        notes,
+        refined: options.refine,
+        density_kg_per_l: options.density_kg_per_l,
+    })
 }
 
 /// The person's mask: the `mask` picture where given, else segmented from the photo
