@@ -10,7 +10,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// A held-out case's truth: its sample, standard body and measurements.
 pub type Truth = (SampleParams, bodyshape_body::Body, bodyshape_measure::Measurements);
 
-/// Mean, median and 90th percentile of absolute errors.
+/// Mean, median and 90th percentile of errors (absolute, or signed where a row's
+/// key says so: then the mean is the bias).
 pub fn stats(mut v: Vec<f64>) -> serde_json::Value {
     v.sort_by(f64::total_cmp);
     let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
@@ -26,16 +27,20 @@ pub fn rotation_error(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     qa.angle_to(&qb)
 }
 
+/// One case's errors ([`case_errors`]).
+pub type CaseErrors = [f64; 15];
+
 /// Errors of one case: vertex, height, chest, waist, hip (mm), volume (%), mass
 /// (kg), pose (deg, mean over the varied joints), yaw (deg), translation (mm),
-/// seconds, signed volume error (%, estimate − truth).
+/// seconds, signed volume error (%, estimate − truth), signed chest, waist and hip
+/// girth errors (mm, estimate − truth).
 pub fn case_errors(
     model: &ScapeModel,
     truth: &Truth,
     prediction: &[f64],
     varied: &[usize],
     seconds: f64,
-) -> Result<[f64; 12]> {
+) -> Result<CaseErrors> {
     let (tp, tb, t) = truth;
     let (beta, pose) = split_targets(prediction, model.components(), model.body.skeleton.len());
     let p = SampleParams { beta: Some(beta), phenotype: None, ..tp.clone() };
@@ -44,7 +49,8 @@ pub fn case_errors(
         .with_context(|| format!("sample {}: the estimated body", tp.index))?;
     let vertex = body.mesh.vertices_f64().iter().zip(tb.mesh.vertices_f64()).map(|(a, b)| (a - b).norm()).sum::<f64>()
         / body.mesh.vertices.len() as f64;
-    let d = |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)).abs() * 1e3;
+    let signed = |a: Option<f64>, b: Option<f64>| (a.unwrap_or(f64::NAN) - b.unwrap_or(f64::NAN)) * 1e3;
+    let d = |a: Option<f64>, b: Option<f64>| signed(a, b).abs();
     let pose_deg = varied.iter().map(|&j| rotation_error(&pose.axis_angle[j], &tp.pose.axis_angle[j])).sum::<f64>()
         / varied.len().max(1) as f64
         * 180.0
@@ -64,6 +70,9 @@ pub fn case_errors(
         (dt.x * dt.x + dt.z * dt.z).sqrt() * 1e3,
         seconds,
         (m.volume_l - t.volume_l) / t.volume_l * 100.0,
+        signed(m.chest_circ_m, t.chest_circ_m),
+        signed(m.waist_circ_m, t.waist_circ_m),
+        signed(m.hip_circ_m, t.hip_circ_m),
     ])
 }
 
@@ -102,3 +111,7 @@ pub const COLUMNS: [&str; 10] = [
     "yaw_deg",
     "translation_mm",
 ];
+
+/// Names of the signed girth columns (12–14 of [`case_errors`]): chest, waist and
+/// hip, estimate − truth (mm); their mean is the bias.
+pub const SIGNED_GIRTH_COLUMNS: [&str; 3] = ["chest_signed_mm", "waist_signed_mm", "hip_signed_mm"];

@@ -3,7 +3,9 @@
 
 use crate::MaskOffset;
 use crate::dataset::{Example, Pictures, SampleFamily};
-use crate::eval::errors::{COLUMNS, Predictor, Truth, case_errors, joint_errors_deg, stats};
+use crate::eval::errors::{
+    COLUMNS, CaseErrors, Predictor, SIGNED_GIRTH_COLUMNS, Truth, case_errors, joint_errors_deg, stats,
+};
 use crate::regressors::{SetEntry, Setting};
 use crate::starts::{add_ground, mirrored_targets, targets};
 use anyhow::{Context, Result, bail};
@@ -160,7 +162,7 @@ impl Baselines {
 }
 
 /// A method's errors on every held-out case ([`case_errors`]), by its name.
-pub(crate) type MethodRows<'a> = (&'a str, Vec<[f64; 12]>);
+pub(crate) type MethodRows<'a> = (&'a str, Vec<CaseErrors>);
 
 impl HeldOut<'_> {
     /// Every regressor of `setting` and the baselines as predictors of [`targets`].
@@ -214,7 +216,7 @@ impl HeldOut<'_> {
         let noise = self.noise();
         let mut out = Vec::new();
         for (method, uses_images, predict) in self.predictors(setting, baselines) {
-            let (rows, by_joint): (Vec<[f64; 12]>, Vec<Vec<f64>>) = (0..test.len())
+            let (rows, by_joint): (Vec<CaseErrors>, Vec<Vec<f64>>) = (0..test.len())
                 .into_par_iter()
                 .map(|i| {
                     let started = std::time::Instant::now();
@@ -242,8 +244,12 @@ impl HeldOut<'_> {
             for (c, name) in COLUMNS.iter().enumerate() {
                 row[*name] = stats(col(c));
             }
-            // Signed: a biased mask shows as a biased volume, which the MAE hides.
+            // Signed: a biased mask shows as a biased volume, a flattened body as
+            // biased girths, which the MAE hides.
             row["volume_signed_pct"] = stats(col(11));
+            for (c, name) in SIGNED_GIRTH_COLUMNS.iter().enumerate() {
+                row[*name] = stats(col(12 + c));
+            }
             row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
             // Which joints the pose error is in: the mean per varied joint.
             row["pose_deg_by_joint"] = self

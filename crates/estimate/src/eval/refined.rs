@@ -2,7 +2,7 @@
 //! regressor's starts (or the truth, or 2σ off it), its errors and IoUs against the
 //! input masks and the true silhouettes.
 
-use super::errors::{COLUMNS, case_errors, joint_errors_deg, stats, two_sigma_off};
+use super::errors::{COLUMNS, CaseErrors, SIGNED_GIRTH_COLUMNS, case_errors, joint_errors_deg, stats, two_sigma_off};
 use super::held_out::{HeldOut, RefineEval};
 use crate::dataset::{Pictures, sample_masks, sample_photos};
 use crate::regressors::Setting;
@@ -19,7 +19,7 @@ use std::path::Path;
 /// One held-out case as `eval --refine` refined it.
 struct RefinedCase {
     /// [`case_errors`] of the refined body.
-    errors: [f64; 12],
+    errors: CaseErrors,
     /// The fitted silhouette's IoU against each view's input mask, in the rig's order.
     iou_vs_input: Vec<f64>,
     /// The true body's IoU against each input mask (the noise's ceiling).
@@ -214,7 +214,7 @@ impl HeldOut<'_> {
         setting: &Setting,
         reg: &Regressor,
         r: &RefineEval,
-        before: Option<&Vec<[f64; 12]>>,
+        before: Option<&Vec<CaseErrors>>,
     ) -> Result<serde_json::Value> {
         let o = self.options;
         let views = &setting.views;
@@ -259,8 +259,12 @@ impl HeldOut<'_> {
         for (c, name) in COLUMNS.iter().enumerate() {
             row[*name] = stats(col(c));
         }
-        // Signed: a biased mask shows as a biased volume, which the MAE hides.
+        // Signed: a biased mask shows as a biased volume, a flattened body as biased
+        // girths, which the MAE hides.
         row["volume_signed_pct"] = stats(col(11));
+        for (c, name) in SIGNED_GIRTH_COLUMNS.iter().enumerate() {
+            row[*name] = stats(col(12 + c));
+        }
         // The outline offset the fits found (px; 0 when it is not fitted).
         row["outline_offset_px"] = stats(refined.iter().map(|r| r.outline_offset_px).collect());
         let seen: Vec<f64> = refined.iter().filter_map(|r| r.outline_offset_seen_px).collect();
