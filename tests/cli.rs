@@ -386,6 +386,18 @@ fn eval_on_makehuman_bodies() {
 
 /// `eval --refine` with the committed regressor (a good start, so the fits are short):
 /// refined rows, the overlays of poorly fitted views, biased masks and photos.
+/// With one case, each signed girth error of a row is its absolute error up to the
+/// sign, and masks `grown` by 2 px give larger girths than masks `shrunk` by 2 px.
+fn assert_signed_girths(grown: &serde_json::Value, shrunk: &serde_json::Value) {
+    for girth in ["chest", "waist", "hip"] {
+        let (signed_key, abs_key) = (format!("{girth}_signed_mm"), format!("{girth}_mm"));
+        let signed = |row: &serde_json::Value| row[signed_key.as_str()]["mean"].as_f64().expect("signed girth");
+        let abs = grown[abs_key.as_str()]["mean"].as_f64().expect("girth");
+        assert!((signed(grown).abs() - abs).abs() < 1e-9, "{girth}: {} mm signed, {abs} mm absolute", signed(grown));
+        assert!(signed(grown) > signed(shrunk) + 5.0, "{girth}: {} vs {} mm", signed(grown), signed(shrunk));
+    }
+}
+
 #[test]
 fn eval_refine_adds_refined_rows() {
     let dir = scratch("eval-refine");
@@ -522,15 +534,7 @@ fn eval_refine_adds_refined_rows() {
     let (grown, shrunk) = (refined_row("2", "off"), refined_row("-2", "off"));
     let (g, s) = (volume(&grown), volume(&shrunk));
     assert!(g > s + 10.0, "volume {g:+.1}% from grown masks, {s:+.1}% from shrunk ones");
-    // One case: each signed girth error is its absolute error up to the sign, and
-    // grown masks give larger girths than shrunk ones.
-    for girth in ["chest", "waist", "hip"] {
-        let (signed_key, abs_key) = (format!("{girth}_signed_mm"), format!("{girth}_mm"));
-        let signed = |row: &serde_json::Value| row[signed_key.as_str()]["mean"].as_f64().expect("signed girth");
-        let abs = grown[abs_key.as_str()]["mean"].as_f64().expect("girth");
-        assert!((signed(&grown).abs() - abs).abs() < 1e-9, "{girth}: {} mm signed, {abs} mm absolute", signed(&grown));
-        assert!(signed(&grown) > signed(&shrunk) + 5.0, "{girth}: {} vs {} mm", signed(&grown), signed(&shrunk));
-    }
+    assert_signed_girths(&grown, &shrunk);
     let (grown, shrunk) = (refined_row("2", "auto"), refined_row("-2", "auto"));
     assert!(offset(&grown) > 1.0 && offset(&shrunk) < -1.0, "offsets {} and {} px", offset(&grown), offset(&shrunk));
     let (ga, sa) = (volume(&grown), volume(&shrunk));

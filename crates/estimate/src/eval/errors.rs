@@ -18,6 +18,21 @@ pub fn stats(mut v: Vec<f64>) -> serde_json::Value {
     serde_json::json!({ "mean": v.iter().sum::<f64>() / v.len() as f64, "median": q(0.5), "p90": q(0.9) })
 }
 
+/// Writes the summaries of `errors` (one [`case_errors`] array per case) into an
+/// eval `row`: each of [`COLUMNS`], and the signed volume and girth errors (a biased
+/// mask shows as a biased volume, a flattened body as biased girths, which the
+/// absolute errors hide).
+pub fn add_error_stats(row: &mut serde_json::Value, errors: &[CaseErrors]) {
+    let col = |c: usize| errors.iter().map(|r| r[c]).collect::<Vec<f64>>();
+    for (c, name) in COLUMNS.iter().enumerate() {
+        row[*name] = stats(col(c));
+    }
+    row["volume_signed_pct"] = stats(col(11));
+    for (c, name) in SIGNED_GIRTH_COLUMNS.iter().enumerate() {
+        row[*name] = stats(col(12 + c));
+    }
+}
+
 /// A method's prediction (a [`targets`] vector) for held-out case i.
 pub type Predictor<'a> = Box<dyn Fn(usize) -> Result<Vec<f64>> + Sync + 'a>;
 

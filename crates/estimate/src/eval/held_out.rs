@@ -3,9 +3,7 @@
 
 use crate::MaskOffset;
 use crate::dataset::{Example, Pictures, SampleFamily};
-use crate::eval::errors::{
-    COLUMNS, CaseErrors, Predictor, SIGNED_GIRTH_COLUMNS, Truth, case_errors, joint_errors_deg, stats,
-};
+use crate::eval::errors::{CaseErrors, Predictor, Truth, add_error_stats, case_errors, joint_errors_deg};
 use crate::regressors::{SetEntry, Setting};
 use crate::starts::{add_ground, mirrored_targets, targets};
 use anyhow::{Context, Result, bail};
@@ -241,15 +239,7 @@ impl HeldOut<'_> {
                 "input": self.options.input(), "mask_noise": noise.is_some(),
                 "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
             });
-            for (c, name) in COLUMNS.iter().enumerate() {
-                row[*name] = stats(col(c));
-            }
-            // Signed: a biased mask shows as a biased volume, a flattened body as
-            // biased girths, which the MAE hides.
-            row["volume_signed_pct"] = stats(col(11));
-            for (c, name) in SIGNED_GIRTH_COLUMNS.iter().enumerate() {
-                row[*name] = stats(col(12 + c));
-            }
+            add_error_stats(&mut row, &rows);
             row["seconds_per_case"] = serde_json::json!({ "median": secs[secs.len() / 2] });
             // Which joints the pose error is in: the mean per varied joint.
             row["pose_deg_by_joint"] = self

@@ -2,7 +2,7 @@
 //! regressor's starts (or the truth, or 2σ off it), its errors and IoUs against the
 //! input masks and the true silhouettes.
 
-use super::errors::{COLUMNS, CaseErrors, SIGNED_GIRTH_COLUMNS, case_errors, joint_errors_deg, stats, two_sigma_off};
+use super::errors::{CaseErrors, add_error_stats, case_errors, joint_errors_deg, stats, two_sigma_off};
 use super::held_out::{HeldOut, RefineEval};
 use crate::dataset::{Pictures, sample_masks, sample_photos};
 use crate::regressors::Setting;
@@ -256,28 +256,8 @@ impl HeldOut<'_> {
             "wrist_sigma_deg": r.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
             "elbow_sigma_deg": r.elbow_sigma_deg.unwrap_or(base.elbow_sigma.to_degrees()),
         });
-        for (c, name) in COLUMNS.iter().enumerate() {
-            row[*name] = stats(col(c));
-        }
-        // Signed: a biased mask shows as a biased volume, a flattened body as biased
-        // girths, which the MAE hides.
-        row["volume_signed_pct"] = stats(col(11));
-        for (c, name) in SIGNED_GIRTH_COLUMNS.iter().enumerate() {
-            row[*name] = stats(col(12 + c));
-        }
-        // The outline offset the fits found (px; 0 when it is not fitted).
-        row["outline_offset_px"] = stats(refined.iter().map(|r| r.outline_offset_px).collect());
-        let seen: Vec<f64> = refined.iter().filter_map(|r| r.outline_offset_seen_px).collect();
-        if !seen.is_empty() {
-            let mut row_seen = stats(seen.clone());
-            row_seen["max_abs"] = serde_json::json!(seen.iter().fold(0.0f64, |m, d| m.max(d.abs())));
-            // Per case, in sample order.
-            row_seen["cases"] = serde_json::json!(seen);
-            row_seen["kept_fraction"] = serde_json::json!(
-                refined.iter().filter(|r| r.outline_offset_px != 0.0).count() as f64 / refined.len() as f64
-            );
-            row["outline_offset_seen_px"] = row_seen;
-        }
+        add_error_stats(&mut row, &refined.iter().map(|r| r.errors).collect::<Vec<_>>());
+        add_outline_offsets(&mut row, &refined);
         row["iou"] = serde_json::json!({
             "mean": ious.iter().sum::<f64>() / ious.len().max(1) as f64,
             "min": ious.iter().copied().fold(f64::INFINITY, f64::min),
@@ -395,4 +375,21 @@ fn write_view_overlay(path: &Path, view: &View, truth: &[u8], fitted: &[u8]) -> 
         .collect();
     let bytes = crate::pictures::png(&rgb, view.camera.width, view.camera.height, image::ExtendedColorType::Rgb8)?;
     write_atomic(path, &bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The outline offsets the fits found into `row`: `outline_offset_px` (px; 0 where it
+/// is not fitted) and, where the offset was read, `outline_offset_seen_px` with its
+/// largest magnitude, the per-case values in sample order and the fraction kept.
+fn add_outline_offsets(row: &mut serde_json::Value, refined: &[RefinedCase]) {
+    row["outline_offset_px"] = stats(refined.iter().map(|r| r.outline_offset_px).collect());
+    let seen: Vec<f64> = refined.iter().filter_map(|r| r.outline_offset_seen_px).collect();
+    if !seen.is_empty() {
+        let mut row_seen = stats(seen.clone());
+        row_seen["max_abs"] = serde_json::json!(seen.iter().fold(0.0f64, |m, d| m.max(d.abs())));
+        row_seen["cases"] = serde_json::json!(seen);
+        row_seen["kept_fraction"] = serde_json::json!(
+            refined.iter().filter(|r| r.outline_offset_px != 0.0).count() as f64 / refined.len() as f64
+        );
+        row["outline_offset_seen_px"] = row_seen;
+    }
 }
