@@ -273,6 +273,7 @@ fn cmd_demo(model: BodyModel, seed: u64, out: &Path) -> Result<()> {
             front_bg: Some(out.join("plate_front.png")),
             focal_px: None,
             side_bg: Some(out.join("plate_side.png")),
+            person: None,
             cameras: Some(out.join("cameras.json")),
             height_m: None,
             density: DEFAULT_DENSITY_KG_PER_L,

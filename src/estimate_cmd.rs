@@ -27,6 +27,9 @@ pub struct EstimateArgs {
     /// Background plate of the side view (as --front-bg).
     #[arg(long)]
     pub side_bg: Option<PathBuf>,
+    /// In photos without a plate: fit person N, numbered left to right from 1 (default: the tallest whole one).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(usize))]
+    pub person: Option<usize>,
     /// Another view of the camera file, NAME=PATH (its mask or photo; repeatable, needs
     /// --cameras): a back or three-quarter view joins the refinement only.
     #[arg(long = "view", value_name = "NAME=PATH")]
@@ -203,7 +206,7 @@ pub fn run(args: EstimateArgs, body_model: Option<&Path>) -> Result<()> {
     let mut inputs = Vec::new();
     for (view, picture, plate) in &named {
         let plate = plate.as_deref().map(Picture::read).transpose()?;
-        inputs.push(ViewInput { view: view.clone(), picture: Picture::read(picture)?, plate });
+        inputs.push(ViewInput { view: view.clone(), picture: Picture::read(picture)?, plate, person: args.person });
     }
     let estimator = Estimator::new(args.models.load(body_model)?);
     let estimate = estimator.estimate(&inputs, &options)?;

@@ -28,8 +28,14 @@ fn bad_input_table_matches_the_readme() {
     let o = bodyshape(&["synth", "--n", "2", "--seed", "5151", "--wide-poses", "--out", &p("wide")]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let wide = |f: &str| p(&format!("wide/000001/{f}"));
-
+    write_photo_fixtures(&dir);
     let out = p("out");
+    let uncalibrated = |photo: &str| -> Vec<String> {
+        ["estimate", "--front", &p(photo), "--focal-px", "1000", "--height-m", "1.7", "--out", &out]
+            .map(String::from)
+            .to_vec()
+    };
+
     let cases: Vec<(&str, Vec<String>)> = vec![
         ("mask is not an image", vec!["estimate".into(), "--front".into(), p("junk.png"), "--out".into(), out.clone()]),
         ("mask file is empty", vec!["estimate".into(), "--front".into(), p("zero.png"), "--out".into(), out.clone()]),
@@ -47,6 +53,9 @@ fn bad_input_table_matches_the_readme() {
             "photo of a person cut off at the border",
             vec!["estimate".into(), "--front".into(), p("cut_photo.png"), "--out".into(), out.clone()],
         ),
+        ("photo with nobody in it", uncalibrated("nobody.png")),
+        ("photo of two people as tall (no `--person`)", uncalibrated("two_people.png")),
+        ("photo of a person lying down", uncalibrated("lying.png")),
         (
             "malformed camera JSON",
             vec![
@@ -145,6 +154,26 @@ fn bad_input_table_matches_the_readme() {
     }
 }
 
+/// Photos made from a synthetic person (`synth --seed 5`, 600 × 1000) and its plate:
+/// the person moved down until the feet leave the picture, the plate alone, the photo
+/// twice side by side, the photo turned a quarter.
+fn write_photo_fixtures(dir: &Path) {
+    let data = dir.join("photo");
+    let data_s = data.to_str().expect("utf8");
+    let o = bodyshape(&["synth", "--n", "1", "--seed", "5", "--render", "photo", "--views", "front", "--out", data_s]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let photo = image::open(data.join("000000/photo_front.png")).expect("photo").to_rgb8();
+    let (w, h) = photo.dimensions();
+    image::RgbImage::from_fn(w, h, |x, y| *photo.get_pixel(x, y.saturating_sub(300)))
+        .save(dir.join("cut_photo.png"))
+        .expect("png");
+    std::fs::copy(data.join("000000/plate_front.png"), dir.join("nobody.png")).expect("copy");
+    image::RgbImage::from_fn(2 * w, h, |x, y| *photo.get_pixel(x % w, y))
+        .save(dir.join("two_people.png"))
+        .expect("png");
+    image::imageops::rotate90(&photo).save(dir.join("lying.png")).expect("png");
+}
+
 /// The bad inputs the table's cases read, written into `dir`.
 fn write_fixtures(dir: &Path) {
     mask(&dir.join("person.png"), |i, j| if ellipse(i, j, 300.0, 500.0, 80.0, 400.0) { 255 } else { 0 });
@@ -153,21 +182,6 @@ fn write_fixtures(dir: &Path) {
         if ellipse(i, j, 170.0, 500.0, 70.0, 380.0) || ellipse(i, j, 430.0, 500.0, 70.0, 380.0) { 255 } else { 0 }
     });
     mask(&dir.join("cut.png"), |i, j| if ellipse(i, j, 300.0, 700.0, 80.0, 400.0) { 255 } else { 0 });
-    // A photo (no plate) of a person whose arm runs out of the picture on the left,
-    // standing where the default rig's person box says a person can (rows 53–861;
-    // a taller one reaches into the box's seeds, which then flood the body too).
-    image::RgbImage::from_fn(600, 1000, |i, j| {
-        let (x, y) = (f64::from(i), f64::from(j));
-        let arm = (480..500).contains(&j) && i < 300;
-        let c = if ellipse(i, j, 300.0, 480.0, 80.0, 350.0) || arm {
-            [200.0 - 0.1 * (y - 100.0) + 0.05 * x, 180.0, 120.0]
-        } else {
-            [60.0 + 0.1 * y, 140.0, 90.0 + 0.05 * y]
-        };
-        image::Rgb(c.map(|v| v as u8))
-    })
-    .save(dir.join("cut_photo.png"))
-    .expect("png");
     image::GrayImage::new(300, 500).save(dir.join("small.png")).expect("png");
     std::fs::write(dir.join("junk.png"), b"not an image").expect("write");
     std::fs::write(dir.join("zero.png"), b"").expect("write");

@@ -4,9 +4,13 @@
 //! throughput, `estimate_two_views` (regression + refinement) and the reshape timings
 //! (`reshape_photo_front`: fit + edit + warp of a 600×1000 photo; `reshape_warp_front`:
 //! the edited body, the displacement field and resampling, given the fit),
-//! `segment_photo_front` (the person of that photo segmented without a plate;
-//! `segment_photo_front_jpeg` the same photo stored as JPEG, quality 90) and
+//! `segment_photo_front` (the person of that photo flooded from the border without a
+//! plate; `segment_photo_front_jpeg` the same photo stored as JPEG, quality 90), the
+//! person found by BlazePose (`pose_models_load`, `person_photo_front`,
+//! `person_photo_4000x3000`, `decode_photo_4000x3000_jpeg`) and
 //! `register_scan` (one synthetic scan, scan preparation excluded) run on every core.
+
+mod people;
 
 use anyhow::Result;
 use bodyshape_body::{BodyModel, Phenotype, Pose, skinning::skin_dqs};
@@ -76,6 +80,7 @@ pub fn run(
         out.extend(bench.regression(&set, &mut sink));
         out.extend(bench.estimates(&set, &mut sink));
         out.extend(bench.segmentation(&mut sink));
+        out.extend(bench.people(&mut sink));
         out.extend(bench.reshape(&set, &mut sink));
     }
     out.extend(bench.synthesis(&mut sink));

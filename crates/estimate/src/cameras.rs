@@ -43,6 +43,9 @@ pub struct ViewInput {
     pub view: String,
     pub picture: Picture,
     pub plate: Option<Picture>,
+    /// In a photo without a plate, the person to fit as numbered left to right from
+    /// 1; `None`: the tallest whose whole body is in the picture.
+    pub person: Option<usize>,
 }
 
 /// The cameras of `inputs`: the camera file's; without one, cameras estimated
@@ -129,7 +132,7 @@ pub fn estimated_rig(focal_px: f64, height_m: f64, tilt: f64, searched: bool, in
         // distance would cut off a person photographed from nearer).
         let mask = match &input.plate {
             Some(plate) => mask_from_photo(picture, plate, name, &level)?.0,
-            None => read_mask_or_segment(picture, name, &level, None)?.0,
+            None => read_mask_or_segment(picture, name, &level, None, input.person)?.0,
         };
         let mut placed = camera_placed_by_mask(&level, &mask, height_m, tilt);
         if searched {

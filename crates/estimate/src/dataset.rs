@@ -188,8 +188,7 @@ fn segmented_photos(
             };
             let photo: Vec<[u8; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             let person_box = Some(crate::cameras::person_box(camera));
-            let raw = bodyshape_segment::segment_person(&rgb, w, h, person_box, compression).ok()?;
-            let mask = bodyshape_features::contour::body_mask(&raw, w, h).ok()?;
+            let mask = crate::people::person_in_photo(&rgb, w, h, person_box, compression, None).ok()?.mask;
             Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })
         .collect()

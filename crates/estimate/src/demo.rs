@@ -54,6 +54,7 @@ pub fn photographed(scape: &ScapeModel, seed: u64) -> Result<DemoPerson> {
                 format!("plate_{name}.png"),
                 png(&plate, w, h, image::ExtendedColorType::Rgb8)?,
             )),
+            person: None,
         });
         images.push((name.clone(), img));
     }

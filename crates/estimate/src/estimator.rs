@@ -291,17 +291,19 @@ impl Estimator {
                 }
                 None => {
                     let (mask, source) =
-                        read_mask_or_segment(&input.picture, name, &camera, Some(person_box(&camera)))?;
-                    let is_segmented = source == MaskSource::Segmented;
-                    if let MaskSource::Mask(Some(note)) = source {
-                        warnings.push(note);
-                    }
-                    if is_segmented {
-                        segmented.push((name.to_string(), input.picture.name.clone()));
-                        warnings.push(Warning::SegmentedAutomatically {
-                            picture: input.picture.name.clone(),
-                            view: name.to_string(),
-                        });
+                        read_mask_or_segment(&input.picture, name, &camera, Some(person_box(&camera)), input.person)?;
+                    let is_segmented = matches!(source, MaskSource::Segmented { .. });
+                    match source {
+                        MaskSource::Mask(note) => warnings.extend(note),
+                        MaskSource::Segmented { people, method } => {
+                            segmented.push((name.to_string(), input.picture.name.clone()));
+                            warnings.push(Warning::SegmentedAutomatically {
+                                picture: input.picture.name.clone(),
+                                view: name.to_string(),
+                                people,
+                                method,
+                            });
+                        }
                     }
                     (mask, is_segmented)
                 }

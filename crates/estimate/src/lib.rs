@@ -37,6 +37,7 @@ pub mod eval;
 pub mod fitting;
 pub mod models;
 pub mod output;
+pub mod people;
 pub mod pictures;
 pub mod regressors;
 pub mod report;

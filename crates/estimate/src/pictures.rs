@@ -93,8 +93,9 @@ pub fn png(data: &[u8], w: u32, h: u32, color: image::ExtendedColorType) -> Resu
 pub enum MaskSource {
     /// The picture is a mask; with what the user should be told about reading it.
     Mask(Option<Warning>),
-    /// The picture is a photo and the person was segmented from it.
-    Segmented,
+    /// The picture is a photo and the person was segmented from it: how many people
+    /// were found and whose outline was taken.
+    Segmented { people: usize, method: crate::people::MaskMethod },
 }
 
 /// The mask `picture` holds for `camera` ([`image_input::mask_grey`]), its one
@@ -116,13 +117,16 @@ fn mask_note(picture: &Picture, reading: MaskReading, kept: &KeptBody) -> Option
 }
 
 /// The mask `picture` holds, or, when it is a photo, the person segmented from it
-/// ([`segment::segment_person`]; the background seeded outside `person_box` too,
-/// where given: [`crate::cameras::person_box`]); the source says which.
+/// ([`crate::people::person_in_photo`]: person `person` as numbered left to right
+/// from 1, else the tallest whole one; the flood's background seeded outside
+/// `person_box` too, where given: [`crate::cameras::person_box`]); the source says
+/// which.
 pub fn read_mask_or_segment(
     picture: &Picture,
     view: &str,
     camera: &Camera,
     person_box: Option<(usize, usize, usize, usize)>,
+    person: Option<usize>,
 ) -> Result<(Vec<u8>, MaskSource)> {
     let img = picture.decode(view, camera)?;
     let (grey, reading) = image_input::mask_grey(&img);
@@ -130,12 +134,9 @@ pub fn read_mask_or_segment(
     match kept_body(&grey, w, h) {
         Err(MaskError::NotAMask { .. }) => {
             let rgb = img.to_rgb8();
-            let raw = segment::segment_person(rgb.as_raw(), w, h, person_box, picture.compression())
-                .with_context(|| format!("{} ({view} photo): automatic segmentation", picture.name))?;
-            let mask = bodyshape_features::contour::body_mask(&raw, w, h).with_context(|| {
-                format!("{} ({view} photo, segmented automatically; a background plate may help)", picture.name)
-            })?;
-            Ok((mask, MaskSource::Segmented))
+            let found = crate::people::person_in_photo(rgb.as_raw(), w, h, person_box, picture.compression(), person)
+                .with_context(|| format!("{} ({view} photo)", picture.name))?;
+            Ok((found.mask, MaskSource::Segmented { people: found.people, method: found.method }))
         }
         other => {
             let kept = other.with_context(|| format!("{} ({view} mask)", picture.name))?;

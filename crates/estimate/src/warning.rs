@@ -43,8 +43,9 @@ pub enum Warning {
     /// How a mask file's pixels were read and what was left out around the person
     /// (the picture's name, then the notes).
     MaskRead { picture: String, notes: String },
-    /// A photo without a plate: the person was segmented automatically.
-    SegmentedAutomatically { picture: String, view: String },
+    /// A photo without a plate: the person was found and segmented automatically
+    /// (`people`: how many the detector found; `method`: whose outline was taken).
+    SegmentedAutomatically { picture: String, view: String, people: usize, method: crate::people::MaskMethod },
     /// Background subtraction joined low-contrast pixels to a person cut apart.
     PlateJoined { picture: String, view: String, join: u8, threshold: u8, note: Option<String> },
     /// `--photo-terms` given for a view that is a mask.
@@ -96,9 +97,15 @@ impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::MaskRead { picture, notes } => write!(f, "{picture}: {notes}"),
-            Self::SegmentedAutomatically { picture, view } => write!(
+            Self::SegmentedAutomatically { picture, view, people, method } => write!(
                 f,
-                "{picture} is a photo: the person was segmented automatically (the background flooded from the image border); check mask_{view}.png, or give a background plate with --{view}-bg"
+                "{picture} is a photo: the person was found and segmented automatically ({people} {} found; the outline {}); check mask_{view}.png, or give a background plate with --{view}-bg",
+                if *people == 1 { "person" } else { "people" },
+                match method {
+                    crate::people::MaskMethod::Flood =>
+                        "of the background flooded from the border, which the network's mask confirmed",
+                    crate::people::MaskMethod::Network => "the network's",
+                }
             ),
             Self::PlateJoined { picture, view, join, threshold, note } => write!(
                 f,

@@ -8,6 +8,7 @@ use crate::warp::{Field, WarpOptions, displacement_field};
 use anyhow::{Context, Result};
 use bodyshape_estimate::cameras::{person_box, pictures_rig};
 use bodyshape_estimate::fitting::{MAX_BODY_SPAN_PX, fit_views, mask_offset_warning};
+use bodyshape_estimate::people::person_in_photo;
 use bodyshape_estimate::pictures::read_mask;
 use bodyshape_estimate::{CameraSource, CameraTilt, Fitted, MaskOffset, Models, Picture, ViewInput, Warning};
 use bodyshape_fit::View;
@@ -152,7 +153,7 @@ pub fn reshape_photo(
     let mut warnings = Vec::new();
     // An estimated camera is placed from the mask where one is given, else from the
     // person segmented from the photo; its focal length may come from the photo's EXIF.
-    let input = ViewInput { view: view.to_string(), picture: mask.unwrap_or(photo).clone(), plate: None };
+    let input = ViewInput { view: view.to_string(), picture: mask.unwrap_or(photo).clone(), plate: None, person: None };
     let (rig, camera_estimated) = pictures_rig(
         &options.cameras,
         options.height_m,
@@ -218,9 +219,7 @@ fn person_mask(
         return Ok((m, note.iter().map(ToString::to_string).collect()));
     }
     let (w, h) = (camera.width, camera.height);
-    let raw = bodyshape_segment::segment_person(rgb, w, h, Some(person_box(camera)), photo.compression())
-        .with_context(|| format!("{}: automatic segmentation", photo.name))?;
-    let m = bodyshape_features::contour::body_mask(&raw, w, h)
+    let found = person_in_photo(rgb, w, h, Some(person_box(camera)), photo.compression(), None)
         .with_context(|| format!("{} (segmented automatically; give the person's mask with --mask)", photo.name))?;
-    Ok((m, vec!["no --mask: the person was segmented from the photo automatically".to_string()]))
+    Ok((found.mask, vec!["no --mask: the person was segmented from the photo automatically".to_string()]))
 }

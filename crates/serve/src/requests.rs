@@ -69,7 +69,7 @@ pub fn view_inputs(form: &Form, max_pixels: u64) -> Result<Vec<ViewInput>, ApiEr
             };
             let picture =
                 form.picture(&field, max_pixels)?.ok_or_else(|| ApiError::internal("a picture went missing"))?;
-            Ok(ViewInput { view, picture, plate: form.picture(&plate, max_pixels)? })
+            Ok(ViewInput { view, picture, plate: form.picture(&plate, max_pixels)?, person: None })
         })
         .collect()
 }
