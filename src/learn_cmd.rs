@@ -2,7 +2,7 @@
 //! ridge, mixture of experts) and its held-out evaluation table.
 
 use anyhow::{Context, Result, bail};
-use bodyshape_estimate::dataset::{Pictures, SampleFamily};
+use bodyshape_estimate::dataset::{PhotoSettings, Pictures, SampleFamily};
 use bodyshape_estimate::eval::{EvalOptions, RefineEval};
 use bodyshape_estimate::models::load_regressors as load_set;
 use bodyshape_estimate::regressors::{Setting, parse_feature_blocks, parse_views, write_set};
@@ -163,6 +163,11 @@ pub struct EvalArgs {
     /// reads a JPEG file. Default: the lossless render.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=100))]
     pub jpeg_quality: Option<u8>,
+    /// With --input photo: paste each rendered person over a real photograph of this
+    /// folder (its JPEG and PNG files; a seeded crop, scale and mirror image per view)
+    /// and place them anywhere in the frame, instead of the synthetic texture.
+    #[arg(long, value_name = "DIR")]
+    pub backgrounds: Option<PathBuf>,
     /// The held-out bodies: `pca` (the SCAPE shape prior, as trained) or `phenotype`
     /// (MakeHuman adults over the macro box, DQS-posed; no true β).
     #[arg(long, default_value = "pca", value_parser = ["pca", "phenotype"])]
@@ -329,6 +334,9 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
     if args.input != "photo" && args.jpeg_quality.is_some() {
         bail!("--jpeg-quality stores the rendered photos as JPEG, so it needs --input photo");
     }
+    if args.input != "photo" && args.backgrounds.is_some() {
+        bail!("--backgrounds are the backdrops of rendered photos, so it needs --input photo");
+    }
     let shape = if args.shape == "phenotype" { ShapeSource::Phenotype } else { ShapeSource::Pca };
     let refine = args.refine.then(|| RefineEval {
         perturbed: args.refine_perturbed,
@@ -353,7 +361,15 @@ pub fn eval(args: EvalArgs, body_model: Option<&Path>) -> Result<()> {
         wrist_turn_deg: args.wrist_turn,
     };
     let pictures = if args.input == "photo" {
-        Pictures::Photos { random_lighting: args.random_lighting, jpeg_quality: args.jpeg_quality }
+        Pictures::Photos(PhotoSettings {
+            random_lighting: args.random_lighting,
+            jpeg_quality: args.jpeg_quality,
+            backdrops: args
+                .backgrounds
+                .as_deref()
+                .map(|d| bodyshape_estimate::backdrops::Backdrops::load(d).map(std::sync::Arc::new))
+                .transpose()?,
+        })
     } else {
         Pictures::Masks
     };

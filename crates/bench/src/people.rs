@@ -1,7 +1,8 @@
 //! `pose_models_load`, `person_photo_front` (the person found and segmented in the
 //! 600 × 1000 front photo as `estimate` does without a plate) and, on a 4000 × 3000
 //! JPEG, `decode_photo_4000x3000_jpeg` and `person_photo_4000x3000` (detection,
-//! keypoints, the choice and the mask at the photo's resolution; decoding excluded).
+//! keypoints, the choice and the mask refined by colour at the photo's resolution;
+//! decoding excluded).
 
 use super::{Bench, summary, time};
 use bodyshape_person::{PoseModels, Rgb, choose_person};
@@ -66,7 +67,8 @@ impl Bench<'_> {
         let person = time(n, || {
             let Ok(people) = models.find_people(Rgb { data: &decoded, width: 4000, height: 3000 }) else { return };
             if let Ok(i) = choose_person(&people, 4000, 3000, None) {
-                let mask = people[i].mask.mask(4000, 3000);
+                let photo = Rgb { data: &decoded, width: 4000, height: 3000 };
+                let mask = bodyshape_person::refine::refined_mask(photo, &people[i].mask);
                 *sink += mask.iter().filter(|&&p| p > 0).count() as f64;
             }
         });

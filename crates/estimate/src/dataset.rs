@@ -2,8 +2,9 @@
 //! family ([`SampleFamily`]), their masks (with seeded noise) or photos (segmented
 //! automatically, optionally stored as JPEG), and the features the regressors read.
 
+use crate::backdrops::{self, Backdrops};
 use crate::starts::{ground_offset, rig_directions, seen_mirrored};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use bodyshape_features::extract::mask_features;
 use bodyshape_scape::ScapeModel;
 use bodyshape_synth::Rig;
@@ -12,6 +13,7 @@ use bodyshape_synth::render::Layer;
 use bodyshape_synth::sample::{self, SampleParams, SamplerConfig, ShapeSource};
 use nalgebra::Vector3;
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Seed offset of the mask-noise stream, so noise is independent of the sample.
 const NOISE_STREAM: u64 = 0x006E_6F69_7365;
@@ -34,12 +36,22 @@ pub struct Example {
     pub mirrored: bool,
 }
 
-/// What a dataset shows the estimate: rendered masks, or photos (segmented
-/// automatically) lit by the default or a random light ([`sample::lighting`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// What a dataset shows the estimate: rendered masks, or photos segmented
+/// automatically ([`PhotoSettings`]).
+#[derive(Clone, Debug, PartialEq)]
 pub enum Pictures {
     Masks,
-    Photos { random_lighting: bool, jpeg_quality: Option<u8> },
+    Photos(PhotoSettings),
+}
+
+/// How a dataset's photos are made: lit by the default or a random light
+/// ([`sample::lighting`]), stored as JPEG of a quality or not, over the synthetic
+/// texture or over real photographs ([`Backdrops`], the body then placed off centre).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PhotoSettings {
+    pub random_lighting: bool,
+    pub jpeg_quality: Option<u8>,
+    pub backdrops: Option<Arc<Backdrops>>,
 }
 
 /// How a dataset's bodies are drawn and stand (`synth::SamplerConfig`'s fields of
@@ -66,15 +78,15 @@ pub fn dataset(
     pictures: Pictures,
 ) -> Result<Vec<Example>> {
     let photo = pictures != Pictures::Masks;
-    let (random_lighting, jpeg_quality) = match pictures {
-        Pictures::Photos { random_lighting, jpeg_quality } => (random_lighting, jpeg_quality),
-        Pictures::Masks => (false, None),
+    let settings = match &pictures {
+        Pictures::Photos(s) => s.clone(),
+        Pictures::Masks => PhotoSettings::default(),
     };
     let config = SamplerConfig {
         rig: rig.clone(),
         camera_jitter: camera_jitter.is_some(),
         jitter: camera_jitter.unwrap_or_default(),
-        random_lighting,
+        random_lighting: settings.random_lighting,
         arm_abduction_deg: family.arm_abduction_deg,
         leg_abduction_deg: family.leg_abduction_deg,
         one_leg_out: family.one_leg_out,
@@ -89,11 +101,17 @@ pub fn dataset(
     );
     progress.set_message(format!("rendering seed {seed}"));
     let out = sample::stream(model, &config, seed, 0..n, layers)
-        .filter_map(|(params, images)| {
+        .filter_map(|(mut params, mut images)| {
             let masks = if photo {
-                match segmented_masks(&params, images, jpeg_quality) {
-                    Some(m) => m,
-                    None => return None,
+                if settings.backdrops.is_some() {
+                    place_off_centre(&mut params, &mut images, seed);
+                }
+                match segmented_photos(&params, images, seed, &settings) {
+                    Ok(photos) => photos.into_iter().map(|p| p.0).collect(),
+                    Err(e) => {
+                        progress.suspend(|| eprintln!("sample {}: {e:#} (left out)", params.index));
+                        return None;
+                    }
                 }
             } else {
                 with_noise(&params, images.into_iter().map(|(_, img)| img.mask).collect(), seed, noise.as_ref())
@@ -156,40 +174,57 @@ pub fn sample_masks(model: &ScapeModel, params: &SampleParams, seed: u64, noise:
     with_noise(params, clean, seed, noise)
 }
 
-/// The masks automatic segmentation makes of a sample's photos (None when a view
-/// cannot be segmented into one plausible person).
-fn segmented_masks(
-    params: &SampleParams,
-    images: Vec<(String, bodyshape_synth::render::Images)>,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<Vec<u8>>> {
-    Some(segmented_photos(params, images, jpeg_quality)?.into_iter().map(|p| p.0).collect())
+/// Moves the body of each view anywhere in its frame ([`backdrops::placement`]):
+/// the rendered layers shifted and the camera's principal point with them, so the
+/// sample's rig still photographs what its pictures show.
+fn place_off_centre(params: &mut SampleParams, images: &mut [(String, bodyshape_synth::render::Images)], seed: u64) {
+    for (v, ((_, camera), (_, img))) in params.rig.views.iter_mut().zip(images.iter_mut()).enumerate() {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let shift = backdrops::placement(&img.mask, w, h, seed, params.index, v);
+        img.mask = backdrops::shifted(&img.mask, w, h, 1, shift, 0);
+        img.photo = img.photo.as_ref().map(|p| backdrops::shifted(p, w, h, 1, shift, [0; 3]));
+        camera.cx += shift.0 as f64;
+        camera.cy += shift.1 as f64;
+    }
 }
 
-/// Per view, the automatically segmented mask of the photo and its intensity; with
-/// `jpeg_quality`, of the photo stored as JPEG of that quality and decoded again
-/// ([`jpeg_round_trip`]).
+/// Per view, the automatically segmented mask of the photo and its intensity: the
+/// photo pasted over its backdrop when `settings` has them, stored as JPEG of
+/// `settings.jpeg_quality` and decoded again ([`jpeg_round_trip`]) when given; an
+/// error names the view that cannot be segmented into one plausible person.
 fn segmented_photos(
     params: &SampleParams,
     images: Vec<(String, bodyshape_synth::render::Images)>,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
+    seed: u64,
+    settings: &PhotoSettings,
+) -> Result<Vec<(Vec<u8>, Vec<u8>)>> {
     params
         .rig
         .views
         .iter()
         .zip(images)
-        .map(|((_, camera), (_, img))| {
+        .enumerate()
+        .map(|(v, ((name, camera), (_, img)))| {
             let (w, h) = (camera.width, camera.height);
-            let rendered: Vec<u8> = img.photo?.concat();
-            let (rgb, compression) = match jpeg_quality {
-                Some(q) => (jpeg_round_trip(&rendered, w, h, q)?, bodyshape_segment::Compression::Lossy),
+            let mut rendered: Vec<u8> = img.photo.context("the photo was not rendered")?.concat();
+            if let Some(b) = &settings.backdrops {
+                let background = b.background(seed, params.index, v, w as usize, h as usize);
+                rendered = backdrops::paste(&rendered, &img.mask, &background);
+            }
+            let (rgb, compression) = match settings.jpeg_quality {
+                Some(q) => (
+                    jpeg_round_trip(&rendered, w, h, q).context("JPEG round trip")?,
+                    bodyshape_segment::Compression::Lossy,
+                ),
                 None => (rendered, bodyshape_segment::Compression::Lossless),
             };
             let photo: Vec<[u8; 3]> = rgb.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-            let person_box = Some(crate::cameras::person_box(camera));
-            let mask = crate::people::person_in_photo(&rgb, w, h, person_box, compression, None).ok()?.mask;
-            Some((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
+            // Over a real photograph the person may stand anywhere: no box to flood from.
+            let person_box = settings.backdrops.is_none().then(|| crate::cameras::person_box(camera));
+            let mask = crate::people::person_in_photo(&rgb, w, h, person_box, compression, None)
+                .with_context(|| format!("{name} photo"))?
+                .mask;
+            Ok((mask, bodyshape_fit::photo_terms::intensity_of_rgb(&photo)))
         })
         .collect()
 }
@@ -205,16 +240,16 @@ pub fn jpeg_round_trip(rgb: &[u8], w: u32, h: u32, quality: u8) -> Option<Vec<u8
 }
 
 /// The photo inputs of one sample, rendered again (for refinement) as [`dataset`]
-/// with photos made them: per view, the segmented mask and the photo's intensity.
+/// with photos made them (its rig already placed off centre): per view, the
+/// segmented mask and the photo's intensity.
 pub fn sample_photos(
     model: &ScapeModel,
     params: &SampleParams,
     seed: u64,
-    random_lighting: bool,
-    jpeg_quality: Option<u8>,
-) -> Option<Vec<(Vec<u8>, Vec<u8>)>> {
+    settings: &PhotoSettings,
+) -> Result<Vec<(Vec<u8>, Vec<u8>)>> {
     let mesh = sample::body(model, params).mesh;
-    let config = SamplerConfig { random_lighting, ..SamplerConfig::default() };
+    let config = SamplerConfig { random_lighting: settings.random_lighting, ..SamplerConfig::default() };
     let lighting = sample::lighting(&config, seed, params.index);
     let background = bodyshape_synth::render::Background::Texture(seed.wrapping_mul(31).wrapping_add(params.index));
     let images = params
@@ -226,7 +261,7 @@ pub fn sample_photos(
             (name.clone(), bodyshape_synth::render::render(&mesh, cam, &layers, &lighting, background))
         })
         .collect();
-    segmented_photos(params, images, jpeg_quality)
+    segmented_photos(params, images, seed, settings)
 }
 
 #[cfg(test)]

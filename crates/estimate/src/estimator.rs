@@ -430,15 +430,24 @@ impl Estimator {
         }
         let params = SampleParams { beta: Some(beta.clone()), ..params };
         let standard = sample::standard_body(model, &params);
-        let m = measure_body(&standard.mesh, &model.body, options.density_kg_per_l).map_err(anyhow::Error::from)?;
+        let worst = iou.iter().min_by(|a, b| a.1.total_cmp(&b.1));
+        let poor = worst.filter(|(_, v)| *v < FAILED_FIT_IOU && !options.allow_poor_fit);
+        let m = match measure_body(&standard.mesh, &model.body, options.density_kg_per_l) {
+            Ok(m) => m,
+            Err(e) => match poor {
+                Some((view, v)) => {
+                    return Err(refusal(view, *v, inputs, &views, &segmented, offset_warning.as_ref(), warnings));
+                }
+                None => return Err(collapsed(inputs, &segmented, &e)),
+            },
+        };
         warnings.extend(m.warnings.iter().cloned().map(Warning::Measurement));
         let volume_sd_l = volume_sd(model, &params, &beta, &beta_covariance);
         if volume_sd_l.is_none() {
             warnings.push(Warning::NoShapeUncertainty);
         }
         let volume_per_pixel_l = volume_per_mask_pixel_l(&standard.mesh, &mesh, &views);
-        let worst = iou.iter().min_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((view, v)) = worst.filter(|(_, v)| *v < FAILED_FIT_IOU && !options.allow_poor_fit) {
+        if let Some((view, v)) = poor {
             return Err(refusal(view, *v, inputs, &views, &segmented, offset_warning.as_ref(), warnings));
         }
         for (view, v) in &iou {
@@ -481,6 +490,30 @@ impl Estimator {
             warnings,
         })
     }
+}
+
+/// The refusal of a fit whose body collapsed (`e`: degenerate or inside out): it
+/// names the pictures and the likely cause, never a measurement error.
+fn collapsed(
+    inputs: &[ViewInput],
+    segmented: &[(String, String)],
+    e: &bodyshape_measure::MeasureError,
+) -> EstimateError {
+    let pictures: Vec<&str> = inputs.iter().map(|i| i.picture.name.as_str()).collect();
+    let cause = if segmented.is_empty() {
+        "the masks most likely do not each hold one whole person, or the camera file does not match the pictures"
+            .to_string()
+    } else {
+        let auto: Vec<&str> = segmented.iter().map(|(_, p)| p.as_str()).collect();
+        format!(
+            "{} segmented automatically, and a mask that lost or took in part of the person most likely misled the fit (a background plate segments more reliably)",
+            auto.join(" and ")
+        )
+    };
+    EstimateError::Failed(anyhow::anyhow!(
+        "{}: the fit collapsed into a degenerate body ({e}), so nothing was measured or written: {cause}; the person must stand whole in every picture as in a measurement photo",
+        pictures.join(", ")
+    ))
 }
 
 /// The refusal of a fit that matches `view` with IoU `iou` only: what to check,
@@ -527,4 +560,27 @@ fn refusal(
         if also.is_empty() { String::new() } else { format!("; also: {}", also.join("; ")) }
     );
     EstimateError::PoorFit { view: view.to_string(), iou, message }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_collapsed_fit_names_its_photos_and_the_cause_not_a_measurement() {
+        let input = |view: &str, name: &str| ViewInput {
+            view: view.into(),
+            picture: crate::Picture::from_bytes(name, Vec::new()),
+            plate: None,
+            person: None,
+        };
+        let inputs = [input("front", "me_front.jpg"), input("side", "me_side.jpg")];
+        let e = bodyshape_measure::MeasureError::NonPositiveVolume(-6e-6);
+        let segmented = [("front".to_string(), "me_front.jpg".to_string())];
+        let message = collapsed(&inputs, &segmented, &e).to_string();
+        assert!(message.starts_with("me_front.jpg, me_side.jpg: the fit collapsed"), "{message}");
+        assert!(message.contains("segmented automatically") && message.contains("nothing was measured"), "{message}");
+        let plain = collapsed(&inputs, &[], &e).to_string();
+        assert!(plain.contains("camera file") && !plain.contains("segmented"), "{plain}");
+    }
 }

@@ -29,6 +29,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod backdrops;
 pub mod cameras;
 pub mod dataset;
 pub mod demo;

@@ -2,7 +2,8 @@
 //! people, the one to fit is chosen ([`choose_person`]), and their mask is taken at
 //! the photo's resolution: the background flood's ([`segment::segment_person`])
 //! where it agrees with the network's, which it outlines more exactly on a plain
-//! background, else the network's own.
+//! background, else the network's own refined along its outline by colour
+//! ([`bodyshape_person::refine`]).
 
 use anyhow::{Result, anyhow};
 use bodyshape_features::contour::body_mask;
@@ -24,7 +25,8 @@ pub fn pose_models() -> Result<&'static PoseModels> {
 pub enum MaskMethod {
     /// The background flood, confirmed by the network's mask.
     Flood,
-    /// The network's mask (the flood missed the person or took more than them).
+    /// The network's mask refined by colour (the flood missed the person or took
+    /// more than them).
     Network,
 }
 
@@ -68,7 +70,9 @@ pub fn person_in_photo(
         other => anyhow!("{other}"),
     })?;
     let person = &people[chosen];
-    let network = body_mask(&person.mask.mask(wu, hu), w, h).map_err(|e| anyhow!("the person's mask: {e}"))?;
+    let photo = Rgb { data: rgb, width: wu, height: hu };
+    let network = body_mask(&bodyshape_person::refine::refined_mask(photo, &person.mask), w, h)
+        .map_err(|e| anyhow!("the person's mask: {e}"))?;
     let flood = segment::segment_person(rgb, w, h, person_box, compression)
         .ok()
         .and_then(|raw| body_mask(&raw, w, h).ok())

@@ -62,8 +62,14 @@ pub fn numbered(people: &[Person]) -> Vec<usize> {
 
 fn inside(p: &Person, i: usize, w: usize, h: usize) -> bool {
     let k = &p.keypoints[i];
-    k.presence >= MIN_PRESENCE && k.x >= 0.0 && k.y >= 0.0 && k.x < w as f32 && k.y < h as f32
+    let slack = KEYPOINT_SLACK * pixel_height(p).max(0.0);
+    k.presence >= MIN_PRESENCE && k.x >= -slack && k.y >= -slack && k.x < w as f32 + slack && k.y < h as f32 + slack
 }
+
+/// A keypoint this fraction of the person's pixel height outside the picture still
+/// counts as inside: the network places a toe that touches the border that far off.
+/// A body the border really cuts is caught by its mask ([`MAX_BORDER_SHARE`]).
+pub const KEYPOINT_SLACK: f32 = 0.02;
 
 /// A person whose mask covers more border pixels than this fraction of their pixel
 /// height is cut off by the border. A body cut at the knees or down one side covers

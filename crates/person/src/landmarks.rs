@@ -70,6 +70,9 @@ pub fn decode_points(raw: &[f32], roi: &Roi) -> Vec<Keypoint> {
         .collect()
 }
 
+/// The logit given to photo pixels outside the landmark crop (surely not the person).
+pub const OUTSIDE_LOGIT: f32 = -20.0;
+
 /// The person mask's logits over a crop, `[256·256]` row-major, and the crop.
 #[derive(Clone, Debug)]
 pub struct CropMask {
@@ -105,10 +108,16 @@ impl CropMask {
     }
 
     /// The person's mask over a `w × h` photo, `[h·w]`: 255 where the bilinear logit
-    /// is positive (probability over ½), 0 elsewhere and outside the crop. Steps the
-    /// crop's grid along each row, so a 12-MP photo costs one pass over the crop's box.
+    /// is positive (probability over ½), 0 elsewhere and outside the crop.
     pub fn mask(&self, w: usize, h: usize) -> Vec<u8> {
-        let mut out = vec![0u8; w * h];
+        self.logits_over(w, h).iter().map(|&l| if l > 0.0 { 255 } else { 0 }).collect()
+    }
+
+    /// The bilinear logit at every pixel of a `w × h` photo, `[h·w]`,
+    /// [`OUTSIDE_LOGIT`] outside the crop. Steps the crop's grid along each row, so a
+    /// 12-MP photo costs one pass over the crop's box.
+    pub fn logits_over(&self, w: usize, h: usize) -> Vec<f32> {
+        let mut out = vec![OUTSIDE_LOGIT; w * h];
         let [x0, y0, x1, y1] = self.roi.bounds(w, h);
         let n = LANDMARK_SIDE as f32;
         let (s, c) = self.roi.rotation.sin_cos();
@@ -118,8 +127,8 @@ impl CropMask {
             let (mut gx, mut gy) = (u * n - 0.5, v * n - 0.5);
             let row = &mut out[y * w..(y + 1) * w];
             for px in &mut row[x0..x1] {
-                if self.grid_logit(gx, gy).is_some_and(|l| l > 0.0) {
-                    *px = 255;
+                if let Some(l) = self.grid_logit(gx, gy) {
+                    *px = l;
                 }
                 gx += dgx;
                 gy += dgy;

@@ -12,6 +12,7 @@ pub mod anchors;
 pub mod choose;
 pub mod detect;
 pub mod landmarks;
+pub mod refine;
 pub mod sampling;
 
 use std::sync::Arc;
@@ -28,6 +29,9 @@ pub const MAX_PEOPLE: usize = 8;
 /// A crop whose pose flag (the network's "a person is in this crop") is below this
 /// holds nobody.
 pub const MIN_POSE_FLAG: f32 = 0.5;
+/// A detection whose crop is turned more than this from upright (rad, 30°) is also
+/// read from the upright crop.
+pub const UPRIGHT_RETRY_RAD: f32 = std::f32::consts::FRAC_PI_6;
 
 /// The committed detector and landmark graphs, embedded at build time.
 const DETECTOR_ONNX: &[u8] = include_bytes!("../../../assets/person/pose_detection.onnx");
@@ -101,7 +105,16 @@ impl PoseModels {
         let detections = self.detect(&pyramid, photo.width, photo.height)?;
         let mut people = Vec::new();
         for detection in detections.into_iter().take(MAX_PEOPLE) {
-            let person = self.landmarks(&pyramid, detection)?;
+            let roi = detection.roi();
+            let mut person = self.landmarks(&pyramid, detection.clone(), roi)?;
+            if roi.rotation.abs() > UPRIGHT_RETRY_RAD {
+                // People are measured standing: a crop the detector turned far from
+                // upright is read again upright, and the better reading kept.
+                let upright = self.landmarks(&pyramid, detection, Roi { rotation: 0.0, ..roi })?;
+                if upright.flag > person.flag {
+                    person = upright;
+                }
+            }
             if person.flag >= MIN_POSE_FLAG {
                 people.push(person);
             }
@@ -136,10 +149,9 @@ impl PoseModels {
         Ok(found.iter().map(|d| d.in_photo(window)).collect())
     }
 
-    /// Keypoints and mask of the person `detection` found.
-    fn landmarks(&self, pyramid: &sampling::Pyramid<'_>, detection: Detection) -> Result<Person, ModelError> {
+    /// Keypoints and mask of the person `detection` found, read from the crop `roi`.
+    fn landmarks(&self, pyramid: &sampling::Pyramid<'_>, detection: Detection, roi: Roi) -> Result<Person, ModelError> {
         let side = landmarks::LANDMARK_SIDE;
-        let roi = detection.roi();
         let input = pyramid.sample(&roi.crop_map(side), side, |c| c / 255.0);
         let mut out = run("pose_landmark_full", &self.landmarks, input, side)?;
         let keypoints = landmarks::decode_points(&out[0], &roi);

@@ -68,7 +68,7 @@ pub fn evaluate(model: &ScapeModel, set: RegressorSet, options: &EvalOptions) ->
         }
     );
     let (o, rig) = (options, &options.rig);
-    let test = dataset(model, rig, o.seed, o.n, noise, o.camera_jitter, o.family, o.pictures)?;
+    let test = dataset(model, rig, o.seed, o.n, noise, o.camera_jitter, o.family, o.pictures.clone())?;
     let segmentation_failures = options.n as usize - test.len();
     if photo {
         eprintln!("{segmentation_failures} of {} photos could not be segmented automatically (left out)", options.n);

@@ -4,7 +4,7 @@
 
 use super::errors::{CaseErrors, add_error_stats, case_errors, joint_errors_deg, stats, two_sigma_off};
 use super::held_out::{HeldOut, RefineEval};
-use crate::dataset::{Pictures, sample_masks, sample_photos};
+use crate::dataset::{PhotoSettings, Pictures, sample_masks, sample_photos};
 use crate::regressors::Setting;
 use crate::starts::{mirrored_start, refinement_starts, targets};
 use anyhow::{Context, Result, bail};
@@ -89,9 +89,9 @@ impl HeldOut<'_> {
         let (model, o) = (self.model, self.options);
         let (k, joints) = (model.components(), model.body.skeleton.len());
         let photo = o.pictures != Pictures::Masks;
-        let (random_lighting, jpeg_quality) = match o.pictures {
-            Pictures::Photos { random_lighting, jpeg_quality } => (random_lighting, jpeg_quality),
-            Pictures::Masks => (false, None),
+        let settings = match &o.pictures {
+            Pictures::Photos(s) => s.clone(),
+            Pictures::Masks => PhotoSettings::default(),
         };
         let started = std::time::Instant::now();
         let mut starts = refinement_starts(
@@ -120,7 +120,7 @@ impl HeldOut<'_> {
         let (beta0, pose0) = starts[0].clone();
         let params = &self.test[i].params;
         let inputs: Vec<(Vec<u8>, Option<Vec<u8>>)> = if photo {
-            sample_photos(model, params, o.seed, random_lighting, jpeg_quality)
+            sample_photos(model, params, o.seed, &settings)
                 .context("photo segmentation")?
                 .into_iter()
                 .map(|(mask, gray)| (mask, r.photo_terms.then_some(gray)))
@@ -219,9 +219,9 @@ impl HeldOut<'_> {
         let o = self.options;
         let views = &setting.views;
         let photo = o.pictures != Pictures::Masks;
-        let (random_lighting, jpeg_quality) = match o.pictures {
-            Pictures::Photos { random_lighting, jpeg_quality } => (random_lighting, jpeg_quality),
-            Pictures::Masks => (false, None),
+        let settings = match &o.pictures {
+            Pictures::Photos(s) => s.clone(),
+            Pictures::Masks => PhotoSettings::default(),
         };
         let noise = self.noise();
         eprintln!("refining {} on {} ({} cases)", reg.method.name(), setting.label(), self.test.len());
@@ -250,8 +250,9 @@ impl HeldOut<'_> {
             "mask_noise_px": noise.map_or(0, |z| z.boundary_px), "mask_bias_px": noise.map_or(0, |z| z.bias_px),
             "from_truth": r.from_truth,
             "photo_terms": photo && r.photo_terms, "facing_phase": r.facing_phase, "restart": r.restart, "mask_offset": r.mask_offset.name(),
-            "random_lighting": photo && random_lighting,
-            "jpeg_quality": if photo { jpeg_quality } else { None },
+            "random_lighting": photo && settings.random_lighting,
+            "jpeg_quality": if photo { settings.jpeg_quality } else { None },
+            "backgrounds": settings.backdrops.as_ref().map(|b| b.len()),
             "prior_weight": r.prior_weight.unwrap_or(base.prior_weight),
             "wrist_sigma_deg": r.wrist_sigma_deg.unwrap_or(base.wrist_sigma.to_degrees()),
             "elbow_sigma_deg": r.elbow_sigma_deg.unwrap_or(base.elbow_sigma.to_degrees()),
