@@ -145,14 +145,14 @@ fn upright(p: &Person) -> Result<(), PersonError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::landmarks::{ALL_POINTS, CropMask, Keypoint, LANDMARK_SIDE};
     use crate::{Detection, Roi};
 
     /// A person standing upright at `x`, head at `top`, feet at `bottom` (photo px),
     /// whose mask is a box of the body's size.
-    fn standing(x: f32, top: f32, bottom: f32) -> Person {
+    pub(crate) fn standing(x: f32, top: f32, bottom: f32) -> Person {
         let tall = bottom - top;
         let at =
             |dx: f32, frac: f32| Keypoint { x: x + dx, y: top + frac * tall, z: 0.0, visibility: 0.99, presence: 0.99 };
@@ -188,6 +188,13 @@ mod tests {
         assert_eq!(numbered(&people), vec![1, 0]);
         assert_eq!(choose_person(&people, 1000, 1000, Some(1)), Ok(1));
         assert_eq!(choose_person(&people, 1000, 1000, Some(3)), Err(PersonError::OutOfRange { n: 3, found: 2 }));
+    }
+
+    #[test]
+    fn one_person_found_twice_is_one_person() {
+        let (a, nearly) = (standing(500.0, 100.0, 900.0), standing(505.0, 103.0, 902.0));
+        assert!(crate::same_person(&a, &nearly));
+        assert!(!crate::same_person(&a, &standing(620.0, 100.0, 900.0)), "side by side are two");
     }
 
     #[test]

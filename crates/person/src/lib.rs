@@ -99,11 +99,12 @@ impl PoseModels {
 
     /// The people the detector finds in `photo`, best score first (at most
     /// [`MAX_PEOPLE`]), each with keypoints and a mask; crops whose pose flag is under
-    /// [`MIN_POSE_FLAG`] are dropped.
+    /// [`MIN_POSE_FLAG`] are dropped, and so is a find whose landmarks are a better
+    /// find's ([`same_person`]: two boxes on one person).
     pub fn find_people(&self, photo: Rgb<'_>) -> Result<Vec<Person>, ModelError> {
         let pyramid = sampling::Pyramid::new(photo);
         let detections = self.detect(&pyramid, photo.width, photo.height)?;
-        let mut people = Vec::new();
+        let mut people: Vec<Person> = Vec::new();
         for detection in detections.into_iter().take(MAX_PEOPLE) {
             let roi = detection.roi();
             let mut person = self.landmarks(&pyramid, detection.clone(), roi)?;
@@ -115,7 +116,7 @@ impl PoseModels {
                     person = upright;
                 }
             }
-            if person.flag >= MIN_POSE_FLAG {
+            if person.flag >= MIN_POSE_FLAG && !people.iter().any(|p| same_person(p, &person)) {
                 people.push(person);
             }
         }
@@ -159,4 +160,18 @@ impl PoseModels {
         let mask = CropMask { logits: std::mem::take(&mut out[2]), roi };
         Ok(Person { detection, flag, keypoints, mask })
     }
+}
+
+/// Whether `a` and `b` are one person found twice: their hips' and their shoulders'
+/// midpoints each within a tenth of `a`'s torso length (hips to shoulders) apart.
+pub fn same_person(a: &Person, b: &Person) -> bool {
+    use landmarks::index::{LEFT_HIP, LEFT_SHOULDER, RIGHT_HIP, RIGHT_SHOULDER};
+    let mid = |p: &Person, i: usize, j: usize| {
+        [(p.keypoints[i].x + p.keypoints[j].x) / 2.0, (p.keypoints[i].y + p.keypoints[j].y) / 2.0]
+    };
+    let dist = |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let (hips_a, shoulders_a) = (mid(a, LEFT_HIP, RIGHT_HIP), mid(a, LEFT_SHOULDER, RIGHT_SHOULDER));
+    let (hips_b, shoulders_b) = (mid(b, LEFT_HIP, RIGHT_HIP), mid(b, LEFT_SHOULDER, RIGHT_SHOULDER));
+    let torso = dist(hips_a, shoulders_a).max(1.0);
+    dist(hips_a, hips_b) < 0.1 * torso && dist(shoulders_a, shoulders_b) < 0.1 * torso
 }
