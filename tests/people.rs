@@ -109,6 +109,15 @@ fn synthetic_photo(dir: &Path) -> (PathBuf, PathBuf) {
     (d.join("photo_front.png"), d.join("plate_front.png"))
 }
 
+/// `img` twice, side by side, saved as `twice.png` in `dir`: two people as tall.
+fn side_by_side(img: &image::RgbImage, dir: &Path) -> PathBuf {
+    let (w, h) = img.dimensions();
+    let twice = image::RgbImage::from_fn(2 * w, h, |x, y| *img.get_pixel(x % w, y));
+    let path = dir.join("twice.png");
+    twice.save(&path).expect("png");
+    path
+}
+
 #[test]
 fn photos_without_one_clear_whole_upright_person_are_refused() {
     let dir = scratch("people-refused");
@@ -120,9 +129,7 @@ fn photos_without_one_clear_whole_upright_person_are_refused() {
     let o = estimate_front(&plate, "1000", &out, &[]);
     assert_bad_input(&o, &["plate_front.png (front photo)", "no person found"], &out);
 
-    let twice = image::RgbImage::from_fn(2 * w, h, |x, y| *img.get_pixel(x % w, y));
-    let twice_path = dir.join("twice.png");
-    twice.save(&twice_path).expect("png");
+    let twice_path = side_by_side(&img, &dir);
     let o = estimate_front(&twice_path, "1000", &out, &[]);
     assert_bad_input(&o, &["twice.png (front photo)", "people 1 and 2 are about as tall", "--person N"], &out);
     let o = estimate_front(&twice_path, "1000", &out, &["--person", "3"]);
@@ -146,10 +153,8 @@ fn person_n_picks_one_of_two_as_tall() {
     let dir = scratch("people-pick");
     let (photo, _) = synthetic_photo(&dir);
     let img = image::open(&photo).expect("photo").to_rgb8();
-    let (w, h) = img.dimensions();
-    let twice = image::RgbImage::from_fn(2 * w, h, |x, y| *img.get_pixel(x % w, y));
-    let twice_path = dir.join("twice.png");
-    twice.save(&twice_path).expect("png");
+    let twice_path = side_by_side(&img, &dir);
+    let w = img.width();
     let out = dir.join("est");
     let o = estimate_front(&twice_path, "1000", &out, &["--person", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
